@@ -1,0 +1,204 @@
+"""Cameras, poses, projection and the paper's label scaling.
+
+Conventions (OpenCV): x right, y down, z forward. ``Pose`` is ``T_cam_obj``: it maps object
+points into the camera frame, ``p_cam = R @ p_obj + t``. Quaternions are stored **xyzw**
+(scipy's and Foxglove's order). Pixel coordinates put the centre of pixel (0, 0) at (0, 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole camera. ``K``: [3 x 3]; ``distortion``: OpenCV coefficients or None."""
+
+    K: np.ndarray
+    width: int
+    height: int
+    distortion: np.ndarray | None = None
+
+    @staticmethod
+    def from_fov(width: int, height: int, hfov_deg: float = 60.0) -> Camera:
+        f = 0.5 * width / np.tan(np.radians(hfov_deg) / 2)
+        K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]], dtype=np.float64)
+        return Camera(K, width, height)
+
+    def scaled(self, A: np.ndarray, width: int, height: int) -> Camera:
+        """The camera seen through the 2x3 pixel affine ``A`` (a similarity, no shear)."""
+        A3 = np.vstack([A, [0, 0, 1]])
+        return Camera(A3 @ self.K, width, height, self.distortion)
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Rigid transform ``T_cam_obj``. ``R``: [3 x 3], ``t``: [3] (metres)."""
+
+    R: np.ndarray
+    t: np.ndarray
+
+    @staticmethod
+    def identity() -> Pose:
+        return Pose(np.eye(3), np.zeros(3))
+
+    @staticmethod
+    def from_quat(q_xyzw: np.ndarray, t: np.ndarray) -> Pose:
+        return Pose(Rotation.from_quat(np.asarray(q_xyzw, float)).as_matrix(), np.asarray(t, float))
+
+    @staticmethod
+    def from_rotvec(rvec: np.ndarray, t: np.ndarray) -> Pose:
+        return Pose(Rotation.from_rotvec(np.asarray(rvec, float).reshape(3)).as_matrix(),
+                    np.asarray(t, float).reshape(3))
+
+    @staticmethod
+    def look_at(eye_obj: np.ndarray, target_obj: np.ndarray, up_obj=(0.0, 0.0, 1.0)) -> Pose:
+        """Camera at ``eye_obj`` (object frame) looking at ``target_obj``; image y points down."""
+        eye, target = np.asarray(eye_obj, float), np.asarray(target_obj, float)
+        z = target - eye
+        z /= np.linalg.norm(z)
+        x = np.cross(z, np.asarray(up_obj, float))
+        if np.linalg.norm(x) < 1e-9:
+            x = np.cross(z, [0.0, 1.0, 0.0])
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        R = np.stack([x, y, z])  # rows: camera axes expressed in the object frame
+        return Pose(R, -R @ eye)
+
+    def quat(self) -> np.ndarray:
+        """Rotation as a unit quaternion, xyzw, with w >= 0."""
+        q = Rotation.from_matrix(self.R).as_quat()
+        return q if q[3] >= 0 else -q
+
+    def rotvec(self) -> np.ndarray:
+        return Rotation.from_matrix(self.R).as_rotvec()
+
+    def matrix(self) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.R, self.t
+        return T
+
+    def compose(self, other: Pose) -> Pose:
+        """``self @ other``: apply ``other`` first."""
+        return Pose(self.R @ other.R, self.R @ other.t + self.t)
+
+    def inverse(self) -> Pose:
+        return Pose(self.R.T, -self.R.T @ self.t)
+
+    def apply(self, pts: np.ndarray) -> np.ndarray:
+        """[n x 3] object points -> [n x 3] camera points."""
+        return pts @ self.R.T + self.t
+
+    def camera_centre(self) -> np.ndarray:
+        """Camera position in the object frame."""
+        return -self.R.T @ self.t
+
+
+def project(camera: Camera, pose: Pose, pts_obj: np.ndarray) -> np.ndarray:
+    """Pinhole projection (distortion ignored: our images are undistorted). [n x 3] -> [n x 2]."""
+    pc = pose.apply(pts_obj)
+    z = np.maximum(pc[:, 2:3], 1e-6)
+    uv = pc[:, :2] / z
+    return uv @ camera.K[:2, :2].T + camera.K[:2, 2]
+
+
+def project_batch(K: np.ndarray, R: np.ndarray, t: np.ndarray, pts_obj: np.ndarray) -> np.ndarray:
+    """Vectorised projection of P poses. R: [P x 3 x 3], t: [P x 3], pts: [n x 3] -> [P x n x 2]."""
+    pc = np.einsum("pij,nj->pni", R, pts_obj) + t[:, None, :]
+    z = np.maximum(pc[..., 2:3], 1e-6)
+    return (pc[..., :2] / z) @ K[:2, :2].T + K[:2, 2]
+
+
+# ---- eq. 2 label scaling, between network-input pixels (N x N) and heatmap pixels (M x M) ----
+
+def scale_to_canvas(p_in: np.ndarray, s: float, N: int, M: int) -> np.ndarray:
+    """Input px -> heatmap px: eq. 2, p^s = s p + (N - sN)/2, then times M/N.
+
+    Works on pixel *edges* (centre of pixel i at i + 0.5) so that resolutions nest exactly.
+    """
+    edge = np.asarray(p_in, float) + 0.5
+    ps = s * edge + (N - s * N) / 2
+    return ps * (M / N) - 0.5
+
+
+def canvas_to_input(p_h: np.ndarray, s: float, N: int, M: int) -> np.ndarray:
+    """Inverse of :func:`scale_to_canvas`."""
+    ps = (np.asarray(p_h, float) + 0.5) * (N / M)
+    return (ps - (N - s * N) / 2) / s - 0.5
+
+
+def crop_affine(center: np.ndarray, size: float, N: int, angle_deg: float = 0.0) -> np.ndarray:
+    """2x3 affine from frame px to input px: a square of side ``size`` around ``center``,
+    rotated by ``angle_deg``, becomes the N x N input."""
+    scale = N / size
+    A = cv2.getRotationMatrix2D((float(center[0]), float(center[1])), angle_deg, scale)
+    A[:, 2] += (N - 1) / 2 - np.asarray(center, float)
+    return A
+
+
+def letterbox_affine(width: int, height: int, N: int) -> np.ndarray:
+    """2x3 affine that fits a whole width x height frame into N x N (centred, aspect kept)."""
+    scale = N / max(width, height)
+    A = np.array([[scale, 0.0, 0.0], [0.0, scale, 0.0]])
+    A[:, 2] = (N - 1) / 2 - scale * np.array([(width - 1) / 2, (height - 1) / 2])
+    return A
+
+
+def apply_affine(A: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    return np.asarray(pts, float) @ A[:, :2].T + A[:, 2]
+
+
+def invert_affine(A: np.ndarray) -> np.ndarray:
+    return cv2.invertAffineTransform(np.asarray(A, np.float64))
+
+
+# ---- visibility, errors, averages ----
+
+def visible_fraction(pts2d: np.ndarray, width: int, height: int) -> float:
+    """Area of the convex hull of ``pts2d`` inside the image / area of the whole hull (paper)."""
+    hull = cv2.convexHull(np.asarray(pts2d, np.float32))
+    area = cv2.contourArea(hull)
+    if area <= 1e-9:
+        x, y = np.asarray(pts2d).mean(0)
+        return float(0 <= x < width and 0 <= y < height)
+    rect = np.array([[-0.5, -0.5], [width - 0.5, -0.5], [width - 0.5, height - 0.5], [-0.5, height - 0.5]],
+                    np.float32)
+    inter, _ = cv2.intersectConvexConvex(hull.reshape(-1, 2), rect)
+    return float(np.clip(inter / area, 0.0, 1.0))
+
+
+def in_image(pts2d: np.ndarray, width: int, height: int) -> np.ndarray:
+    p = np.asarray(pts2d)
+    return (p[:, 0] >= -0.5) & (p[:, 0] < width - 0.5) & (p[:, 1] >= -0.5) & (p[:, 1] < height - 0.5)
+
+
+@dataclass(frozen=True)
+class PoseError:
+    rot_deg: float
+    trans_m: float
+    trans_pct: float  # translation error as % of the true camera distance
+    reproj_px: float
+
+
+def pose_error(est: Pose, gt: Pose, camera: Camera, pts_obj: np.ndarray) -> PoseError:
+    dR = est.R @ gt.R.T
+    rot = np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1.0, 1.0)))
+    dt = float(np.linalg.norm(est.t - gt.t))
+    dist = float(np.linalg.norm(gt.t))
+    reproj = float(np.linalg.norm(project(camera, est, pts_obj) - project(camera, gt, pts_obj), axis=1).mean())
+    return PoseError(float(rot), dt, 100 * dt / max(dist, 1e-9), reproj)
+
+
+def average_quaternions(q_xyzw: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Weighted quaternion mean (Markley et al. 2007): the principal eigenvector of
+    sum_i w_i q_i q_i^T. Sign-invariant. [P x 4] xyzw -> [4] xyzw with w >= 0."""
+    q = np.asarray(q_xyzw, float)
+    w = np.ones(len(q)) if weights is None else np.asarray(weights, float)
+    M = (q * w[:, None]).T @ q
+    _, vecs = np.linalg.eigh(M)
+    avg = vecs[:, -1]
+    return avg if avg[3] >= 0 else -avg

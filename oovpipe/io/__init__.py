@@ -1,0 +1,1 @@
+"""Sources and sinks: MCAP recordings, calibration files, Rerun logging."""

@@ -1,0 +1,115 @@
+"""Writing recordings: Foxglove protobuf schemas in MCAP (see DESIGN.md, Formats).
+
+The writer always finishes the file (footer, summary) when its ``with`` block ends, also on
+Ctrl-C or an error, so a recording cut short is still a valid MCAP file. ``atomic=True`` writes
+to a temporary name and renames on success, so a failed run never leaves a half file behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from google.protobuf.timestamp_pb2 import Timestamp
+from mcap.well_known import MessageEncoding
+from mcap.writer import CompressionType, Writer
+from mcap_protobuf.schema import register_schema
+
+from oovpipe.geometry import Camera, Pose
+
+TOPIC_IMAGE = "/camera/image"
+TOPIC_CALIBRATION = "/camera/calibration"
+TOPIC_GT = "/object/pose"
+TOPIC_ESTIMATE = "/oovpipe/estimate"
+CAMERA_FRAME = "camera"
+METADATA_NAME = "oovpipe"
+
+
+def _stamp(ns: int) -> Timestamp:
+    return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
+
+
+def calibration_msg(camera: Camera, ns: int) -> CameraCalibration:
+    K = np.asarray(camera.K, float)
+    P = np.hstack([K, np.zeros((3, 1))])
+    D = [] if camera.distortion is None else list(map(float, camera.distortion))
+    return CameraCalibration(timestamp=_stamp(ns), frame_id=CAMERA_FRAME, width=camera.width,
+                             height=camera.height, distortion_model="plumb_bob" if D else "",
+                             D=D, K=K.ravel().tolist(), R=np.eye(3).ravel().tolist(), P=P.ravel().tolist())
+
+
+def pose_msg(pose: Pose, ns: int) -> PoseInFrame:
+    """The object's pose in the camera frame (T_cam_obj)."""
+    msg = PoseInFrame(timestamp=_stamp(ns), frame_id=CAMERA_FRAME)
+    x, y, z, w = pose.quat()  # Foxglove quaternions are x, y, z, w like ours
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, pose.t)
+    msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = x, y, z, w
+    return msg
+
+
+class RecordingWriter:
+    """``with RecordingWriter(path, metadata) as w: w.calibration(cam, t); w.image(rgb, t); ...``"""
+
+    def __init__(self, path: str | Path, metadata: dict | None = None, image_format: str = "jpeg",
+                 jpeg_quality: int = 90, atomic: bool = True):
+        self.path = Path(path)
+        self.metadata = metadata or {}
+        self.image_format = image_format
+        self.jpeg_quality = jpeg_quality
+        self.atomic = atomic
+        self._channels: dict[str, int] = {}
+        self.count = 0
+
+    def __enter__(self) -> RecordingWriter:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._target = self.path.with_name(self.path.name + ".part") if self.atomic else self.path
+        self._file = open(self._target, "wb")
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="oovpipe")
+        if self.metadata:
+            self._writer.add_metadata(METADATA_NAME, {k: str(v) if not isinstance(v, str) else v
+                                                     for k, v in self.metadata.items()})
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self._writer.finish()
+        self._file.close()
+        if self.atomic:
+            if exc_type is None or issubclass(exc_type, KeyboardInterrupt):
+                os.replace(self._target, self.path)
+            else:
+                self._target.unlink(missing_ok=True)
+
+    def _write(self, topic: str, msg, ns: int) -> None:
+        if topic not in self._channels:
+            schema_id = register_schema(self._writer, type(msg))
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding=MessageEncoding.Protobuf, schema_id=schema_id)
+        self._writer.add_message(self._channels[topic], log_time=ns, data=msg.SerializeToString(),
+                                 publish_time=ns)
+
+    def calibration(self, camera: Camera, ns: int) -> None:
+        self._write(TOPIC_CALIBRATION, calibration_msg(camera, ns), ns)
+
+    def image(self, rgb: np.ndarray, ns: int) -> None:
+        ext = ".png" if self.image_format == "png" else ".jpg"
+        params = [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality] if ext == ".jpg" else []
+        ok, buf = cv2.imencode(ext, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), params)
+        if not ok:
+            raise RuntimeError("image encoding failed")
+        self._write(TOPIC_IMAGE, CompressedImage(timestamp=_stamp(ns), frame_id=CAMERA_FRAME,
+                                                 data=buf.tobytes(), format=self.image_format), ns)
+        self.count += 1
+
+    def pose(self, pose: Pose, ns: int, topic: str = TOPIC_GT) -> None:
+        self._write(topic, pose_msg(pose, ns), ns)
+
+
+def metadata_json(params: dict) -> str:
+    return json.dumps(params, sort_keys=True)

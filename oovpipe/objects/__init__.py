@@ -1,0 +1,160 @@
+"""Known objects: 3D keypoints plus a mesh to render and draw.
+
+Built-ins are TOML files in ``oovpipe/objects/data``. A user object is a TOML file with
+``name``, ``[keypoints] names/points`` and either ``[[parts]]`` boxes or ``mesh = "file.obj"``
+(OBJ/PLY/GLB, metres, relative to the TOML file).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from oovpipe.errors import UserError
+
+TEXTURES = ("none", "wood", "fabric", "plastic", "screen", "keys")
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """Triangle mesh. ``vertices``: [V x 3] m; ``faces``: [F x 3] int; ``colors``: [F x 3] uint8;
+    ``texture``: [F] index into ``TEXTURES``; ``uv``: [F x 3 x 2] texture coords in metres."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    colors: np.ndarray
+    texture: np.ndarray
+    uv: np.ndarray
+
+    def edges(self) -> np.ndarray:
+        """Unique edges that are not diagonals of a flat quad: [E x 2] vertex indices, for drawing."""
+        tri = self.vertices[self.faces]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
+        count: dict[tuple[int, int], list[int]] = {}
+        for f, (a, b, c) in enumerate(self.faces):
+            for e in ((a, b), (b, c), (c, a)):
+                count.setdefault((min(e), max(e)), []).append(f)
+        keep = [e for e, fs in count.items() if len(fs) != 2 or abs(np.dot(n[fs[0]], n[fs[1]])) < 0.999]
+        return np.array(keep, dtype=np.int64).reshape(-1, 2)
+
+
+@dataclass(frozen=True)
+class ObjectModel:
+    """``keypoints``: [n x 3] metres in the object frame (z up)."""
+
+    name: str
+    keypoint_names: tuple[str, ...]
+    keypoints: np.ndarray
+    mesh: Mesh
+
+    @property
+    def diameter(self) -> float:
+        v = self.mesh.vertices
+        return float(np.linalg.norm(v.max(0) - v.min(0)))
+
+    @property
+    def centre(self) -> np.ndarray:
+        v = self.mesh.vertices
+        return (v.max(0) + v.min(0)) / 2
+
+
+def box_mesh(center, size, color, texture: str) -> Mesh:
+    c, h = np.asarray(center, float), np.asarray(size, float) / 2
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float) * h + c
+    # quads as corner indices (bit 2: x, bit 1: y, bit 0: z), counter-clockwise seen from outside
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    faces, uvs = [], []
+    for q in quads:
+        p = corners[list(q)]
+        u_axis, v_axis = p[1] - p[0], p[3] - p[0]
+        lu, lv = np.linalg.norm(u_axis), np.linalg.norm(v_axis)
+        quv = np.array([[0, 0], [lu, 0], [lu, lv], [0, lv]])
+        for tri in ((0, 1, 2), (0, 2, 3)):
+            faces.append([q[i] for i in tri])
+            uvs.append(quv[list(tri)])
+    F = len(faces)
+    if texture not in TEXTURES:
+        raise UserError(f"unknown texture {texture!r}; choose one of {', '.join(TEXTURES)}")
+    return Mesh(corners, np.array(faces), np.tile(np.asarray(color, np.uint8), (F, 1)),
+                np.full(F, TEXTURES.index(texture)), np.array(uvs, float))
+
+
+def merge_meshes(meshes: list[Mesh]) -> Mesh:
+    offs = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    return Mesh(np.concatenate([m.vertices for m in meshes]),
+                np.concatenate([m.faces + o for m, o in zip(meshes, offs)]),
+                np.concatenate([m.colors for m in meshes]),
+                np.concatenate([m.texture for m in meshes]),
+                np.concatenate([m.uv for m in meshes]))
+
+
+def _load_mesh_file(path: Path, color) -> Mesh:
+    try:
+        import trimesh
+        loaded = trimesh.load(path, force="mesh")
+    except Exception as e:  # trimesh raises many kinds for bad files
+        raise UserError(f"{path}: cannot read mesh ({e}); give an OBJ, PLY or GLB file") from None
+    v, f = np.asarray(loaded.vertices, float), np.asarray(loaded.faces, np.int64)
+    if len(f) == 0:
+        raise UserError(f"{path}: mesh has no faces")
+    F = len(f)
+    return Mesh(v, f, np.tile(np.asarray(color, np.uint8), (F, 1)), np.zeros(F, np.int64), np.zeros((F, 3, 2)))
+
+
+def _field(d: dict, key: str, where: str):
+    if key not in d:
+        raise UserError(f"{where}: missing field '{key}'")
+    return d[key]
+
+
+def parse_object(data: dict, where: str, base_dir: Path | None = None) -> ObjectModel:
+    name = _field(data, "name", where)
+    kp = _field(data, "keypoints", where)
+    names = _field(kp, "names", where + " [keypoints]")
+    try:
+        pts = np.asarray(_field(kp, "points", where + " [keypoints]"), float)
+    except ValueError:
+        raise UserError(f"{where}: field 'keypoints.points' must be a list of [x, y, z] numbers") from None
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise UserError(f"{where}: field 'keypoints.points' must be a list of [x, y, z] in metres")
+    if len(names) != len(pts):
+        raise UserError(f"{where}: field 'keypoints.names' has {len(names)} names for {len(pts)} points")
+    if not np.isfinite(pts).all():
+        raise UserError(f"{where}: field 'keypoints.points' holds non-finite numbers")
+    if "mesh" in data:
+        mesh = _load_mesh_file((base_dir or Path.cwd()) / data["mesh"], data.get("color", [160, 160, 160]))
+    else:
+        parts = _field(data, "parts", where)
+        meshes = []
+        for i, p in enumerate(parts):
+            pw = f"{where} [[parts]] #{i + 1}"
+            try:
+                meshes.append(box_mesh(_field(p, "center", pw), _field(p, "size", pw),
+                                       p.get("color", [160, 160, 160]), p.get("texture", "none")))
+            except (ValueError, TypeError):
+                raise UserError(f"{pw}: 'center', 'size' and 'color' must be 3 numbers each") from None
+        mesh = merge_meshes(meshes)
+    return ObjectModel(str(name), tuple(map(str, names)), pts, mesh)
+
+
+BUILTINS = ("chair", "screen", "keyboard")
+
+
+def load_object(name_or_path: str | Path) -> ObjectModel:
+    """A built-in name (``chair``, ``screen``, ``keyboard``) or a path to a TOML file."""
+    if str(name_or_path) in BUILTINS:
+        text = resources.files("oovpipe.objects").joinpath(f"data/{name_or_path}.toml").read_text()
+        return parse_object(tomllib.loads(text), f"built-in object {name_or_path}")
+    path = Path(name_or_path)
+    if not path.exists():
+        raise UserError(f"{path}: no such object file; give a built-in ({', '.join(BUILTINS)}) or a TOML file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise UserError(f"{path}: not valid TOML ({e})") from None
+    return parse_object(data, str(path), path.parent)

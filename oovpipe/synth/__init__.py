@@ -1,0 +1,1 @@
+"""Synthetic data: a numpy z-buffer renderer, backgrounds, camera trajectories."""
