@@ -117,7 +117,7 @@ def _records(path: Path, scan: _Scan | None):
     """Stream records; on a break, note it in ``scan`` (first pass) and stop."""
     with open(path, "rb") as f:
         try:
-            yield from StreamReader(f, skip_magic=False)
+            yield from StreamReader(f, skip_magic=False).records
         except (McapError, EOFError, ValueError, OSError) as e:
             if scan is not None:
                 scan.truncated = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
@@ -204,7 +204,7 @@ class McapSource:
         for rec in _records(self.path, scan):
             if isinstance(rec, Schema):
                 schemas[rec.id] = rec
-            elif isinstance(rec, Channel):
+            elif isinstance(rec, Channel) and rec.id not in scan.topics:  # the summary repeats channels
                 schema = schemas.get(rec.schema_id)
                 name = schema.name if schema else ""
                 scan.topics[rec.id] = TopicInfo(rec.topic, name, rec.message_encoding)
@@ -260,7 +260,7 @@ class McapSource:
         for rec in _records(self.path, None):
             if isinstance(rec, Schema):
                 schemas[rec.id] = rec
-            elif isinstance(rec, Channel) and rec.topic == self.image_info.topic:
+            elif isinstance(rec, Channel) and rec.topic == self.image_info.topic and image_channel is None:
                 image_channel, decoder = rec.id, self._decoder(rec, schemas.get(rec.schema_id))
                 if decoder is None:
                     raise UserError(f"{self.path}: no decoder for {rec.topic} "

@@ -22,6 +22,8 @@ POOLS = tuple(PHOTOS)
 
 def _to_rgb(img: np.ndarray) -> np.ndarray:
     img = np.asarray(img)
+    if img.dtype == bool:
+        img = img.astype(np.float32)
     if img.dtype != np.uint8:
         img = (255 * (img - img.min()) / max(float(img.max() - img.min()), 1e-9)).astype(np.uint8)
     if img.ndim == 2:

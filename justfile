@@ -1,0 +1,49 @@
+# Everyday recipes. `just setup` once, then `just test`, `just demo`.
+set shell := ["bash", "-cu"]
+
+venv := ".venv"
+bin := venv + "/bin/"
+
+# a fresh venv with everything (torch from the CPU build 2.13.0)
+setup:
+    python3 -m venv {{venv}}
+    {{bin}}pip install -q --upgrade pip
+    {{bin}}pip install -q torch==2.13.0 -e '.[dev]'
+
+test:
+    {{bin}}pytest
+
+lint:
+    {{bin}}ruff check oovpipe tests benchmarks
+
+# track the shipped chair recording and write chair-particle-s0.5.rrd
+demo:
+    {{bin}}oovpipe track recordings/chair.mcap
+
+# the shipped recordings
+recordings:
+    {{bin}}oovpipe synth chair --out recordings/chair.mcap --trajectory approach --frames 300 --seed 1 --overwrite
+    {{bin}}oovpipe synth screen --out recordings/screen.mcap --trajectory approach --frames 300 --seed 1 --overwrite
+    {{bin}}oovpipe synth keyboard --out recordings/keyboard.mcap --trajectory approach --frames 300 --seed 0 --overwrite
+
+# the shipped models, in two queues that run side by side on the two cores (1 torch thread each)
+train-all: 
+    just train-q1 & just train-q2 & wait
+
+train-q1:
+    {{bin}}oovpipe train chair --s 0.5 --steps 4000 --threads 1 --out checkpoints/chair_s0.5.pt
+    {{bin}}oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx
+    {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 3000 --threads 1 --out checkpoints/chair_hourglass_s0.5.pt
+    {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
+    {{bin}}oovpipe train screen --s 0.5 --steps 2500 --threads 1 --out checkpoints/screen_s0.5.pt
+    {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
+    {{bin}}oovpipe train chair --s 0.33 --steps 2500 --threads 1 --out checkpoints/chair_s0.33.pt
+    {{bin}}oovpipe export checkpoints/chair_s0.33.pt models/chair_s0.33.onnx
+
+train-q2:
+    {{bin}}oovpipe train chair --s 1 --steps 3500 --threads 1 --out checkpoints/chair_s1.pt
+    {{bin}}oovpipe export checkpoints/chair_s1.pt models/chair_s1.onnx
+    {{bin}}oovpipe train chair --s 0.25 --steps 3000 --threads 1 --out checkpoints/chair_s0.25.pt
+    {{bin}}oovpipe export checkpoints/chair_s0.25.pt models/chair_s0.25.onnx
+    {{bin}}oovpipe train keyboard --s 0.5 --steps 2500 --threads 1 --out checkpoints/keyboard_s0.5.pt
+    {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx

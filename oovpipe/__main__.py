@@ -1,0 +1,3 @@
+from oovpipe.cli import app
+
+app(prog_name="oovpipe")

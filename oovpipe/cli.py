@@ -1,0 +1,338 @@
+"""The ``oovpipe`` command line: thin typer commands over the library."""
+
+from __future__ import annotations
+
+import logging
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from typer.core import TyperGroup
+
+from oovpipe.errors import UserError
+
+class _Group(TyperGroup):
+    """Turns a ``UserError`` from any command into one red line and exit code 2, never a traceback."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except UserError as e:
+            typer.secho(f"error: {e}", fg="red", err=True)
+            raise typer.Exit(2) from None
+
+
+app = typer.Typer(cls=_Group, add_completion=False, no_args_is_help=True, rich_markup_mode="rich",
+                  help="Camera pose of a known object from close-up views: heatmap CNN with out-of-view "
+                       "points (Moolan-Feroze & Calway), particle filter / optimiser / PnP, MCAP in, Rerun out.")
+
+
+class Arch(StrEnum):
+    renet = "renet"
+    hourglass = "hourglass"
+
+
+class NetSize(StrEnum):
+    lite = "lite"
+    paper = "paper"
+    tiny = "tiny"
+
+
+class Trajectory(StrEnum):
+    approach = "approach"
+    orbit = "orbit"
+    handheld = "handheld"
+
+
+class Tracker(StrEnum):
+    particle = "particle"
+    optimise = "optimise"
+    pnp = "pnp"
+
+
+@app.callback()
+def main(verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Debug logging.")] = False) -> None:
+    logging.basicConfig(level=logging.DEBUG if verbose else logging.WARNING, format="%(levelname)s: %(message)s")
+
+
+
+def _progress():
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                    TextColumn("{task.fields[info]}"))
+
+
+@app.command()
+def train(
+    object: Annotated[str, typer.Argument(help="Built-in object (chair, screen, keyboard) or a TOML file.")],
+    s: Annotated[float, typer.Option("--s", help="Label scale s of eq. 2 (1, 0.5, 0.33, 0.25).")] = 0.5,
+    arch: Annotated[Arch, typer.Option(help="Network architecture.")] = Arch.renet,
+    config: Annotated[NetSize, typer.Option(help="Network size: lite (N=128, width 1/4) or paper (N=256).")] = NetSize.lite,
+    data: Annotated[str, typer.Option(help="'synth' (rendered on the fly) or a COCO keypoints JSON.")] = "synth",
+    steps: Annotated[int, typer.Option(help="Optimiser steps.")] = 3000,
+    batch: Annotated[int, typer.Option(help="Batch size (per process under torchrun).")] = 16,
+    lr: Annotated[float, typer.Option(help="Peak learning rate of the one-cycle schedule.")] = 2e-3,
+    sigma: Annotated[float, typer.Option(help="Label Gaussian sigma, heatmap px at N=128.")] = 4.0,
+    full_views: Annotated[int, typer.Option(help="Rendered full views in the cache (80% train, 20% val).")] = 2000,
+    seed: Annotated[int, typer.Option(help="Seed for data and weights.")] = 0,
+    threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
+    device: Annotated[str, typer.Option(help="torch device: cpu or cuda.")] = "cpu",
+    val_every: Annotated[int, typer.Option(help="Validate and checkpoint every K steps.")] = 250,
+    out: Annotated[Path | None, typer.Option(help="Checkpoint path [default: checkpoints/OBJECT[_hourglass]_sS.pt].")] = None,
+    resume: Annotated[bool, typer.Option(help="Resume from OUT if it exists.")] = True,
+    picture: Annotated[Path | None, typer.Option(help="Write a PNG of the first batch (image beside heatmaps).")] = None,
+) -> None:
+    """Train a heatmap network on synthetic views (or COCO-labelled photos).
+
+    Example: [bold]oovpipe train chair --s 0.5 --steps 3000[/bold]; under DDP:
+    [bold]torchrun --nproc-per-node 2 -m oovpipe train chair --s 0.5[/bold]
+    """
+    from oovpipe.models import default_model_name
+    from oovpipe.nn.train import TrainConfig
+    from oovpipe.nn.train import train as run_train
+
+    cfg = TrainConfig(object=object, s=s, arch=arch.value, config=config.value, data=data, steps=steps, batch=batch,
+                      lr=lr, sigma=sigma, full_views=full_views, seed=seed, threads=threads, device=device,
+                      val_every=val_every)
+    out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
+    with _progress() as bar:
+        task = bar.add_task(f"train {out.name}", total=steps, info="")
+
+        def show(row):
+            val = {k[4:]: round(v, 3) for k, v in row.items() if k.startswith("val_")}
+            bar.update(task, completed=row["step"], info=f"loss {row['loss']:.4f} " + (str(val) if val else ""))
+
+        result = run_train(cfg, out, resume=resume, progress=show, picture=picture)
+    if result["history"]:
+        typer.echo(f"saved {out} ({result['elapsed_s']:.0f} s); last validation: {result['history'][-1]}")
+
+
+@app.command()
+def export(
+    ckpt: Annotated[Path, typer.Argument(help="Checkpoint from 'oovpipe train'.", exists=True, dir_okay=False)],
+    out: Annotated[Path, typer.Argument(help="ONNX file to write, e.g. models/chair_s0.5.onnx.")],
+) -> None:
+    """Export a checkpoint to ONNX with its metadata (object, keypoints, s, N, M, arch, data, steps).
+
+    Example: [bold]oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx[/bold]
+    """
+    from oovpipe.nn.export import export as run_export
+
+    info = run_export(ckpt, out)
+    typer.echo(f"wrote {out} (ONNX Runtime vs torch max |diff| {info['max_abs_diff']:.1e}; "
+               f"object {info['object']}, s {info['s']}, N {info['N']}, arch {info['arch']}, steps {info['steps']})")
+
+
+@app.command()
+def synth(
+    object: Annotated[str, typer.Argument(help="Built-in object (chair, screen, keyboard) or a TOML file.")],
+    out: Annotated[Path, typer.Option(help="MCAP file to write.")],
+    trajectory: Annotated[Trajectory, typer.Option(help="Camera path.")] = Trajectory.approach,
+    frames: Annotated[int, typer.Option(min=1, help="Number of frames (30 fps).")] = 300,
+    seed: Annotated[int, typer.Option(help="Seed of trajectory, background and noise.")] = 0,
+    width: Annotated[int, typer.Option(min=16)] = 640,
+    height: Annotated[int, typer.Option(min=16)] = 480,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+) -> None:
+    """Render a synthetic recording with ground truth (640x480, 30 fps, test backgrounds).
+
+    Example: [bold]oovpipe synth chair --out recordings/chair.mcap --seed 1[/bold]
+    """
+    import numpy as np
+
+    from oovpipe.objects import load_object
+    from oovpipe.synth.sequence import synthesize
+
+    if out.exists() and not overwrite:
+        fail(f"{out} exists; pass --overwrite to replace it")
+    obj = load_object(object)
+    with _progress() as bar:
+        task = bar.add_task(f"render {out.name}", total=frames, info="")
+        vis = synthesize(obj, out, trajectory.value, frames, seed, width, height,
+                         progress=lambda i: bar.update(task, completed=i + 1))
+    v = np.array(vis)
+    typer.echo(f"wrote {out}: {frames} frames, {out.stat().st_size / 1e6:.1f} MB, visible fraction "
+               f"{v.min():.2f}-{v.max():.2f}, below 0.4 in {100 * (v < 0.4).mean():.0f}% of frames")
+
+
+@app.command()
+def inspect(rec: Annotated[Path, typer.Argument(help="MCAP recording.")]) -> None:
+    """Topics, schemas, message counts, duration, calibration and object of a recording.
+
+    Example: [bold]oovpipe inspect recordings/chair.mcap[/bold]
+    """
+    from rich.console import Console
+    from rich.table import Table
+
+    from oovpipe.io.mcap_source import McapSource
+
+    src = McapSource(rec)
+    t = Table(title=str(rec))
+    for c in ("topic", "schema", "encoding", "messages", "duration s"):
+        t.add_column(c)
+    for info in src.topics:
+        dur = (info.last_ns - info.first_ns) / 1e9 if info.count else 0.0
+        t.add_row(info.topic, info.schema, info.encoding, str(info.count), f"{dur:.2f}")
+    con = Console()
+    con.print(t)
+    cam = src.camera
+    con.print(f"calibration: {cam.width}x{cam.height}, fx {cam.K[0, 0]:.1f} fy {cam.K[1, 1]:.1f} "
+              f"cx {cam.K[0, 2]:.1f} cy {cam.K[1, 2]:.1f}, distortion {'none' if cam.distortion is None else list(cam.distortion)}")
+    con.print(f"object: {src.object_name or 'not recorded (pass --object)'}; image topic {src.image_info.topic}; "
+              f"ground truth: {'yes' if src.has_ground_truth else 'no'}")
+    for k, v in src.metadata.items():
+        con.print(f"metadata {k}: {v}")
+    if src.truncated:
+        con.print("[yellow]warning: the file is truncated; frames after the break are lost[/yellow]")
+
+
+def _rerun_target(rrd: Path | None, spawn: bool, connect: bool, default: Path) -> tuple[str, Path | None]:
+    if spawn and connect:
+        raise typer.BadParameter("give --spawn or --connect, not both")
+    if spawn:
+        return "spawn", None
+    if connect:
+        return "connect", None
+    return "save", rrd or default
+
+
+@app.command()
+def replay(
+    rec: Annotated[Path, typer.Argument(help="MCAP recording.")],
+    rrd: Annotated[Path | None, typer.Option(help="Rerun file to write [default: REC.rrd beside the input's name in runs/].")] = None,
+    realtime: Annotated[bool, typer.Option(help="Pace frames at the recorded rate.")] = False,
+    spawn: Annotated[bool, typer.Option(help="Stream to a new Rerun viewer instead of a file.")] = False,
+    connect: Annotated[bool, typer.Option(help="Stream to a running Rerun viewer.")] = False,
+    image_topic: Annotated[str | None, typer.Option(help="Image topic (default: by schema).")] = None,
+    object: Annotated[str | None, typer.Option(help="Object, when the recording does not name one.")] = None,
+    max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
+) -> None:
+    """Log a recording's frames, camera and ground-truth pose to Rerun.
+
+    Example: [bold]oovpipe replay recordings/chair.mcap --rrd runs/chair-replay.rrd[/bold]; then [bold]rerun runs/chair-replay.rrd[/bold]
+    """
+    import time
+
+    from oovpipe.io.mcap_source import McapSource
+    from oovpipe.io.rerun_log import RerunLogger, open_recording
+    from oovpipe.objects import load_object
+
+    src = McapSource(rec, image_topic=image_topic, max_frames=max_frames)
+    obj = load_object(object or src.object_name or "chair")
+    target, path = _rerun_target(rrd, spawn, connect, Path("runs") / f"{rec.stem}-replay.rrd")
+    if path:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    stream = open_recording(target, str(path) if path else None)
+    logger = RerunLogger(stream, obj, log_heatmaps=False)
+    start, t0 = None, time.monotonic()
+    with _progress() as bar:
+        task = bar.add_task("replay", total=len(src), info="")
+        for frame in src:
+            if realtime:
+                start = frame.timestamp if start is None else start
+                time.sleep(max(0.0, (frame.timestamp - start) / 1e9 - (time.monotonic() - t0)))
+            logger.log_frame(frame, None, None, {}, None, None, {})
+            bar.advance(task)
+    stream.flush()
+    stream.disconnect()
+    if path:
+        typer.echo(f"wrote {path}; open it with: rerun {path}")
+
+
+@app.command()
+def record(
+    out: Annotated[Path, typer.Option(help="MCAP file to write.")],
+    calib: Annotated[Path, typer.Option(help="Calibration: OpenCV or ROS camera_info YAML.")],
+    camera: Annotated[int | None, typer.Option(help="Camera index (OpenCV).")] = None,
+    video: Annotated[Path | None, typer.Option(help="A video file instead of a camera.")] = None,
+    images: Annotated[Path | None, typer.Option(help="A folder of images instead of a camera.")] = None,
+    object: Annotated[str | None, typer.Option(help="Object in view, stored in the metadata.")] = None,
+    max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
+) -> None:
+    """Record a camera, a video file or an image folder to MCAP (images + calibration).
+    Ctrl-C stops and still leaves a valid, finished file.
+
+    Example: [bold]oovpipe record --camera 0 --calib cam.yaml --out runs/desk.mcap --object screen[/bold]
+    """
+    from oovpipe.io.calibration import load_calibration
+    from oovpipe.io.mcap_sink import RecordingWriter
+
+    cam = load_calibration(calib)
+    frames = _live_frames(camera, video, images, cam, max_frames)
+    meta = {"generator": "oovpipe record", "source": str(camera if camera is not None else video or images)}
+    if object:
+        meta["object"] = object
+    n = 0
+    with RecordingWriter(out, meta) as w, _progress() as bar:
+        task = bar.add_task(f"record {out.name}", total=max_frames, info="Ctrl-C to stop")
+        w.calibration(cam, 0)
+        try:
+            for f in frames:
+                w.image(f.image, f.timestamp)
+                n += 1
+                bar.advance(task)
+        except KeyboardInterrupt:
+            pass
+    typer.echo(f"wrote {out}: {n} frames")
+
+
+def _live_frames(camera, video, images, cam, max_frames):
+    from oovpipe.io.capture import folder_frames, video_frames
+
+    given = [x is not None for x in (camera, video, images)]
+    if sum(given) != 1:
+        raise typer.BadParameter("give exactly one of --camera, --video, --images")
+    if images is not None:
+        return folder_frames(images, cam, max_frames=max_frames)
+    return video_frames(camera if camera is not None else str(video), cam, max_frames)
+
+
+@app.command()
+def track(
+    rec: Annotated[Path | None, typer.Argument(help="MCAP recording (or use --camera / --video).")] = None,
+    model: Annotated[str, typer.Option(help="Model: a name like s0.5 or hourglass_s0.5 (models/<object>_<name>.onnx) or a path.")] = "s0.5",
+    tracker: Annotated[Tracker, typer.Option(help="Pose stage.")] = Tracker.particle,
+    rrd: Annotated[Path | None, typer.Option(help="Rerun file [default: runs/<rec>-<tracker>-<model>.rrd].")] = None,
+    out_mcap: Annotated[Path | None, typer.Option(help="Also write the estimates (/oovpipe/estimate) to this MCAP.")] = None,
+    particles: Annotated[int, typer.Option(min=1, help="Particle count (particle tracker).")] = 1000,
+    heatmaps: Annotated[bool, typer.Option(help="Log heatmaps to Rerun (--no-heatmaps: faster, smaller).")] = True,
+    log: Annotated[bool, typer.Option(help="Log to Rerun at all (--no-log for timing).")] = True,
+    init: Annotated[str, typer.Option(help="Initial pose: pnp (from the first frame's heatmaps) or gt.")] = "pnp",
+    oracle: Annotated[bool, typer.Option(help="Use ground-truth Gaussians instead of a network (upper bound).")] = False,
+    spawn: Annotated[bool, typer.Option(help="Stream to a new Rerun viewer instead of a file.")] = False,
+    connect: Annotated[bool, typer.Option(help="Stream to a running Rerun viewer.")] = False,
+    camera: Annotated[int | None, typer.Option(help="Live camera index instead of a recording.")] = None,
+    video: Annotated[Path | None, typer.Option(help="A video file instead of a recording.")] = None,
+    calib: Annotated[Path | None, typer.Option(help="Calibration YAML (live input, or to override the recording's).")] = None,
+    object: Annotated[str | None, typer.Option(help="Object, when the input does not name one.")] = None,
+    record_to: Annotated[Path | None, typer.Option("--record", help="Live input: record frames and estimates to this MCAP.")] = None,
+    image_topic: Annotated[str | None, typer.Option(help="Image topic (default: by schema).")] = None,
+    max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
+    threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 2,
+    seed: Annotated[int, typer.Option(help="Particle filter seed.")] = 0,
+    summary_json: Annotated[Path | None, typer.Option(help="Write the summary as JSON here.")] = None,
+) -> None:
+    """Track the camera pose through a recording (or a live camera) and log every step to Rerun.
+
+    Examples: [bold]oovpipe track recordings/chair.mcap[/bold];
+    [bold]oovpipe track recordings/chair.mcap --model s1 --tracker optimise[/bold];
+    [bold]oovpipe track --camera 0 --calib cam.yaml --object chair --record runs/live.mcap[/bold]
+    """
+    from oovpipe.pipeline import TrackOptions, run_track_command
+
+    if init not in ("pnp", "gt"):
+        raise typer.BadParameter("--init must be pnp or gt")
+    if rec is None and camera is None and video is None:
+        raise typer.BadParameter("give a recording, --camera or --video")
+    opts = TrackOptions(rec=rec, model=model, tracker=tracker.value, rrd=rrd, out_mcap=out_mcap, particles=particles,
+                        log_heatmaps=heatmaps, log=log, init=init, oracle=oracle, spawn=spawn, connect=connect,
+                        camera=camera, video=video, calib=calib, object=object, record=record_to,
+                        image_topic=image_topic, max_frames=max_frames, threads=threads, seed=seed)
+    summary = run_track_command(opts, _progress)
+    if summary_json:
+        import json
+
+        summary_json.parent.mkdir(parents=True, exist_ok=True)
+        summary_json.write_text(json.dumps(summary, indent=1))

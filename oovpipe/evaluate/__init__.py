@@ -1,0 +1,1 @@
+"""Evaluation: keypoint accuracy of heatmaps, and the paper's pose-recovery experiment."""

@@ -1,0 +1,1 @@
+"""Heatmaps and the heatmappers that make them from frames (ONNX Runtime, torch, oracle)."""

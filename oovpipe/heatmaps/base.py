@@ -1,0 +1,77 @@
+"""``Heatmaps``: the maps and the one mapping between frame, network-input and heatmap pixels."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from oovpipe.frame import Frame
+from oovpipe.geometry import apply_affine, canvas_to_input, crop_affine, invert_affine, scale_to_canvas
+from oovpipe.heatmaps.peaks import find_peaks
+
+
+@dataclass(frozen=True)
+class Heatmaps:
+    """``maps``: [n x M x M] float32 in [0, 1]; ``s``: label scale; ``N``: input size;
+    ``A``: 2x3 affine from frame px to network-input px."""
+
+    maps: np.ndarray
+    s: float
+    N: int
+    A: np.ndarray
+
+    @property
+    def M(self) -> int:
+        return self.maps.shape[-1]
+
+    def to_heatmap(self, pts_frame: np.ndarray) -> np.ndarray:
+        """Frame px [..., 2] -> heatmap px (eq. 2 on the input px, times M/N)."""
+        return scale_to_canvas(apply_affine(self.A, pts_frame), self.s, self.N, self.M)
+
+    def to_frame(self, pts_heat: np.ndarray) -> np.ndarray:
+        """Heatmap px [..., 2] -> frame px."""
+        return apply_affine(invert_affine(self.A), canvas_to_input(pts_heat, self.s, self.N, self.M))
+
+    def sample(self, pts_frame: np.ndarray, maps: np.ndarray | None = None) -> np.ndarray:
+        """Bilinear values of map i at point i. ``pts_frame``: [P x n x 2] -> [P x n]; off-map points read 0.
+
+        ``maps``: other images on the same grid, [n x M x M] -> [P x n], or a stack [k x n x M x M]
+        -> [k x P x n] (e.g. cost images and their gradients, sampled with one set of weights)."""
+        maps = self.maps if maps is None else maps
+        stack = maps if maps.ndim == 4 else maps[None]
+        n, M = stack.shape[1], stack.shape[-1]
+        h = self.to_heatmap(pts_frame)
+        x, y = h[..., 0], h[..., 1]
+        x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+        fx, fy = x - x0, y - y0
+        flat = stack.reshape(len(stack), -1)
+        base = (np.arange(n) * M * M)[None, :]
+        out = np.zeros((len(stack),) + x.shape, np.float64)
+        for dy, wy in ((0, 1 - fy), (1, fy)):
+            for dx, wx in ((0, 1 - fx), (1, fx)):
+                xi, yi = x0 + dx, y0 + dy
+                ok = (xi >= 0) & (xi < M) & (yi >= 0) & (yi < M)
+                idx = base + np.clip(yi, 0, M - 1) * M + np.clip(xi, 0, M - 1)
+                out += flat[:, idx] * np.where(ok, wx * wy, 0.0)
+        return out if maps.ndim == 4 else out[0]
+
+    def peaks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Sub-pixel peaks of every map in frame px [n x 2], and the peak values [n]."""
+        p, v = find_peaks(self.maps)
+        return self.to_frame(p), v
+
+
+def input_affine(width: int, height: int, N: int) -> np.ndarray:
+    """Frame px -> input px: the centred square of side min(width, height), scaled to N x N.
+    What falls outside it is out of view for the network, and predicted on the canvas."""
+    return crop_affine(np.array([(width - 1) / 2, (height - 1) / 2]), min(width, height), N)
+
+
+class Heatmapper(Protocol):
+    s: float
+    N: int
+    keypoint_names: tuple[str, ...]
+
+    def __call__(self, frame: Frame) -> Heatmaps: ...

@@ -1,0 +1,72 @@
+"""``OnnxHeatmapper``: the run-time heatmapper (ONNX Runtime; no torch)."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from oovpipe.errors import UserError
+from oovpipe.frame import Frame
+from oovpipe.heatmaps.base import Heatmaps, input_affine
+from oovpipe.objects import ObjectModel
+
+log = logging.getLogger(__name__)
+REQUIRED = ("object", "keypoint_names", "s", "N", "M", "arch")
+
+
+def to_input(image: np.ndarray, A: np.ndarray, N: int) -> np.ndarray:
+    """[H x W x 3] uint8 -> [3 x N x N] float32 in [0, 1] through the affine ``A``."""
+    x = cv2.warpAffine(image, A, (N, N), flags=cv2.INTER_AREA if A[0, 0] < 1 else cv2.INTER_LINEAR)
+    return x.transpose(2, 0, 1).astype(np.float32) / 255
+
+
+class OnnxHeatmapper:
+    """:param path: an .onnx file written by ``oovpipe export``.
+    :param threads: ONNX Runtime intra-op threads (0: its default).
+    :param providers: execution providers; default: CUDA if available, else CPU (logged)."""
+
+    def __init__(self, path: str | Path, threads: int = 2, providers: list[str] | None = None):
+        import onnxruntime as ort
+
+        self.path = Path(path)
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        opts.log_severity_level = 3
+        if providers is None:
+            available = ort.get_available_providers()
+            providers = [p for p in ("CUDAExecutionProvider",) if p in available] + ["CPUExecutionProvider"]
+            if len(providers) == 1:
+                log.info("ONNX Runtime: no GPU provider, running on the CPU")
+        try:
+            self.session = ort.InferenceSession(str(self.path), opts, providers=providers)
+        except Exception as e:
+            raise UserError(f"{self.path}: cannot load ONNX model ({type(e).__name__}); re-export it with 'oovpipe export'") from None
+        meta = self.session.get_modelmeta().custom_metadata_map
+        missing = [k for k in REQUIRED if k not in meta]
+        if missing:
+            raise UserError(f"{self.path}: ONNX metadata lacks {', '.join(missing)}; re-export it with 'oovpipe export'")
+        self.metadata = dict(meta)
+        self.object_name = meta["object"]
+        self.keypoint_names = tuple(json.loads(meta["keypoint_names"]))
+        self.s, self.N, self.M = float(meta["s"]), int(meta["N"]), int(meta["M"])
+        self.arch = meta["arch"]
+        self.input_name = self.session.get_inputs()[0].name
+
+    def check_object(self, obj: ObjectModel, where: str = "the recording") -> None:
+        """A model for another object, or with other keypoints, is a clear error."""
+        if self.object_name != obj.name or self.keypoint_names != obj.keypoint_names:
+            raise UserError(f"{self.path}: model is for {self.object_name!r} with {len(self.keypoint_names)} keypoints, "
+                            f"but {where} is {obj.name!r} with {len(obj.keypoint_names)}; pick a {obj.name} model")
+
+    def run(self, inputs: np.ndarray) -> np.ndarray:
+        """[B x 3 x N x N] float32 -> [B x n x M x M] float32."""
+        return self.session.run(None, {self.input_name: np.ascontiguousarray(inputs, np.float32)})[0]
+
+    def __call__(self, frame: Frame) -> Heatmaps:
+        A = input_affine(frame.camera.width, frame.camera.height, self.N)
+        return Heatmaps(self.run(to_input(frame.image, A, self.N)[None])[0], self.s, self.N, A)

@@ -1,0 +1,57 @@
+"""Frames from a camera index, a video file or an image folder (with a calibration file)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from oovpipe.errors import UserError
+from oovpipe.frame import Frame
+from oovpipe.geometry import Camera
+
+IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+def _fit(rgb: np.ndarray, camera: Camera, where: str) -> np.ndarray:
+    h, w = rgb.shape[:2]
+    if (w, h) != (camera.width, camera.height):
+        raise UserError(f"{where}: image is {w}x{h} but the calibration is {camera.width}x{camera.height}; "
+                        "pass the calibration of this camera")
+    return rgb
+
+
+def video_frames(source: int | str, camera: Camera, max_frames: int | None = None) -> Iterator[Frame]:
+    """A camera index or a video file; timestamps from the wall clock (camera) or the file's rate."""
+    cap = cv2.VideoCapture(source)
+    if not cap.isOpened():
+        raise UserError(f"{source}: cannot open camera or video; check the index or the file")
+    fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
+    live = isinstance(source, int)
+    t0 = time.time_ns()
+    i = 0
+    try:
+        while max_frames is None or i < max_frames:
+            ok, bgr = cap.read()
+            if not ok:
+                break
+            ns = time.time_ns() if live else t0 + int(i * 1e9 / fps)
+            yield Frame(i, ns, _fit(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), camera, str(source)), camera)
+            i += 1
+    finally:
+        cap.release()
+
+
+def folder_frames(folder: Path, camera: Camera, fps: float = 30.0, max_frames: int | None = None) -> Iterator[Frame]:
+    files = sorted(p for p in Path(folder).iterdir() if p.suffix.lower() in IMAGE_EXTS)
+    if not files:
+        raise UserError(f"{folder}: no images ({', '.join(IMAGE_EXTS)})")
+    t0 = time.time_ns()
+    for i, p in enumerate(files[:max_frames]):
+        bgr = cv2.imread(str(p))
+        if bgr is None:
+            raise UserError(f"{p}: cannot read image")
+        yield Frame(i, t0 + int(i * 1e9 / fps), _fit(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), camera, str(p)), camera)

@@ -1,0 +1,156 @@
+"""Rerun logging: *where* output goes (file, spawned viewer, connection) is chosen by the caller;
+this module says *what* is logged. World = object frame (z up), so the object stands still and
+the camera moves. Entity tree: world/camera (Transform3D) -> world/camera/image (Pinhole, Image)
+-> world/camera/image/{estimate,gt,keypoints}; heatmaps/ (the zoomed-out canvas); world/particles;
+metrics/ (scalars)."""
+
+from __future__ import annotations
+
+import cv2
+import matplotlib
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+from scipy.spatial.transform import Rotation
+
+from oovpipe.frame import Frame
+from oovpipe.geometry import Camera, Pose, PoseError, project
+from oovpipe.heatmaps.base import Heatmaps
+from oovpipe.objects import ObjectModel
+
+EST_COLOR = (255, 140, 0)
+GT_COLOR = (0, 220, 90)
+MAX_PARTICLES_LOGGED = 400
+
+
+def blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(name="camera image (orange: estimate, green: ground truth)", origin="world/camera/image"),
+                rrb.Spatial2DView(name="heatmaps on the zoomed-out canvas", origin="heatmaps"),
+            ),
+            rrb.Vertical(
+                rrb.Spatial3DView(name="object and camera", origin="world"),
+                rrb.TimeSeriesView(name="errors", origin="metrics/error"),
+                rrb.TimeSeriesView(name="visibility, ESS, fps", origin="metrics/run"),
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(state="collapsed"),
+        collapse_panels=True,
+    )
+
+
+def open_recording(target: str, path: str | None = None, app_id: str = "oovpipe") -> rr.RecordingStream:
+    """``target``: ``save`` (to ``path``), ``spawn`` (a new viewer) or ``connect`` (a running one)."""
+    rec = rr.RecordingStream(app_id)
+    if target == "save":
+        rec.save(path, default_blueprint=blueprint())
+    elif target == "spawn":
+        rec.spawn(default_blueprint=blueprint())
+    else:
+        rec.connect_grpc(default_blueprint=blueprint())
+    return rec
+
+
+def project_edges(camera: Camera, pose: Pose, obj: ObjectModel, edges: np.ndarray) -> np.ndarray:
+    """Mesh edges in front of the camera as [E x 2 x 2] image segments."""
+    Xc = pose.apply(obj.mesh.vertices)
+    seg = Xc[edges]                                                   # [E x 2 x 3]
+    front = (seg[..., 2] > 0.01).all(1)
+    seg = seg[front]
+    uv = seg[..., :2] / seg[..., 2:3] * camera.K[[0, 1], [0, 1]] + camera.K[:2, 2]
+    return uv
+
+
+def canvas_image(frame: Frame, heat: Heatmaps) -> np.ndarray:
+    """[M x M x 3] uint8: the input image at scale s in the centre, heatmaps (max over points) on top."""
+    M, s = heat.M, heat.s
+    # frame px -> canvas px is linear (s M/N) A plus the image of the frame origin
+    C = s * M / heat.N * heat.A
+    C[:, 2] = heat.to_heatmap(np.zeros((1, 2)))[0]
+    base = cv2.warpAffine(frame.image, C, (M, M), flags=cv2.INTER_AREA) // 2
+    hm = heat.maps.max(0)
+    color = cv2.applyColorMap((np.clip(hm, 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)[..., ::-1]
+    a = np.clip(hm, 0, 1)[..., None] ** 0.5
+    return (base * (1 - a) + color * a).astype(np.uint8)
+
+
+class RerunLogger:
+    def __init__(self, rec: rr.RecordingStream, obj: ObjectModel, log_heatmaps: bool = True, jpeg_quality: int = 80):
+        self.rec, self.obj, self.log_heatmaps, self.q = rec, obj, log_heatmaps, jpeg_quality
+        self.edges = obj.mesh.edges()
+        self.names = list(obj.keypoint_names)
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        m = obj.mesh
+        tri = m.vertices[m.faces].reshape(-1, 3)
+        rec.log("world/object", rr.Mesh3D(vertex_positions=tri, triangle_indices=np.arange(len(tri)).reshape(-1, 3),
+                                          vertex_colors=np.repeat(m.colors, 3, axis=0)), static=True)
+        rec.log("world/object/keypoints", rr.Points3D(obj.keypoints, radii=0.012, colors=(255, 255, 0),
+                                                     labels=self.names), static=True)
+        self._camera_logged = None
+
+    def _pinhole(self, entity: str, camera: Camera, with_plane: float | None = None) -> None:
+        self.rec.log(entity, rr.Pinhole(image_from_camera=camera.K, resolution=[camera.width, camera.height],
+                                        camera_xyz=rr.ViewCoordinates.RDF,
+                                        image_plane_distance=with_plane or 0.2 * self.obj.diameter))
+
+    def log_frame(self, frame: Frame, heat: Heatmaps | None, est_pose: Pose | None, extras: dict,
+                  err: PoseError | None, visible: float | None, timings: dict[str, float]) -> None:
+        rec = self.rec
+        rec.set_time("frame", sequence=frame.index)
+        rec.set_time("capture_time", timestamp=np.datetime64(int(frame.timestamp), "ns"))
+        cam = frame.camera
+        if self._camera_logged is not cam:
+            self._pinhole("world/camera/image", cam)
+            if frame.gt is not None:
+                self._pinhole("world/gt_camera/image", cam, 0.1 * self.obj.diameter)
+            self._camera_logged = cam
+        rec.log("world/camera/image", rr.Image(frame.image).compress(jpeg_quality=self.q))
+        if est_pose is not None:
+            T = est_pose.inverse()  # camera in the object (world) frame
+            rec.log("world/camera", rr.Transform3D(translation=T.t, mat3x3=T.R))
+            rec.log("world/camera/image/estimate",
+                    rr.LineStrips2D(project_edges(cam, est_pose, self.obj, self.edges), colors=EST_COLOR, radii=1.5))
+        if frame.gt is not None:
+            T = frame.gt.inverse()
+            rec.log("world/gt_camera", rr.Transform3D(translation=T.t, mat3x3=T.R))
+            rec.log("world/camera/image/gt",
+                    rr.LineStrips2D(project_edges(cam, frame.gt, self.obj, self.edges), colors=GT_COLOR, radii=1.0))
+        if heat is not None:
+            peaks, conf = heat.peaks()
+            rec.log("world/camera/image/keypoints",
+                    rr.Points2D(peaks, radii=4, labels=self.names,
+                                colors=np.c_[np.full((len(conf), 2), (255, 60)), (np.clip(conf, 0, 1) * 255)].astype(np.uint8)))
+            if self.log_heatmaps:
+                rec.log("heatmaps/canvas", rr.Image(canvas_image(frame, heat)).compress(jpeg_quality=self.q))
+                hp = heat.to_heatmap(peaks)
+                rec.log("heatmaps/peaks", rr.Points2D(hp, radii=1.5, labels=self.names, colors=(0, 200, 255)))
+                corners = heat.to_heatmap(np.array([[-0.5, -0.5], [cam.width - 0.5, -0.5], [cam.width - 0.5, cam.height - 0.5],
+                                                    [-0.5, cam.height - 0.5], [-0.5, -0.5]]))
+                rec.log("heatmaps/frame_outline", rr.LineStrips2D([corners], colors=(255, 255, 255), radii=0.5))
+                if frame.gt is not None:
+                    rec.log("heatmaps/truth", rr.Points2D(heat.to_heatmap(project(cam, frame.gt, self.obj.keypoints)),
+                                                          radii=1.0, colors=GT_COLOR))
+        if "particles_t" in extras:
+            t, q, w = extras["particles_t"], extras["particles_q"], extras["weights"]
+            sel = np.argsort(w)[-MAX_PARTICLES_LOGGED:]
+            R = Rotation.from_quat(q[sel]).as_matrix()
+            centres = -np.einsum("pji,pj->pi", R, t[sel])              # camera centres, object frame
+            ww = w[sel] / max(w[sel].max(), 1e-12)
+            colors = (matplotlib.colormaps["viridis"](ww)[:, :3] * 255).astype(np.uint8)
+            rec.log("world/particles", rr.Points3D(centres, colors=colors, radii=0.004))
+        if err is not None:
+            rec.log("metrics/error/rotation_deg", rr.Scalars(err.rot_deg))
+            rec.log("metrics/error/translation_pct", rr.Scalars(err.trans_pct))
+            rec.log("metrics/error/reprojection_px", rr.Scalars(min(err.reproj_px, 1000.0)))
+        if visible is not None:
+            rec.log("metrics/run/visible_fraction", rr.Scalars(visible))
+        if "ess" in extras:
+            rec.log("metrics/run/ess_fraction", rr.Scalars(extras["ess"] / len(extras["weights"])))
+        total = sum(timings.values())
+        if total > 0:
+            rec.log("metrics/run/fps_div100", rr.Scalars(1.0 / total / 100))
+        if extras.get("lost"):
+            rec.log("events", rr.TextLog(f"frame {frame.index}: track lost, re-initialising", level="WARN"))

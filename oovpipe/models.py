@@ -1,0 +1,33 @@
+"""Model names: ``s0.5`` -> models/<object>_s0.5.onnx, ``hourglass_s0.5`` -> models/<object>_hourglass_s0.5.onnx."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from oovpipe.errors import UserError
+
+MODELS_DIR = Path("models")
+
+
+def format_s(s: float) -> str:
+    return f"{s:.2f}".rstrip("0").rstrip(".") if s != 1 else "1"
+
+
+def default_model_name(object_name: str, s: float, arch: str = "renet") -> str:
+    prefix = "" if arch == "renet" else f"{arch}_"
+    return f"{object_name}_{prefix}s{format_s(s)}"
+
+
+def resolve_model(name: str, object_name: str, models_dir: Path = MODELS_DIR) -> Path:
+    """A path to an existing file, or a short name resolved under ``models_dir``."""
+    p = Path(name)
+    if p.suffix == ".onnx" or p.exists():
+        if not p.exists():
+            raise UserError(f"{p}: model file not found")
+        return p
+    cand = models_dir / f"{object_name}_{name}.onnx"
+    if not cand.exists():
+        have = sorted(x.stem for x in models_dir.glob(f"{object_name}_*.onnx")) if models_dir.exists() else []
+        raise UserError(f"model {name!r}: {cand} not found; models for {object_name}: {', '.join(have) or 'none'} "
+                        "(train one with 'oovpipe train' and 'oovpipe export')")
+    return cand

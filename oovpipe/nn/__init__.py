@@ -1,0 +1,1 @@
+"""The heatmap networks and their training (needs torch: ``pip install oovpipe[train]``)."""

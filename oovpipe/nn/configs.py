@@ -1,0 +1,37 @@
+"""Network configurations (torch-free, so run-time code can read them)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+ARCHS = ("renet", "hourglass")
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """``width``: channel multiplier on paper Table 1; ``N``: input size (heatmaps are N x N too)."""
+
+    name: str
+    width: float
+    N: int
+    dropout: float = 0.2
+
+    def channels(self, c: int) -> int:
+        return max(4, int(round(c * self.width)))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def from_dict(d: dict) -> NetConfig:
+        unknown = set(d) - {f.name for f in fields(NetConfig)}
+        if unknown:
+            raise ValueError(f"unknown network config keys: {sorted(unknown)}")
+        return NetConfig(**d)
+
+
+CONFIGS = {
+    "paper": NetConfig("paper", 1.0, 256),
+    "lite": NetConfig("lite", 0.25, 128),
+    "tiny": NetConfig("tiny", 0.0625, 64),  # for tests only
+}

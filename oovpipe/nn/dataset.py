@@ -1,0 +1,131 @@
+"""Training data: (image N x N, heatmaps n x M x M, metadata) for a given s.
+
+Full views come from the synthetic renderer (train background pool) or from a COCO keypoints
+JSON with an image folder. Each sample is a random rotation / translation / scaling of a full
+view cropped to N x N (visible fraction spread over 1.0-0.3) with colour jitter; labels are
+Gaussians at the scaled points p^s (eq. 2), also for points outside the crop.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from oovpipe.errors import UserError
+from oovpipe.geometry import in_image, scale_to_canvas
+from oovpipe.objects import ObjectModel
+from oovpipe.synth.views import FULL_SIZE, FullView, View, gaussian_heatmaps, make_view, render_full_views
+
+CACHE_DIR = Path("runs/cache")
+
+
+def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None) -> list[FullView]:
+    """Rendered full views, cached on disk under runs/cache (they are the same for every s)."""
+    path = CACHE_DIR / f"{obj.name}-{count}-{seed}-{FULL_SIZE}.npz"
+    if path.exists():
+        z = np.load(path)
+        return [FullView(z["rgb"][i], z["alpha"][i], z["kp"][i], None) for i in range(len(z["rgb"]))]
+    views = render_full_views(obj, count, seed, progress)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")  # two trainings may render at once
+    np.savez(tmp, rgb=np.stack([v.rgb for v in views]), alpha=np.stack([v.alpha for v in views]),
+             kp=np.stack([v.keypoints for v in views]))
+    tmp.replace(path)
+    return views
+
+
+def coco_full_views(obj: ObjectModel, coco_json: Path) -> list[FullView]:
+    """Full views from COCO keypoints (CVAT / Label Studio export). The category's keypoint names
+    must be the object's; every keypoint must be labelled (full views, as in the paper)."""
+    try:
+        data = json.loads(Path(coco_json).read_text())
+        cats = {c["id"]: c for c in data["categories"]}
+        images = {im["id"]: im for im in data["images"]}
+        anns = data["annotations"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise UserError(f"{coco_json}: not a COCO keypoints file ({e})") from None
+    views = []
+    for a in anns:
+        names = cats[a["category_id"]].get("keypoints", [])
+        if tuple(names) != obj.keypoint_names:
+            raise UserError(f"{coco_json}: category keypoints {names} do not match the {obj.name} keypoints "
+                            f"{list(obj.keypoint_names)}")
+        kp = np.asarray(a["keypoints"], float).reshape(-1, 3)
+        if (kp[:, 2] == 0).any():
+            continue  # not every point labelled: not a full view
+        im = images[a["image_id"]]
+        path = Path(coco_json).parent / im["file_name"]
+        bgr = cv2.imread(str(path))
+        if bgr is None:
+            raise UserError(f"{path}: cannot read image listed in {coco_json}")
+        h, w = bgr.shape[:2]
+        scale = FULL_SIZE / max(h, w)
+        A = np.array([[scale, 0, (FULL_SIZE - scale * w) / 2], [0, scale, (FULL_SIZE - scale * h) / 2]])
+        rgb = cv2.warpAffine(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), A, (FULL_SIZE, FULL_SIZE))
+        alpha = cv2.warpAffine(np.full((h, w), 255, np.uint8), A, (FULL_SIZE, FULL_SIZE))
+        views.append(FullView(rgb, alpha, kp[:, :2] @ A[:, :2].T + A[:, 2], None))
+    if not views:
+        raise UserError(f"{coco_json}: no annotation has all {len(obj.keypoint_names)} keypoints labelled")
+    return views
+
+
+@dataclass(frozen=True)
+class Batch:
+    """``images``: [B x 3 x N x N] float32 in [0, 1]; ``heatmaps``: [B x n x M x M];
+    ``keypoints``: [B x n x 2] input px; ``in_image`` [B x n]; ``visible_fraction`` [B]."""
+
+    images: np.ndarray
+    heatmaps: np.ndarray
+    keypoints: np.ndarray
+    in_image: np.ndarray
+    visible_fraction: np.ndarray
+
+
+def labels(view: View, s: float, N: int, M: int, sigma: float) -> np.ndarray:
+    return gaussian_heatmaps(scale_to_canvas(view.keypoints, s, N, M), M, sigma)
+
+
+def make_batch(full_views: list[FullView], indices: np.ndarray, rng: np.random.Generator, s: float, N: int,
+               M: int, sigma: float, pool: str = "train", jitter: bool = True) -> Batch:
+    views = [make_view(full_views, int(i), N, rng, pool, target_vis=rng.uniform(0.25, 1.0), jitter=jitter)
+             for i in indices]
+    return Batch(np.stack([v.image for v in views]).transpose(0, 3, 1, 2).astype(np.float32) / 255,
+                 np.stack([labels(v, s, N, M, sigma) for v in views]),
+                 np.stack([v.keypoints for v in views]), np.stack([v.in_image for v in views]),
+                 np.array([v.visible_fraction for v in views]))
+
+
+def on_canvas(keypoints_in: np.ndarray, s: float, N: int, M: int) -> np.ndarray:
+    shape = keypoints_in.shape
+    return in_image(scale_to_canvas(keypoints_in.reshape(-1, 2), s, N, M), M, M).reshape(shape[:-1])
+
+
+def split(count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """80/20 train/validation split of full-view indices, fixed by ``seed``."""
+    perm = np.random.default_rng(seed + 7919).permutation(count)
+    k = int(round(0.8 * count))
+    return np.sort(perm[:k]), np.sort(perm[k:])
+
+
+def batch_picture(batch: Batch, s: float, path: Path, rows: int = 4) -> None:
+    """PNG: each row an input image beside the max over its heatmaps, drawn on the zoomed-out canvas
+    (the input at scale s in its centre), so a person can check the labels."""
+    N, M = batch.images.shape[-1], batch.heatmaps.shape[-1]
+    tiles = []
+    for b in range(min(rows, len(batch.images))):
+        img = (batch.images[b].transpose(1, 2, 0) * 255).astype(np.uint8)
+        canvas = np.zeros((M, M, 3), np.uint8)
+        k = int(round(s * M))
+        o = (M - k) // 2
+        canvas[o:o + k, o:o + k] = cv2.resize(img, (k, k), interpolation=cv2.INTER_AREA) // 2
+        hm = (batch.heatmaps[b].max(0) * 255).astype(np.uint8)
+        over = canvas.copy()
+        over[..., 0] = np.maximum(over[..., 0], hm)
+        cv2.rectangle(over, (o, o), (o + k - 1, o + k - 1), (255, 255, 255), 1)
+        tiles.append(np.hstack([cv2.resize(img, (M, M)), over]))
+    cv2.imwrite(str(path), cv2.cvtColor(np.vstack(tiles), cv2.COLOR_RGB2BGR))

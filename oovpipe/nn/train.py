@@ -1,0 +1,171 @@
+"""Training: Adam with a one-cycle schedule, weighted MSE on sigmoid heatmaps, validation PCK,
+checkpoints with resume; CPU or CUDA; the same code under ``torchrun`` (DDP, gloo on CPU)."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import nn
+
+from oovpipe.errors import UserError
+from oovpipe.evaluate.pck import peak_errors
+from oovpipe.nn.configs import ARCHS, CONFIGS
+from oovpipe.nn.dataset import batch_picture, coco_full_views, make_batch, on_canvas, split, synth_full_views
+from oovpipe.nn.hourglass import StackedHourglass
+from oovpipe.nn.renet import ReNetHeatmaps
+from oovpipe.objects import ObjectModel, load_object
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    object: str = "chair"
+    s: float = 0.5
+    arch: str = "renet"
+    config: str = "lite"
+    data: str = "synth"              # "synth" or a COCO keypoints JSON path
+    steps: int = 3000
+    batch: int = 16
+    lr: float = 2e-3
+    sigma: float = 4.0               # label Gaussian, heatmap px at the lite size (scaled with M)
+    pos_weight: float = 20.0         # weighted MSE: weight 1 + pos_weight * target
+    full_views: int = 2000
+    val_views: int = 160
+    val_every: int = 250
+    seed: int = 0
+    threads: int = 2
+    device: str = "cpu"
+
+
+def build_model(arch: str, config: str, num_points: int) -> nn.Module:
+    if arch not in ARCHS:
+        raise UserError(f"unknown architecture {arch!r}; choose one of {', '.join(ARCHS)}")
+    if config not in CONFIGS:
+        raise UserError(f"unknown network config {config!r}; choose one of {', '.join(CONFIGS)}")
+    cls = ReNetHeatmaps if arch == "renet" else StackedHourglass
+    return cls(num_points, CONFIGS[config])
+
+
+def weighted_mse(pred: torch.Tensor, target: torch.Tensor, pos_weight: float) -> torch.Tensor:
+    return ((pred - target) ** 2 * (1 + pos_weight * target)).mean()
+
+
+def _dist_info() -> tuple[int, int]:
+    if "WORLD_SIZE" in os.environ and int(os.environ["WORLD_SIZE"]) > 1:
+        if not dist.is_initialized():
+            dist.init_process_group("nccl" if torch.cuda.is_available() and os.environ.get("OOVPIPE_NCCL") else "gloo")
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def load_checkpoint(path: Path) -> dict:
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:
+        raise UserError(f"{path}: not an oovpipe checkpoint ({type(e).__name__}); give a .pt from 'oovpipe train'") from None
+
+
+def model_from_checkpoint(ckpt: dict) -> tuple[nn.Module, TrainConfig, ObjectModel]:
+    cfg = TrainConfig(**ckpt["train_config"])
+    obj = load_object(cfg.object)
+    model = build_model(cfg.arch, cfg.config, len(obj.keypoints))
+    model.load_state_dict(ckpt["model"])
+    return model.eval(), cfg, obj
+
+
+def validate(model: nn.Module, val_batch, cfg: TrainConfig, N: int, device) -> dict:
+    model.eval()
+    with torch.no_grad():
+        maps = []
+        for i in range(0, len(val_batch.images), 32):
+            maps.append(model(torch.from_numpy(val_batch.images[i:i + 32]).to(device)).cpu().numpy())
+    model.train()
+    maps = np.concatenate(maps)
+    err, _ = peak_errors(maps, val_batch.keypoints, cfg.s, N)
+    inside = val_batch.in_image
+    canvas = on_canvas(val_batch.keypoints, cfg.s, N, maps.shape[-1])
+    hi = val_batch.visible_fraction >= 0.8
+    lo = val_batch.visible_fraction < 0.5
+    out = ~inside & canvas
+    return {"in_pck05_vis>=0.8": float((err[inside & hi[:, None]] < 0.05 * N).mean()),
+            "in_pck05": float((err[inside] < 0.05 * N).mean()),
+            "out_pck10_vis<0.5": float((err[out & lo[:, None]] < 0.1 * N).mean()) if (out & lo[:, None]).any() else float("nan")}
+
+
+def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, picture: Path | None = None) -> dict:
+    """Train and save ``out`` (a checkpoint, rewritten at every validation). Returns the history."""
+    rank, world = _dist_info()
+    torch.manual_seed(cfg.seed + rank)
+    torch.set_num_threads(cfg.threads)
+    device = torch.device(cfg.device)
+    obj = load_object(cfg.object)
+    net = CONFIGS[cfg.config]
+    N = M = net.N
+    sigma = cfg.sigma * M / 128
+    if cfg.data == "synth":
+        full = synth_full_views(obj, cfg.full_views, cfg.seed)
+    else:
+        full = coco_full_views(obj, Path(cfg.data))
+    train_idx, val_idx = split(len(full), cfg.seed)
+    val_batch = make_batch(full, np.resize(val_idx, cfg.val_views), np.random.default_rng(cfg.seed + 1), cfg.s,
+                           N, M, sigma, pool="train", jitter=False)
+    model = build_model(cfg.arch, cfg.config, len(obj.keypoints)).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.steps, pct_start=0.15)
+    step, history, elapsed = 0, [], 0.0
+    if resume and out.exists():
+        ckpt = load_checkpoint(out)
+        if ckpt["train_config"] != asdict(cfg):
+            raise UserError(f"{out}: checkpoint was trained with another config; pass --out elsewhere or --no-resume")
+        model.load_state_dict(ckpt["model"])
+        opt.load_state_dict(ckpt["optimizer"])
+        sched.load_state_dict(ckpt["scheduler"])
+        step, history, elapsed = ckpt["step"], ckpt["history"], ckpt.get("elapsed_s", 0.0)
+    ddp = nn.parallel.DistributedDataParallel(model) if world > 1 else model
+    rng = np.random.default_rng((cfg.seed, rank, step))
+    model.train()
+    t0 = time.time() - elapsed
+    loss_avg = None
+    while step < cfg.steps:
+        batch = make_batch(full, rng.choice(train_idx, cfg.batch), rng, cfg.s, N, M, sigma)
+        if picture is not None and step == 0 and rank == 0:
+            batch_picture(batch, cfg.s, picture)
+        x = torch.from_numpy(batch.images).to(device)
+        y = torch.from_numpy(batch.heatmaps).to(device)
+        pred = ddp(x)
+        preds = pred if isinstance(pred, list) else [pred]  # hourglass: intermediate supervision
+        loss = sum(weighted_mse(p, y, cfg.pos_weight) for p in preds)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        step += 1
+        loss_avg = loss.item() if loss_avg is None else 0.98 * loss_avg + 0.02 * loss.item()
+        row = {"step": step, "loss": loss_avg, "lr": sched.get_last_lr()[0]}
+        if step % cfg.val_every == 0 or step == cfg.steps:
+            row.update({"val_" + k: v for k, v in validate(model, val_batch, cfg, N, device).items()})
+            row["elapsed_s"] = time.time() - t0
+            history.append(row)
+            if rank == 0:
+                _save(out, model, opt, sched, step, history, cfg, obj, time.time() - t0)
+        if progress and rank == 0:
+            progress(row)
+    if world > 1:
+        dist.barrier()
+    return {"history": history, "elapsed_s": time.time() - t0}
+
+
+def _save(out: Path, model, opt, sched, step, history, cfg, obj, elapsed) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".part")
+    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                "step": step, "history": history, "train_config": asdict(cfg), "net_config": CONFIGS[cfg.config].to_dict(),
+                "keypoint_names": list(obj.keypoint_names), "elapsed_s": elapsed}, tmp)
+    tmp.replace(out)
+    (out.with_suffix(".json")).write_text(json.dumps({"train_config": asdict(cfg), "history": history}, indent=1))

@@ -1,0 +1,177 @@
+"""``oovpipe track`` assembled from its parts: source, heatmapper, pose stage, sinks.
+The CLI fills ``TrackOptions``; everything else happens here."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from oovpipe.errors import UserError
+from oovpipe.models import resolve_model
+from oovpipe.objects import load_object
+from oovpipe.pose.registry import TRACKERS
+from oovpipe.track import run_track, summarise
+
+
+@dataclass(frozen=True)
+class TrackOptions:
+    rec: Path | None = None
+    model: str = "s0.5"
+    tracker: str = "particle"
+    rrd: Path | None = None
+    out_mcap: Path | None = None
+    particles: int = 1000
+    log_heatmaps: bool = True
+    log: bool = True
+    init: str = "pnp"
+    oracle: bool = False
+    spawn: bool = False
+    connect: bool = False
+    camera: int | None = None
+    video: Path | None = None
+    calib: Path | None = None
+    object: str | None = None
+    record: Path | None = None
+    image_topic: str | None = None
+    max_frames: int | None = None
+    threads: int = 2
+    seed: int = 0
+
+
+def make_stage(name: str, particles: int = 1000, seed: int = 0):
+    if name not in TRACKERS:
+        raise UserError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
+    if name == "particle":
+        from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
+
+        return ParticleFilter(ParticleConfig(particles=particles, seed=seed))
+    return TRACKERS[name]()
+
+
+def _source(o: TrackOptions):
+    """(frames, object name or None, label, total or None)."""
+    from oovpipe.io.calibration import load_calibration
+
+    cam = load_calibration(o.calib) if o.calib else None
+    if o.rec is not None:
+        from oovpipe.io.mcap_source import McapSource
+
+        src = McapSource(o.rec, image_topic=o.image_topic, camera=cam, max_frames=o.max_frames)
+        return src, src.object_name, o.rec.stem, len(src)
+    if cam is None:
+        raise UserError("live input needs --calib CAL.yaml (OpenCV or ROS camera_info YAML)")
+    from oovpipe.io.capture import video_frames
+
+    source = o.camera if o.camera is not None else str(o.video)
+    label = f"camera{o.camera}" if o.camera is not None else Path(o.video).stem
+    return video_frames(source, cam, o.max_frames), None, label, o.max_frames
+
+
+def _print_summary(con: Console, s: dict, label: str) -> None:
+    t = Table(title=f"track {label}")
+    for c in ("visible", "frames", "rot med/p95 deg", "trans med/p95 %", "reproj med/p95 px", "tracked"):
+        t.add_column(c, justify="right")
+
+    def row(name, r):
+        if "rot_median_deg" not in r:
+            return [name, str(r["frames"]), "-", "-", "-", "-"]
+        return [name, str(r["frames"]), f"{r['rot_median_deg']:.2f} / {r['rot_p95_deg']:.2f}",
+                f"{r['trans_median_pct']:.2f} / {r['trans_p95_pct']:.2f}",
+                f"{r['reproj_median_px']:.1f} / {r['reproj_p95_px']:.1f}",
+                f"{100 * r['tracked']:.1f}%" if "tracked" in r else "-"]
+
+    t.add_row(*row("all", s["all"]))
+    for b in s["bins"]:
+        t.add_row(*row(b["visible"], b))
+    con.print(t)
+    fps = s["fps"]
+    parts = [f"{k} {v:.1f}" for k, v in fps.items() if v]
+    ms = s["ms_per_frame"]
+    con.print("fps: " + ", ".join(parts) + "  (ms/frame: " + ", ".join(f"{k} {v:.2f}" for k, v in ms.items()) + ")")
+    con.print(f"re-initialisations: {s['reinits']}, lost-track events: {s['lost']}")
+
+
+def run_track_command(o: TrackOptions, progress_factory) -> dict:
+    frames, rec_object, label, total = _source(o)
+    obj = load_object(o.object or rec_object or _no_object(o))
+    if o.oracle:
+        from oovpipe.heatmaps.oracle import OracleHeatmapper
+
+        heatmapper = OracleHeatmapper(obj)
+        model_label = "oracle"
+    else:
+        from oovpipe.heatmaps.onnx import OnnxHeatmapper
+
+        path = resolve_model(o.model, obj.name)
+        heatmapper = OnnxHeatmapper(path, threads=o.threads)
+        heatmapper.check_object(obj, str(o.rec or "the input"))
+        model_label = path.stem.removeprefix(obj.name + "_")
+    stage = make_stage(o.tracker, o.particles, o.seed)
+    con = Console()
+    logger, stream, rrd_path = None, None, None
+    if o.log:
+        from oovpipe.io.rerun_log import RerunLogger, open_recording
+
+        if o.spawn or o.connect:
+            stream = open_recording("spawn" if o.spawn else "connect")
+        else:
+            rrd_path = o.rrd or Path("runs") / f"{label}-{o.tracker}-{model_label}.rrd"
+            rrd_path.parent.mkdir(parents=True, exist_ok=True)
+            stream = open_recording("save", str(rrd_path) + ".part")
+        logger = RerunLogger(stream, obj, log_heatmaps=o.log_heatmaps)
+    with contextlib.ExitStack() as stack:
+        writer = None
+        out = o.record or o.out_mcap
+        if out is not None:
+            from oovpipe.io.mcap_sink import RecordingWriter
+
+            writer = stack.enter_context(RecordingWriter(out, {"object": obj.name, "generator": "oovpipe track",
+                                                               "model": model_label, "tracker": o.tracker}))
+        if o.record is not None:
+            frames = _recording(frames, writer)
+        bar = stack.enter_context(progress_factory())
+        task = bar.add_task(f"track {label}", total=total, info="")
+
+        def on_frame(r):
+            info = f"rot {r.error.rot_deg:.1f} deg" if r.error else ""
+            bar.update(task, advance=1, info=info)
+
+        try:
+            results = run_track(frames, heatmapper, stage, obj, init=o.init, logger=logger, writer=writer,
+                                on_frame=on_frame)
+        except KeyboardInterrupt:
+            results = None
+    if stream is not None:
+        stream.flush()
+        stream.disconnect()
+        if rrd_path is not None:
+            os.replace(str(rrd_path) + ".part", rrd_path)
+    if not results:
+        raise UserError(f"{o.rec or 'input'}: no frames were tracked")
+    summary = summarise(results)
+    summary.update({"input": str(o.rec or label), "model": model_label, "tracker": o.tracker,
+                    "object": obj.name, "rrd": str(rrd_path) if rrd_path else None})
+    _print_summary(con, summary, f"{label} ({o.tracker}, {model_label})")
+    if rrd_path:
+        con.print(f"wrote {rrd_path}; open it with: [bold]rerun {rrd_path}[/bold]")
+    return summary
+
+
+def _recording(frames, writer):
+    """Pass frames through, writing each image (and the calibration once) to ``writer``."""
+    first = True
+    for f in frames:
+        if first:
+            writer.calibration(f.camera, f.timestamp)
+            first = False
+        writer.image(f.image, f.timestamp)
+        yield f
+
+
+def _no_object(o: TrackOptions) -> str:
+    raise UserError(f"{o.rec or 'the input'}: the object is not recorded; pass --object chair|screen|keyboard|FILE.toml")

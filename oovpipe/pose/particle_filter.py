@@ -1,0 +1,131 @@
+"""``particle``: the paper's tracker. Particles are (t, q) with q a unit quaternion (xyzw);
+weights w = sum_i h_i(p^s_i), the heatmap values at each particle's scaled projections (or a
+log-likelihood product); systematic resampling (filterpy); estimate = weighted mean t and
+Markley's weighted quaternion average. Vectorised over particles and points."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.monte_carlo import systematic_resample
+from scipy.spatial.transform import Rotation
+
+from oovpipe.frame import Frame
+from oovpipe.geometry import Camera, Pose, average_quaternions, project_batch
+from oovpipe.heatmaps.base import Heatmaps
+from oovpipe.objects import ObjectModel
+from oovpipe.pose.base import Estimate
+from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
+
+WEIGHTINGS = ("sum", "loglik")
+MOTIONS = ("random_walk", "constant_velocity")
+
+
+@dataclass(frozen=True)
+class ParticleConfig:
+    """Noise scales per frame: translation as a fraction of the object diameter, rotation in deg."""
+
+    particles: int = 1000
+    trans_noise: float = 0.02
+    rot_noise_deg: float = 2.0
+    weighting: str = "sum"
+    power: float = 8.0            # weights are raised to this power (1: the paper's plain sum)
+    motion: str = "random_walk"
+    init_trans: float = 0.05      # spread around the initial pose
+    init_rot_deg: float = 5.0
+    lost_score: float = 0.05      # mean heatmap value at the estimate below which a frame is weak
+    lost_frames: int = 5          # this many weak frames in a row: re-initialise
+    seed: int = 0
+
+
+class ParticleFilter:
+    def __init__(self, cfg: ParticleConfig = ParticleConfig()):
+        if cfg.weighting not in WEIGHTINGS:
+            raise ValueError(f"weighting must be one of {WEIGHTINGS}")
+        self.cfg = cfg
+        self.rng = np.random.default_rng(cfg.seed)
+
+    def reset(self, camera: Camera, obj: ObjectModel, init: Pose | None) -> None:
+        self.camera, self.obj = camera, obj
+        self.t = self.q = None
+        self.velocity = (np.zeros(3), np.zeros(3))
+        self.weak = 0
+        self.last: Pose | None = None
+        if init is not None:
+            self._spread(init, self.cfg.init_trans, self.cfg.init_rot_deg)
+
+    def _spread(self, pose: Pose, trans: float, rot_deg: float) -> None:
+        P, d = self.cfg.particles, self.obj.diameter
+        self.t = pose.t + self.rng.normal(0, trans * d, (P, 3))
+        R = Rotation.from_rotvec(self.rng.normal(0, np.radians(rot_deg), (P, 3))) * Rotation.from_matrix(pose.R)
+        self.q = R.as_quat()
+        self.w = np.full(P, 1.0 / P)
+        self.last = pose
+
+    def _move(self) -> None:
+        """Random walk (or constant velocity plus noise), rotations about the object centre."""
+        P, d, c = len(self.t), self.obj.diameter, self.obj.centre
+        R = Rotation.from_quat(self.q)
+        dv, dw = self.velocity if self.cfg.motion == "constant_velocity" else (np.zeros(3), np.zeros(3))
+        dR = Rotation.from_rotvec(dw + self.rng.normal(0, np.radians(self.cfg.rot_noise_deg), (P, 3)))
+        Rn = dR * R
+        # keep the object centre fixed under the rotation noise: t' = t + R c - R' c
+        self.t = self.t + R.apply(c) - Rn.apply(c) + dv + self.rng.normal(0, self.cfg.trans_noise * d, (P, 3))
+        self.q = Rn.as_quat()
+
+    def _weights(self, heat: Heatmaps) -> np.ndarray:
+        Rm = Rotation.from_quat(self.q).as_matrix()
+        uv = project_batch(self.camera.K, Rm, self.t, self.obj.keypoints)      # [P x n x 2]
+        h = heat.sample(uv)                                                     # [P x n]
+        behind = (np.einsum("pij,nj->pni", Rm, self.obj.keypoints)[..., 2] + self.t[:, None, 2] <= 0).any(1)
+        if self.cfg.weighting == "sum":
+            w = h.sum(1) ** self.cfg.power
+        else:
+            logw = np.log(h + 1e-3).sum(1)
+            w = np.exp(logw - logw.max())
+        w[behind] = 0
+        return w
+
+    def _init_from(self, frame: Frame, heat: Heatmaps) -> bool:
+        pose, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig())
+        if pose is None:
+            return False
+        self._spread(pose, self.cfg.init_trans, self.cfg.init_rot_deg)
+        return True
+
+    def __call__(self, frame: Frame, heat: Heatmaps) -> Estimate:
+        self.camera = frame.camera
+        reinit = False
+        if self.t is None:
+            if not self._init_from(frame, heat):
+                return Estimate(None, 0.0, {"reinit": False})
+            reinit = True
+        else:
+            self._move()
+        w = self._weights(heat)
+        total = w.sum()
+        if not np.isfinite(total) or total <= 0:
+            w = np.full(len(w), 1.0 / len(w))
+        else:
+            w = w / total
+        ess = 1.0 / np.sum(w**2)
+        t_est = w @ self.t
+        q_est = average_quaternions(self.q, w)
+        pose = Pose.from_quat(q_est, t_est)
+        score = float(heat.sample(project_batch(self.camera.K, pose.R[None], pose.t[None], self.obj.keypoints))[0].mean())
+        extras = {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w, "ess": float(ess),
+                  "reinit": reinit}
+        if self.last is not None:
+            dR = Rotation.from_matrix(pose.R @ self.last.R.T).as_rotvec()
+            self.velocity = (pose.t - self.last.t, dR)
+        self.last = pose
+        idx = systematic_resample(w)
+        self.t, self.q = self.t[idx], self.q[idx]
+        self.weak = self.weak + 1 if score < self.cfg.lost_score else 0
+        if self.weak >= self.cfg.lost_frames:  # lost: re-initialise from this frame's peaks next time
+            extras["lost"] = True
+            self.weak = 0
+            if not self._init_from(frame, heat):
+                self._spread(pose, 4 * self.cfg.init_trans, 4 * self.cfg.init_rot_deg)
+        return Estimate(pose, score, extras)

@@ -1,0 +1,140 @@
+"""Training and test views as the paper made them: full views of the object, transformed by a
+random rotation, translation and scaling and cropped to N x N, so that points leave the image.
+
+Full views are rendered once into a cache (object over a transparent background, with a random
+light), then each sample warps one with ``cv2.warpAffine`` and composites it over a background
+from the requested pool. That is ~20x cheaper than rendering every sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from oovpipe.geometry import Camera, Pose, apply_affine, in_image, visible_fraction
+from oovpipe.objects import ObjectModel
+from oovpipe.synth import backgrounds
+from oovpipe.synth.render import RenderConfig, rasterise, shade
+
+FULL_SIZE = 320      # full views are rendered at FULL_SIZE x FULL_SIZE
+FULL_HFOV = 50.0
+
+
+@dataclass(frozen=True)
+class FullView:
+    """``rgb``: [S x S x 3] uint8, ``alpha``: [S x S] uint8, ``keypoints``: [n x 2] px."""
+
+    rgb: np.ndarray
+    alpha: np.ndarray
+    keypoints: np.ndarray
+    pose: Pose
+
+
+def full_view_camera() -> Camera:
+    return Camera.from_fov(FULL_SIZE, FULL_SIZE, FULL_HFOV)
+
+
+def random_viewpoint(obj: ObjectModel, rng: np.random.Generator, camera: Camera) -> Pose:
+    """A camera on a sphere around the object, far enough that all of it is in view."""
+    az = rng.uniform(0, 2 * np.pi)
+    el = rng.uniform(0.05, 1.0)
+    r = obj.diameter / 2 / np.tan(np.radians(FULL_HFOV) / 2) * rng.uniform(1.05, 1.3)
+    eye = obj.centre + r * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    pose = Pose.look_at(eye, obj.centre + rng.normal(0, 0.03 * obj.diameter, 3))
+    roll = np.radians(rng.normal(0, 5))
+    Rz = np.array([[np.cos(roll), -np.sin(roll), 0], [np.sin(roll), np.cos(roll), 0], [0, 0, 1]])
+    return Pose(Rz @ pose.R, Rz @ pose.t)
+
+
+def render_full_views(obj: ObjectModel, count: int, seed: int, progress=None) -> list[FullView]:
+    rng = np.random.default_rng(seed)
+    camera = full_view_camera()
+    black = np.zeros((FULL_SIZE, FULL_SIZE, 3), np.uint8)
+    cfg = RenderConfig(blur_prob=0.0, noise_std=(0.0, 0.0))
+    views = []
+    from oovpipe.geometry import project
+
+    for i in range(count):
+        pose = random_viewpoint(obj, rng, camera)
+        face, uv, _ = rasterise(obj.mesh, camera, pose)
+        rgb = shade(obj.mesh, pose, face, uv, black, rng, cfg)
+        views.append(FullView(rgb, (face >= 0).astype(np.uint8) * 255, project(camera, pose, obj.keypoints), pose))
+        if progress:
+            progress(i)
+    return views
+
+
+@dataclass(frozen=True)
+class View:
+    """One N x N sample. ``A``: 2x3 affine full-view px -> input px; ``keypoints``: [n x 2] input px."""
+
+    image: np.ndarray
+    keypoints: np.ndarray
+    in_image: np.ndarray
+    visible_fraction: float
+    A: np.ndarray
+    full_index: int
+
+
+def sample_affine(full: FullView, N: int, rng: np.random.Generator, target_vis: float | None = None,
+                  tries: int = 30) -> tuple[np.ndarray, float]:
+    """A random similarity (rotation +-30 deg, zoom, shift) from full-view px to N x N input px.
+
+    With ``target_vis`` (0.3..1), draws until the visible fraction rounds to within 0.05 of it.
+    """
+    kp = full.keypoints
+    c = kp.mean(0)
+    extent = max(np.ptp(kp[:, 0]), np.ptp(kp[:, 1]), 1.0)
+    best = None
+    for _ in range(tries):
+        zoom = np.exp(rng.uniform(np.log(0.7), np.log(4.0)))
+        scale = zoom * 0.8 * N / extent
+        angle = rng.uniform(-30, 30)
+        shift = rng.uniform(-0.5, 0.5, 2) * extent * min(zoom, 2.0) * 0.5
+        A = cv2.getRotationMatrix2D((float(c[0] + shift[0]), float(c[1] + shift[1])), angle, scale)
+        A[:, 2] += (N - 1) / 2 - (c + shift)
+        vis = visible_fraction(apply_affine(A, kp), N, N)
+        if target_vis is None or abs(vis - target_vis) <= 0.05:
+            return A, vis
+        if best is None or abs(vis - target_vis) < abs(best[1] - target_vis):
+            best = (A, vis)
+    return best
+
+
+def compose(full: FullView, A: np.ndarray, N: int, rng: np.random.Generator, pool: str,
+            jitter: bool = True) -> np.ndarray:
+    """Warp the full view by ``A`` and paste it over a background from ``pool``: [N x N x 3] uint8."""
+    rgb = cv2.warpAffine(full.rgb, A, (N, N), flags=cv2.INTER_LINEAR)
+    alpha = cv2.warpAffine(full.alpha, A, (N, N), flags=cv2.INTER_LINEAR).astype(np.float32)[..., None] / 255
+    bg = backgrounds.sample(rng, pool, N, N).astype(np.float32)
+    img = rgb.astype(np.float32)
+    if jitter:
+        img = img * rng.uniform(0.7, 1.3, 3) + rng.uniform(-20, 20)
+    img = alpha * img + (1 - alpha) * bg
+    if jitter and rng.random() < 0.4:
+        img = cv2.GaussianBlur(img, (0, 0), rng.uniform(0.3, 1.0))
+    if jitter:
+        img += rng.normal(0, rng.uniform(0, 6), img.shape).astype(np.float32)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def make_view(full_views: list[FullView], index: int, N: int, rng: np.random.Generator, pool: str,
+              target_vis: float | None = None, jitter: bool = True) -> View:
+    full = full_views[index]
+    A, vis = sample_affine(full, N, rng, target_vis)
+    kp = apply_affine(A, full.keypoints)
+    return View(compose(full, A, N, rng, pool, jitter), kp, in_image(kp, N, N), vis, A, index)
+
+
+def gaussian_heatmaps(points_hm: np.ndarray, M: int, sigma: float) -> np.ndarray:
+    """[n x 2] heatmap px -> [n x M x M] float32 Gaussians (peak 1); a point whose centre is off
+    the M x M canvas gets an empty map."""
+    g = np.arange(M, dtype=np.float32)
+    dx = (g[None, :] - points_hm[:, 0:1].astype(np.float32)) ** 2           # [n x M]
+    dy = (g[None, :] - points_hm[:, 1:2].astype(np.float32)) ** 2
+    maps = np.exp(-(dy[:, :, None] + dx[:, None, :]) / (2 * sigma**2))
+    on = in_image(points_hm, M, M)
+    maps[~on] = 0
+    return maps.astype(np.float32)

@@ -1,0 +1,118 @@
+"""The tracking pipeline: source -> heatmapper -> pose stage -> sinks, and its summary."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from oovpipe.frame import Frame
+from oovpipe.geometry import Pose, PoseError, pose_error, project, visible_fraction
+from oovpipe.heatmaps.base import Heatmapper
+from oovpipe.objects import ObjectModel
+from oovpipe.pose.base import PoseStage
+
+TRACKED_ROT_DEG = 5.0
+TRACKED_TRANS_PCT = 5.0
+VIS_BINS = ((0.8, 1.01, "0.8-1.0"), (0.6, 0.8, "0.6-0.8"), (0.4, 0.6, "0.4-0.6"), (0.2, 0.4, "0.2-0.4"),
+            (0.0, 0.2, "<0.2"))
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    index: int
+    timestamp: int
+    pose: Pose | None          # the pipeline's pose (the previous one when the stage gave none)
+    fresh: bool                # the stage produced this frame's pose itself
+    error: PoseError | None
+    visible: float | None      # ground-truth visible fraction
+    score: float
+    ess: float | None
+    timings: dict              # seconds: heatmaps, pose, log
+    reinit: bool
+    lost: bool
+
+    @property
+    def tracked(self) -> bool:
+        e = self.error
+        return e is not None and e.rot_deg < TRACKED_ROT_DEG and e.trans_pct < TRACKED_TRANS_PCT
+
+
+def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage, obj: ObjectModel,
+              init: str = "pnp", logger=None, writer=None, on_frame: Callable[[FrameResult], None] | None = None
+              ) -> list[FrameResult]:
+    """Run the pipeline over ``frames``. ``init``: ``pnp`` (from the first frame's heatmap peaks)
+    or ``gt`` (ground truth of the first frame; only when asked for explicitly).
+    ``logger``: a RerunLogger or None; ``writer``: a RecordingWriter for estimates, or None."""
+    results: list[FrameResult] = []
+    last: Pose | None = None
+    started = False
+    for frame in frames:
+        if not started:
+            stage.reset(frame.camera, obj, frame.gt if init == "gt" else None)
+            started = True
+        t0 = time.perf_counter()
+        heat = heatmapper(frame)
+        t1 = time.perf_counter()
+        est = stage(frame, heat)
+        t2 = time.perf_counter()
+        pose = est.pose if est.pose is not None else last
+        err = vis = None
+        if frame.gt is not None:
+            vis = visible_fraction(project(frame.camera, frame.gt, obj.keypoints), frame.camera.width, frame.camera.height)
+            if pose is not None:
+                err = pose_error(pose, frame.gt, frame.camera, obj.keypoints)
+        timings = {"heatmaps": t1 - t0, "pose": t2 - t1}
+        if logger is not None:
+            logger.log_frame(frame, heat, pose, est.extras, err, vis, timings)
+            timings["log"] = time.perf_counter() - t2
+        if writer is not None and pose is not None:
+            from oovpipe.io.mcap_sink import TOPIC_ESTIMATE
+
+            writer.pose(pose, frame.timestamp, topic=TOPIC_ESTIMATE)
+        r = FrameResult(frame.index, frame.timestamp, pose, est.pose is not None, err, vis, est.score,
+                        est.extras.get("ess"), timings, bool(est.extras.get("reinit")), bool(est.extras.get("lost")))
+        results.append(r)
+        last = pose
+        if on_frame:
+            on_frame(r)
+    return results
+
+
+def _stats(rs: list[FrameResult]) -> dict:
+    errs = [r.error for r in rs if r.error is not None]
+    n_gt = sum(r.visible is not None for r in rs)
+    out = {"frames": len(rs)}
+    if errs:
+        rot = np.array([e.rot_deg for e in errs])
+        tr = np.array([e.trans_pct for e in errs])
+        rp = np.array([e.reproj_px for e in errs])
+        out.update({"rot_median_deg": float(np.median(rot)), "rot_p95_deg": float(np.percentile(rot, 95)),
+                    "trans_median_pct": float(np.median(tr)), "trans_p95_pct": float(np.percentile(tr, 95)),
+                    "reproj_median_px": float(np.median(rp)), "reproj_p95_px": float(np.percentile(rp, 95))})
+    if n_gt:
+        out["tracked"] = float(sum(r.tracked for r in rs) / n_gt)
+    return out
+
+
+def summarise(results: list[FrameResult]) -> dict:
+    """Frames, fps per stage and in total, and with ground truth the error statistics and the
+    share of frames tracked, overall and per visible-fraction bin."""
+    total = {k: sum(r.timings.get(k, 0.0) for r in results) for k in ("heatmaps", "pose", "log")}
+    wall = sum(total.values())
+    n = max(len(results), 1)
+    out = {"all": _stats(results),
+           "fps": {"heatmaps": n / total["heatmaps"] if total["heatmaps"] else None,
+                   "pose": n / total["pose"] if total["pose"] else None,
+                   "log": n / total["log"] if total["log"] else None,
+                   "total": n / wall if wall else None},
+           "ms_per_frame": {k: 1000 * v / n for k, v in total.items()},
+           "reinits": int(sum(r.reinit for r in results)), "lost": int(sum(r.lost for r in results)),
+           "bins": []}
+    for lo, hi, label in VIS_BINS:
+        rs = [r for r in results if r.visible is not None and lo <= r.visible < hi]
+        if rs:
+            out["bins"].append({"visible": label, **_stats(rs)})
+    return out
