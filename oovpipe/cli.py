@@ -12,6 +12,7 @@ from typer.core import TyperGroup
 
 from oovpipe.errors import UserError
 
+
 class _Group(TyperGroup):
     """Turns a ``UserError`` from any command into one red line and exit code 2, never a traceback."""
 
@@ -146,7 +147,7 @@ def synth(
     from oovpipe.synth.sequence import synthesize
 
     if out.exists() and not overwrite:
-        fail(f"{out} exists; pass --overwrite to replace it")
+        raise UserError(f"{out} exists; pass --overwrite to replace it")
     obj = load_object(object)
     with _progress() as bar:
         task = bar.add_task(f"render {out.name}", total=frames, info="")
@@ -336,3 +337,101 @@ def track(
 
         summary_json.parent.mkdir(parents=True, exist_ok=True)
         summary_json.write_text(json.dumps(summary, indent=1))
+
+
+@app.command("evaluate-heatmaps")
+def evaluate_heatmaps(
+    model: Annotated[str, typer.Argument(help="Model name (s0.5, hourglass_s0.5) or .onnx path.")],
+    object: Annotated[str, typer.Option(help="Object, to resolve a model name.")] = "chair",
+    views: Annotated[int, typer.Option(min=7, help="Test views (test background pool), stratified by visibility.")] = 500,
+    seed: Annotated[int, typer.Option(help="Seed of the test views.")] = 0,
+    threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 2,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Also write the table as JSON.")] = None,
+) -> None:
+    """Keypoint accuracy of a model: PCK@0.05 / @0.1 of N per visibility bin, for points inside and
+    outside the input image, and the mean peak value of correct vs wrong detections.
+
+    Example: [bold]oovpipe evaluate-heatmaps s0.5 --views 500[/bold]
+    """
+    import json
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from oovpipe.evaluate.heatmap_accuracy import evaluate_heatmaps as run_eval
+    from oovpipe.heatmaps.onnx import OnnxHeatmapper
+    from oovpipe.models import resolve_model
+
+    m = OnnxHeatmapper(resolve_model(model, object), threads=threads)
+    res = run_eval(m, views, seed)
+    t = Table(title=f"{m.path.name}: s = {m.s}, {res['views']} test views, {res['ms_per_view']:.1f} ms/view")
+    for c in ("visible", "views", "in PCK@.05", "in PCK@.1", "out PCK@.05", "out PCK@.1", "peak ok", "peak wrong"):
+        t.add_column(c, justify="right")
+    for r in res["rows"]:
+        t.add_row(r["bin"], str(r["views"]), *(f"{r[k]:.2f}" for k in ("in_pck05", "in_pck10", "out_pck05", "out_pck10",
+                                                                       "peak_correct", "peak_wrong")))
+    Console().print(t)
+    if json_out:
+        json_out.write_text(json.dumps(res, indent=1))
+
+
+@app.command()
+def compare(
+    models: Annotated[list[str], typer.Argument(help="Model names (s1 s0.5 hourglass_s0.5 ...) or .onnx paths.")],
+    object: Annotated[str, typer.Option(help="Object.")] = "chair",
+    views: Annotated[int, typer.Option(min=7, help="Test views, stratified over visibility 0.3-1.0.")] = 2500,
+    seed: Annotated[int, typer.Option(help="Seed of the views (every model sees the same).")] = 0,
+    tracker: Annotated[Tracker, typer.Option(help="Pose stage per view.")] = Tracker.optimise,
+    out: Annotated[Path | None, typer.Option(help="Output folder [default: runs/compare-<object>-<tracker>].")] = None,
+    references: Annotated[bool, typer.Option(help="Add the oracle and epnp-gt reference rows.")] = True,
+    threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 2,
+) -> None:
+    """The paper's pose-recovery experiment: per visibility bin, median reprojection, translation
+    and rotation errors, ADD@10%, 2D@5px and failures, per model; results.json and plot.png.
+
+    Example: [bold]oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5 --views 2500[/bold]
+    """
+    import time
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from oovpipe.evaluate.compare import CompareConfig
+    from oovpipe.evaluate.compare import compare as run_compare
+
+    out = out or Path("runs") / f"compare-{object}-{tracker.value}"
+    cfg = CompareConfig(models=tuple(models), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
+                        references=references, threads=threads)
+    t0 = time.time()
+    n_rows = len(models) + (2 if references else 0)
+    with _progress() as bar:
+        tasks = {}
+
+        def show(name, done):
+            if name not in tasks:
+                tasks[name] = bar.add_task(f"{name}", total=views, info="")
+            bar.update(tasks[name], completed=done)
+
+        res = run_compare(cfg, progress=show)
+    con = Console()
+    for key, title, fmt in (("reproj_px", "median reprojection error (px)", "{:.1f}"),
+                            ("trans_pct", "median translation error (% of distance)", "{:.1f}"),
+                            ("rot_deg", "median rotation error (deg)", "{:.1f}"),
+                            ("add10", "ADD accuracy at 10% of the diameter", "{:.2f}"),
+                            ("proj5", "2D-projection accuracy at 5 px", "{:.2f}"),
+                            ("fail", "failure rate (no pose or rotation error > 30 deg)", "{:.2f}")):
+        t = Table(title=title)
+        t.add_column("model")
+        for b in res["bins"]:
+            t.add_column(b, justify="right")
+        for name, m in res["models"].items():
+            t.add_row(name, *(fmt.format(r[key]) for r in m["rows"]))
+        con.print(t)
+    t = Table(title="ms per view")
+    for c in ("model", "network", "pose stage"):
+        t.add_column(c, justify="right")
+    for name, m in res["models"].items():
+        t.add_row(name, f"{m['ms_per_view_network']:.1f}", f"{m['ms_per_view_stage']:.1f}")
+    con.print(t)
+    con.print(f"{n_rows} rows x {res['views']} views in {time.time() - t0:.0f} s; wrote {out / 'results.json'} and "
+              f"{out / 'plot.png'}")

@@ -160,6 +160,8 @@ def invert_affine(A: np.ndarray) -> np.ndarray:
 
 def visible_fraction(pts2d: np.ndarray, width: int, height: int) -> float:
     """Area of the convex hull of ``pts2d`` inside the image / area of the whole hull (paper)."""
+    if in_image(pts2d, width, height).all():  # exact 1 without float32 hull round-off
+        return 1.0
     hull = cv2.convexHull(np.asarray(pts2d, np.float32))
     area = cv2.contourArea(hull)
     if area <= 1e-9:

@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from oovpipe.geometry import canvas_to_input
+from oovpipe.geometry import canvas_to_input, in_image, scale_to_canvas
 from oovpipe.heatmaps.peaks import find_peaks
 
 BINS = ((0.8, 1.01, ">=0.8"), (0.5, 0.8, "0.5-0.8"), (0.3, 0.5, "0.3-0.5"), (0.0, 0.3, "<0.3"))
+
+
+def on_canvas(keypoints_in: np.ndarray, s: float, N: int, M: int) -> np.ndarray:
+    shape = keypoints_in.shape
+    return in_image(scale_to_canvas(keypoints_in.reshape(-1, 2), s, N, M), M, M).reshape(shape[:-1])
 
 
 def peak_errors(maps: np.ndarray, kp_in: np.ndarray, s: float, N: int) -> tuple[np.ndarray, np.ndarray]:

@@ -57,12 +57,13 @@ class RecordingWriter:
     """``with RecordingWriter(path, metadata) as w: w.calibration(cam, t); w.image(rgb, t); ...``"""
 
     def __init__(self, path: str | Path, metadata: dict | None = None, image_format: str = "jpeg",
-                 jpeg_quality: int = 90, atomic: bool = True):
+                 jpeg_quality: int = 90, atomic: bool = True, chunk_size: int = 128 * 1024):
         self.path = Path(path)
         self.metadata = metadata or {}
         self.image_format = image_format
         self.jpeg_quality = jpeg_quality
         self.atomic = atomic
+        self.chunk_size = chunk_size  # small chunks: a file cut short loses at most one chunk
         self._channels: dict[str, int] = {}
         self.count = 0
 
@@ -70,7 +71,7 @@ class RecordingWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._target = self.path.with_name(self.path.name + ".part") if self.atomic else self.path
         self._file = open(self._target, "wb")
-        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="oovpipe")
         if self.metadata:
             self._writer.add_metadata(METADATA_NAME, {k: str(v) if not isinstance(v, str) else v

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from oovpipe.errors import UserError
-from oovpipe.geometry import in_image, scale_to_canvas
+from oovpipe.geometry import scale_to_canvas
 from oovpipe.objects import ObjectModel
 from oovpipe.synth.views import FULL_SIZE, FullView, View, gaussian_heatmaps, make_view, render_full_views
 
@@ -28,8 +28,9 @@ def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None) -> 
     """Rendered full views, cached on disk under runs/cache (they are the same for every s)."""
     path = CACHE_DIR / f"{obj.name}-{count}-{seed}-{FULL_SIZE}.npz"
     if path.exists():
-        z = np.load(path)
-        return [FullView(z["rgb"][i], z["alpha"][i], z["kp"][i], None) for i in range(len(z["rgb"]))]
+        with np.load(path) as z:  # each z[key] reads the whole array again: read each once
+            rgb, alpha, kp = z["rgb"], z["alpha"], z["kp"]
+        return [FullView(rgb[i], alpha[i], kp[i], None) for i in range(len(rgb))]
     views = render_full_views(obj, count, seed, progress)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")  # two trainings may render at once
@@ -98,11 +99,6 @@ def make_batch(full_views: list[FullView], indices: np.ndarray, rng: np.random.G
                  np.stack([labels(v, s, N, M, sigma) for v in views]),
                  np.stack([v.keypoints for v in views]), np.stack([v.in_image for v in views]),
                  np.array([v.visible_fraction for v in views]))
-
-
-def on_canvas(keypoints_in: np.ndarray, s: float, N: int, M: int) -> np.ndarray:
-    shape = keypoints_in.shape
-    return in_image(scale_to_canvas(keypoints_in.reshape(-1, 2), s, N, M), M, M).reshape(shape[:-1])
 
 
 def split(count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

@@ -15,9 +15,9 @@ import torch.distributed as dist
 from torch import nn
 
 from oovpipe.errors import UserError
-from oovpipe.evaluate.pck import peak_errors
+from oovpipe.evaluate.pck import on_canvas, peak_errors
 from oovpipe.nn.configs import ARCHS, CONFIGS
-from oovpipe.nn.dataset import batch_picture, coco_full_views, make_batch, on_canvas, split, synth_full_views
+from oovpipe.nn.dataset import batch_picture, coco_full_views, make_batch, split, synth_full_views
 from oovpipe.nn.hourglass import StackedHourglass
 from oovpipe.nn.renet import ReNetHeatmaps
 from oovpipe.objects import ObjectModel, load_object
@@ -93,9 +93,12 @@ def validate(model: nn.Module, val_batch, cfg: TrainConfig, N: int, device) -> d
     hi = val_batch.visible_fraction >= 0.8
     lo = val_batch.visible_fraction < 0.5
     out = ~inside & canvas
-    return {"in_pck05_vis>=0.8": float((err[inside & hi[:, None]] < 0.05 * N).mean()),
-            "in_pck05": float((err[inside] < 0.05 * N).mean()),
-            "out_pck10_vis<0.5": float((err[out & lo[:, None]] < 0.1 * N).mean()) if (out & lo[:, None]).any() else float("nan")}
+
+    def pck(mask, frac):
+        return float((err[mask] < frac * N).mean()) if mask.any() else float("nan")
+
+    return {"in_pck05_vis>=0.8": pck(inside & hi[:, None], 0.05), "in_pck05": pck(inside, 0.05),
+            "out_pck10_vis<0.5": pck(out & lo[:, None], 0.1)}
 
 
 def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, picture: Path | None = None) -> dict:

@@ -3,7 +3,7 @@ real photographs that scikit-image bundles. No image is in both pools."""
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import cv2
 import numpy as np
@@ -55,7 +55,7 @@ def procedural(seed: int, size: int = 512) -> np.ndarray:
     return (c0 + g[..., None] * (c1 - c0)).astype(np.uint8)
 
 
-@lru_cache(maxsize=None)
+@cache
 def pool(name: str) -> tuple[np.ndarray, ...]:
     """All images of pool ``train`` or ``test``, RGB uint8."""
     import skimage.data

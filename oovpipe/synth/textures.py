@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import cv2
 import numpy as np
@@ -18,7 +18,7 @@ def _noise(rng: np.random.Generator, size: int, scale: int) -> np.ndarray:
     return cv2.resize(small, (size, size), interpolation=cv2.INTER_CUBIC)
 
 
-@lru_cache(maxsize=None)
+@cache
 def texture(name: str) -> np.ndarray:
     """[TEX_SIZE x TEX_SIZE x 3] float32 multipliers around 1 (RGB, tiles seamlessly enough)."""
     rng = np.random.default_rng(TEXTURES.index(name))

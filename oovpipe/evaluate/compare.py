@@ -1,0 +1,239 @@
+"""``oovpipe compare``: the paper's pose-recovery experiment as two loops (glue-factory style):
+poses per model are computed once and cached, then metrics come from the cache into a table,
+``results.json`` and ``plot.png``."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from oovpipe.evaluate.heatmap_accuracy import run_network
+from oovpipe.evaluate.views import BIN_EDGES, TestViews, bin_of, make_test_views
+from oovpipe.geometry import Camera, Pose, apply_affine, in_image, invert_affine, pose_error, project
+from oovpipe.heatmaps.base import Heatmaps
+from oovpipe.heatmaps.onnx import OnnxHeatmapper
+from oovpipe.models import resolve_model
+from oovpipe.objects import ObjectModel, load_object
+from oovpipe.pose.optimiser import OptimiserConfig, refine
+from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
+from oovpipe.synth.views import FULL_HFOV, gaussian_heatmaps
+
+REFERENCES = ("oracle", "epnp-gt")
+STAGES = ("optimise", "pnp", "particle")
+FAIL_ROT_DEG = 30.0
+
+
+@dataclass(frozen=True)
+class CompareConfig:
+    models: tuple[str, ...]
+    object: str = "chair"
+    views: int = 2500
+    seed: int = 0
+    tracker: str = "optimise"
+    out: Path = Path("runs/compare")
+    references: bool = True
+    threads: int = 2
+    models_dir: Path = Path("models")
+    extra: dict = field(default_factory=dict)
+
+
+def prior_pose(obj: ObjectModel) -> Pose:
+    """The mean viewpoint of the view distribution: in front, mid elevation, at the mean distance."""
+    r = obj.diameter / 2 / np.tan(np.radians(FULL_HFOV) / 2) * 1.175
+    el, az = 0.525, -np.pi / 2
+    eye = obj.centre + r * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    return Pose.look_at(eye, obj.centre)
+
+
+def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str) -> tuple[Pose | None, bool]:
+    """Pose for one view; returns (pose, used_prior). Initial pose: PnP from peaks, else the prior."""
+    init, _ = pose_from_heatmaps(heat, camera, obj, PnPConfig())
+    used_prior = init is None
+    if stage == "pnp":
+        return init, used_prior
+    start = init if init is not None else prior_pose(obj)
+    if stage == "optimise":
+        return refine(heat, camera, obj, start, OptimiserConfig())[0], used_prior
+    from oovpipe.frame import Frame
+    from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
+
+    pf = ParticleFilter(ParticleConfig(particles=500, init_trans=0.05, init_rot_deg=8.0))
+    pf.reset(camera, obj, start)
+    frame = Frame(0, 0, np.zeros((1, 1, 3), np.uint8), camera)
+    est = None
+    for _ in range(15):  # a static "sequence": the filter settles on the single view
+        est = pf(frame, heat)
+    return est.pose, used_prior
+
+
+def _poses_for(name: str, maps_fn, tv: TestViews, obj: ObjectModel, s: float, N: int, stage: str,
+               progress=None) -> dict:
+    cam = tv.camera
+    V = len(tv.images)
+    R, t, ok, prior = np.zeros((V, 3, 3)), np.zeros((V, 3)), np.zeros(V, bool), np.zeros(V, bool)
+    t_net = t_stage = 0.0
+    B = 32
+    for i0 in range(0, V, B):
+        a = time.perf_counter()
+        maps = maps_fn(i0, min(i0 + B, V))
+        b = time.perf_counter()
+        for j, m in enumerate(maps):
+            i = i0 + j
+            pose, prior[i] = _solve(Heatmaps(m, s, N, tv.A[i]), cam, obj, stage)
+            if pose is not None:
+                R[i], t[i], ok[i] = pose.R, pose.t, True
+        t_net += b - a
+        t_stage += time.perf_counter() - b
+        if progress:
+            progress(name, min(i0 + B, V))
+    return {"R": R, "t": t, "ok": ok, "prior": prior, "ms_net": 1000 * t_net / V, "ms_stage": 1000 * t_stage / V}
+
+
+def _epnp_gt(tv: TestViews, obj: ObjectModel, N: int) -> dict:
+    """EPnP on the true 2D points inside the crop: the best an in-view-only pipeline could do."""
+    cam = tv.camera
+    V = len(tv.images)
+    R, t, ok = np.zeros((V, 3, 3)), np.zeros((V, 3)), np.zeros(V, bool)
+    t0 = time.perf_counter()
+    for i in range(V):
+        p = project(cam, tv.pose(i), obj.keypoints)
+        inside = in_image(apply_affine(tv.A[i], p), N, N)
+        if inside.sum() < 4:
+            continue
+        found, rvec, tvec = cv2.solvePnP(obj.keypoints[inside], p[inside], cam.K, None, flags=cv2.SOLVEPNP_EPNP)
+        if found and np.isfinite(tvec).all():
+            pose = Pose.from_rotvec(rvec.ravel(), tvec.ravel())
+            R[i], t[i], ok[i] = pose.R, pose.t, True
+    return {"R": R, "t": t, "ok": ok, "prior": np.zeros(V, bool), "ms_net": 0.0,
+            "ms_stage": 1000 * (time.perf_counter() - t0) / V}
+
+
+def metrics(poses: dict, tv: TestViews, obj: ObjectModel) -> list[dict]:
+    """Per visibility bin: median reprojection (px, original image), translation (% of distance),
+    rotation (deg); ADD accuracy at 10% of the diameter; 2D-projection accuracy at 5 px; failures."""
+    cam = tv.camera
+    V = len(tv.images)
+    rot, tr, tr_m, rp, add, proj5 = (np.full(V, np.nan) for _ in range(6))
+    verts = obj.mesh.vertices
+    for i in range(V):
+        if not poses["ok"][i]:
+            continue
+        est, gt = Pose(poses["R"][i], poses["t"][i]), tv.pose(i)
+        e = pose_error(est, gt, cam, obj.keypoints)
+        rot[i], tr[i], tr_m[i], rp[i] = e.rot_deg, e.trans_pct, e.trans_m, e.reproj_px
+        add[i] = np.linalg.norm(est.apply(verts) - gt.apply(verts), axis=1).mean()
+        proj5[i] = np.linalg.norm(project(cam, est, verts) - project(cam, gt, verts), axis=1).mean()
+    fail = ~poses["ok"] | (rot > FAIL_ROT_DEG)
+    bins = bin_of(tv.visible)
+    rows = []
+    for b in range(len(BIN_EDGES) - 1):
+        sel = bins == b
+        okb = sel & poses["ok"]
+
+        def med(x):
+            return float(np.nanmedian(x[okb])) if okb.any() else float("nan")
+
+        rows.append({"visible": f"{BIN_EDGES[b]:.1f}-{BIN_EDGES[b + 1]:.1f}", "views": int(sel.sum()),
+                     "reproj_px": med(rp), "trans_pct": med(tr), "trans_m": med(tr_m), "rot_deg": med(rot),
+                     "add10": float(np.mean(np.nan_to_num(add[sel], nan=np.inf) < 0.1 * obj.diameter)) if sel.any() else float("nan"),
+                     "proj5": float(np.mean(np.nan_to_num(proj5[sel], nan=np.inf) < 5.0)) if sel.any() else float("nan"),
+                     "fail": float(fail[sel].mean()) if sel.any() else float("nan"),
+                     "prior_init": float(poses["prior"][sel].mean()) if sel.any() else float("nan")})
+    return rows
+
+
+def compare(cfg: CompareConfig, progress=None) -> dict:
+    obj = load_object(cfg.object)
+    models = {}
+    for name in cfg.models:
+        m = OnnxHeatmapper(resolve_model(name, obj.name, cfg.models_dir), threads=cfg.threads)
+        m.check_object(obj, f"--object {obj.name}")
+        models[name] = m
+    Ns = {m.N for m in models.values()} or {128}
+    if len(Ns) > 1:
+        from oovpipe.errors import UserError
+
+        raise UserError(f"models have different input sizes {sorted(Ns)}; compare models of one config at a time")
+    N = Ns.pop()
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    vpath = cfg.out / f"views-{obj.name}-{cfg.views}-{cfg.seed}-N{N}.npz"
+    if vpath.exists():
+        tv = TestViews.load(vpath)
+    else:
+        tv = make_test_views(obj, cfg.views, N, cfg.seed)
+        tv.save(vpath)
+    results = {}
+    # loop 1: poses per model, cached (keyed by model file, its size and time, and the stage)
+    entries = list(models.items())
+    if cfg.references:
+        entries += [(r, None) for r in REFERENCES]
+    for name, m in entries:
+        key = f"{name}-{cfg.tracker}"
+        cache = cfg.out / f"poses-{key}.npz"
+        stamp = "" if m is None else f"{m.path.stat().st_size}-{int(m.path.stat().st_mtime)}"
+        if cache.exists() and str(np.load(cache)["stamp"]) == f"{stamp}-{vpath.name}":
+            z = np.load(cache)
+            poses = {k: z[k] for k in ("R", "t", "ok", "prior")} | {"ms_net": float(z["ms_net"]), "ms_stage": float(z["ms_stage"])}
+        else:
+            if name == "epnp-gt":
+                poses = _epnp_gt(tv, obj, N)
+            elif name == "oracle":
+                s = next(iter(models.values())).s if models else 0.5
+                sigma = 4.0 * N / 128
+
+                def oracle_maps(a, b, s=s, sigma=sigma):
+                    out = []
+                    for i in range(a, b):
+                        h = Heatmaps(np.zeros((len(obj.keypoints), N, N), np.float32), s, N, tv.A[i])
+                        out.append(gaussian_heatmaps(h.to_heatmap(project(tv.camera, tv.pose(i), obj.keypoints)), N, sigma))
+                    return np.stack(out)
+
+                poses = _poses_for(name, oracle_maps, tv, obj, s, N, cfg.tracker, progress)
+            else:
+                poses = _poses_for(name, lambda a, b, m=m: run_network(m, tv.images[a:b]), tv, obj, m.s, N,
+                                   cfg.tracker, progress)
+            np.savez(cache, stamp=f"{stamp}-{vpath.name}", **{k: v for k, v in poses.items()})
+        results[name] = poses
+    # loop 2: metrics from the cache
+    table = {name: metrics(p, tv, obj) for name, p in results.items()}
+    out = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
+           "views": len(tv.images), "N": N, "bins": [r["visible"] for r in next(iter(table.values()))],
+           "models": {name: {"s": models[name].s if name in models else None,
+                             "arch": models[name].arch if name in models else name,
+                             "ms_per_view_network": results[name]["ms_net"],
+                             "ms_per_view_stage": results[name]["ms_stage"], "rows": table[name]}
+                      for name in results}}
+    (cfg.out / "results.json").write_text(json.dumps(out, indent=1))
+    plot(out, cfg.out / "plot.png", obj.name)
+    return out
+
+
+def plot(res: dict, path: Path, object_name: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    centres = [float(b.split("-")[0]) + 0.05 for b in res["bins"]]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
+    panels = (("reproj_px", "median reprojection error (px)"), ("trans_pct", "median translation error (% of distance)"),
+              ("rot_deg", "median rotation error (deg)"))
+    for ax, (key, title) in zip(axes, panels, strict=True):
+        for name, m in res["models"].items():
+            style = "--" if name in REFERENCES else "-"
+            ax.plot(centres, [r[key] for r in m["rows"]], style, marker="o", label=name)
+        ax.set_yscale("log")
+        ax.set_xlabel("visible fraction")
+        ax.set_title(title)
+        ax.invert_xaxis()
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend()
+    fig.suptitle(f"pose recovery, {object_name}: {res['views']} views, less visible to the right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

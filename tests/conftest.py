@@ -1,0 +1,57 @@
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from oovpipe.objects import load_object
+from oovpipe.synth.sequence import synthesize
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def chair():
+    return load_object("chair")
+
+
+@pytest.fixture(scope="session")
+def tiny_rec(tmp_path_factory) -> Path:
+    """A 12-frame chair approach at 160x120, made by our own synth."""
+    out = tmp_path_factory.mktemp("rec") / "tiny.mcap"
+    synthesize(load_object("chair"), out, frames=12, seed=1, width=160, height=120)
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tmp_path_factory) -> Path:
+    """A tiny-config ReNet trained for 2 steps and exported: models/chair_s0.5.onnx in a temp dir."""
+    pytest.importorskip("torch")
+    from oovpipe.nn.export import export
+    from oovpipe.nn.train import TrainConfig, train
+
+    d = tmp_path_factory.mktemp("models")
+    cfg = TrainConfig(config="tiny", steps=2, batch=2, full_views=10, val_views=4, val_every=2, threads=1)
+    import os
+
+    cwd = os.getcwd()
+    os.chdir(d)  # the full-view cache goes under runs/cache here
+    try:
+        train(cfg, d / "chair_s0.5.pt", resume=False)
+    finally:
+        os.chdir(cwd)
+    (d / "models").mkdir()
+    export(d / "chair_s0.5.pt", d / "models" / "chair_s0.5.onnx")
+    return d / "models" / "chair_s0.5.onnx"
+
+
+def rerun_verify(path: Path) -> subprocess.CompletedProcess:
+    exe = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
+    return subprocess.run([exe, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.random(random_state=int(rng.integers(1 << 31))).as_matrix()

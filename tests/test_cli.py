@@ -1,0 +1,113 @@
+"""The commands as a user runs them (typer's CliRunner), with real files."""
+
+import subprocess
+import sys
+
+import pytest
+from typer.testing import CliRunner
+
+from conftest import rerun_verify
+from oovpipe.cli import app
+
+runner = CliRunner()
+COMMANDS = ["synth", "record", "inspect", "replay", "train", "export", "track", "evaluate-heatmaps", "compare"]
+
+
+@pytest.mark.parametrize("cmd", COMMANDS)
+def test_help_has_examples(cmd):
+    r = runner.invoke(app, [cmd, "--help"])
+    assert r.exit_code == 0, r.output
+    assert "Example" in r.output
+
+
+def test_synth_inspect_replay(tmp_path):
+    rec = tmp_path / "s.mcap"
+    r = runner.invoke(app, ["synth", "screen", "--out", str(rec), "--frames", "6", "--width", "160", "--height", "120"])
+    assert r.exit_code == 0, r.output
+    assert "6 frames" in r.output
+    r = runner.invoke(app, ["synth", "screen", "--out", str(rec), "--frames", "6"])
+    assert r.exit_code != 0 and "--overwrite" in r.output
+    r = runner.invoke(app, ["inspect", str(rec)])
+    assert r.exit_code == 0 and "/camera/image" in r.output and "object: screen" in r.output
+    rrd = tmp_path / "replay.rrd"
+    r = runner.invoke(app, ["replay", str(rec), "--rrd", str(rrd)])
+    assert r.exit_code == 0, r.output
+    v = rerun_verify(rrd)
+    assert v.returncode == 0, v.stderr
+
+
+def test_track_oracle_writes_verified_rrd_and_estimates(tiny_rec, tmp_path):
+    rrd, est = tmp_path / "t.rrd", tmp_path / "est.mcap"
+    r = runner.invoke(app, ["track", str(tiny_rec), "--oracle", "--rrd", str(rrd), "--out-mcap", str(est),
+                            "--particles", "300"])
+    assert r.exit_code == 0, r.output
+    assert "tracked" in r.output and "rerun " + str(rrd) in r.output.replace("\n", "")
+    assert rerun_verify(rrd).returncode == 0
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    with open(est, "rb") as f:
+        msgs = list(make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert len(msgs) == 12 and {m.channel.topic for m in msgs} == {"/oovpipe/estimate"}
+    assert msgs[0].schema.name == "foxglove.PoseInFrame" and msgs[-1].decoded_message.pose.position.z > 0
+
+
+def test_track_with_onnx_model(tiny_rec, tiny_model, tmp_path):
+    rrd = tmp_path / "m.rrd"
+    r = runner.invoke(app, ["track", str(tiny_rec), "--model", str(tiny_model), "--tracker", "pnp", "--rrd", str(rrd)])
+    assert r.exit_code == 0, r.output
+    assert rerun_verify(rrd).returncode == 0
+
+
+@pytest.mark.parametrize("args,message", [
+    (["track", "nope.mcap"], "no such file"),
+    (["track", "{rec}", "--model", "s0.77"], "not found"),
+    (["track", "{rec}", "--object", "screen", "--model", "{model}"], "pick a screen model"),
+    (["inspect", "{bad}"], "not an MCAP file"),
+    (["track", "{rec}", "--calib", "{badcal}", "--oracle"], "calibration"),
+])
+def test_bad_input_is_one_clear_line(args, message, tiny_rec, tiny_model, tmp_path):
+    bad = tmp_path / "bad.mcap"
+    bad.write_text("hello")
+    badcal = tmp_path / "cal.yaml"
+    badcal.write_text("image_width: [\n")
+    args = [a.format(rec=tiny_rec, model=tiny_model, bad=bad, badcal=badcal) for a in args]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2
+    assert message in r.output
+    assert "Traceback" not in r.output
+    assert len([ln for ln in r.output.splitlines() if ln.strip()]) <= 3
+
+
+def test_console_script_has_no_traceback(tmp_path):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"\x00" * 20)
+    exe = str(__import__("pathlib").Path(sys.executable).parent / "oovpipe")
+    r = subprocess.run([exe, "inspect", str(bad)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "not an MCAP file" in r.stderr
+
+
+def test_record_from_video_and_live_track(tmp_path, tiny_rec):
+    """A video file stands in for the camera: record it, and track it live with --record."""
+    import cv2
+
+    from oovpipe.io.calibration import save_calibration
+    from oovpipe.io.mcap_source import McapSource
+
+    src = McapSource(tiny_rec)
+    video = tmp_path / "v.avi"
+    vw = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (160, 120))
+    for f in src:
+        vw.write(cv2.cvtColor(f.image, cv2.COLOR_RGB2BGR))
+    vw.release()
+    cal = tmp_path / "cal.yaml"
+    save_calibration(src.camera, cal)
+    out = tmp_path / "rec.mcap"
+    r = runner.invoke(app, ["record", "--video", str(video), "--calib", str(cal), "--out", str(out), "--object", "chair"])
+    assert r.exit_code == 0, r.output
+    assert len(list(McapSource(out))) == 12 and McapSource(out).object_name == "chair"
+    live = tmp_path / "live.mcap"
+    r = runner.invoke(app, ["track", "--video", str(video), "--calib", str(cal), "--object", "chair", "--tracker",
+                            "pnp", "--oracle", "--record", str(live), "--no-log"])
+    # no ground truth in a live feed: the oracle cannot run, and says so in one line
+    assert r.exit_code == 2 and "ground-truth" in r.output

@@ -1,0 +1,144 @@
+"""Networks, training, export (these need torch: the dev extra installs it)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from oovpipe.errors import UserError  # noqa: E402
+from oovpipe.nn.configs import CONFIGS  # noqa: E402
+from oovpipe.nn.hourglass import StackedHourglass  # noqa: E402
+from oovpipe.nn.renet import ReNetHeatmaps, ReNetLayer  # noqa: E402
+
+
+def conv_bn(cin, cout):
+    return 9 * cin * cout + 2 * cout
+
+
+def gru(inp, h):  # one direction: W_ih, W_hh, b_ih, b_hh for 3 gates
+    return 3 * (h * inp + h * h + 2 * h)
+
+
+def test_paper_config_matches_table_1():
+    net = ReNetHeatmaps(10, CONFIGS["paper"]).eval()
+    convs = [m for m in net.encoder.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [c.out_channels for c in convs] == [64, 128, 256, 512]
+    assert all(c.kernel_size == (3, 3) for c in convs)
+    assert sum(isinstance(m, torch.nn.MaxPool2d) for m in net.encoder.modules()) == 4
+    drop_enc = [i for i, b in enumerate(net.encoder) if any(isinstance(m, torch.nn.Dropout2d) for m in b)]
+    assert drop_enc == [2, 3]
+    layers = [m for m in net.renet if isinstance(m, ReNetLayer)]
+    assert [lay.horizontal for lay in layers] == [True, False, True, False]
+    assert all(lay.gru.hidden_size == 256 and lay.gru.bidirectional for lay in layers)
+    dconvs = [m for m in net.decoder.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [c.out_channels for c in dconvs] == [512, 256, 128, 64]
+    assert dconvs[0].in_channels == 512 + 512  # ReNet output (2 x 256) concatenated with the encoder's 512
+    drop_dec = [i for i, b in enumerate(net.decoder) if any(isinstance(m, torch.nn.Dropout2d) for m in b)]
+    assert drop_dec == [0, 1]
+    assert net.head.kernel_size == (1, 1) and net.head.out_channels == 10
+    expected = (conv_bn(3, 64) + conv_bn(64, 128) + conv_bn(128, 256) + conv_bn(256, 512)
+                + 2 * gru(512, 256) + 2 * gru(512, 256) + 2 * gru(512, 256) + 2 * gru(512, 256)
+                + conv_bn(1024, 512) + conv_bn(512, 256) + conv_bn(256, 128) + conv_bn(128, 64)
+                + 64 * 10 + 10)
+    assert sum(p.numel() for p in net.parameters()) == expected
+    with torch.no_grad():
+        y = net(torch.rand(1, 3, 256, 256))
+    assert y.shape == (1, 10, 256, 256) and 0 < y.min() and y.max() < 1
+
+
+def test_lite_and_hourglass_shapes():
+    r = ReNetHeatmaps(4, CONFIGS["lite"]).eval()
+    h = StackedHourglass(4, CONFIGS["lite"]).eval()
+    x = torch.rand(2, 3, 128, 128)
+    with torch.no_grad():
+        assert r(x).shape == h(x).shape == (2, 4, 128, 128)
+    h.train()
+    outs = h(x)
+    assert isinstance(outs, list) and len(outs) == 2  # intermediate supervision
+    pr, ph = (sum(p.numel() for p in m.parameters()) for m in (r, h))
+    assert 0.7 < ph / pr < 1.5  # sized to compare fairly
+
+
+def test_train_resume_export_and_onnx_matches_torch(tmp_path, monkeypatch):
+    from oovpipe.heatmaps.onnx import OnnxHeatmapper
+    from oovpipe.heatmaps.torch import TorchHeatmapper
+    from oovpipe.nn.export import export
+    from oovpipe.nn.train import TrainConfig, load_checkpoint, train
+
+    monkeypatch.chdir(tmp_path)
+    cfg = TrainConfig(config="tiny", steps=4, batch=2, full_views=10, val_views=4, val_every=2, threads=1)
+    ck = tmp_path / "c.pt"
+    train(TrainConfig(**{**cfg.__dict__, "steps": 4}), ck, resume=False, picture=tmp_path / "batch.png")
+    assert (tmp_path / "batch.png").stat().st_size > 1000
+    first = load_checkpoint(ck)
+    assert first["step"] == 4 and len(first["history"]) == 2
+    # resuming a finished run trains no more; the same config is required
+    train(cfg, ck, resume=True)
+    assert load_checkpoint(ck)["step"] == 4
+    with pytest.raises(UserError, match="another config"):
+        train(TrainConfig(**{**cfg.__dict__, "lr": 1e-4}), ck, resume=True)
+    onnx_path = tmp_path / "m.onnx"
+    info = export(ck, onnx_path)
+    assert info["max_abs_diff"] < 1e-4
+    o, t = OnnxHeatmapper(onnx_path, threads=1), TorchHeatmapper(ck)
+    assert (o.object_name, o.s, o.N, o.M, o.arch) == ("chair", 0.5, 64, 64, "renet")
+    assert o.keypoint_names == t.keypoint_names and len(o.keypoint_names) == 10
+    assert json.loads(o.metadata["keypoint_names"])[0] == "foot_fl" and o.metadata["steps"] == "4"
+    x = np.random.default_rng(0).random((3, 3, 64, 64), dtype=np.float32)
+    assert np.abs(o.run(x) - t.run(x)).max() < 1e-4
+
+
+def test_model_for_another_object_is_a_clear_error(tiny_model):
+    from oovpipe.heatmaps.onnx import OnnxHeatmapper
+    from oovpipe.objects import load_object
+
+    m = OnnxHeatmapper(tiny_model, threads=1)
+    m.check_object(load_object("chair"))
+    with pytest.raises(UserError, match="pick a screen model"):
+        m.check_object(load_object("screen"))
+
+
+def test_coco_training_data(tmp_path, monkeypatch):
+    """COCO keypoints JSON + image folder: the real-image path gives the same batches."""
+    import cv2
+
+    from oovpipe.nn.dataset import coco_full_views, make_batch
+    from oovpipe.objects import load_object
+
+    obj = load_object("keyboard")
+    img = np.full((200, 300, 3), 90, np.uint8)
+    cv2.rectangle(img, (60, 70), (240, 130), (220, 220, 220), -1)
+    cv2.imwrite(str(tmp_path / "kb.png"), img)
+    coco = {"images": [{"id": 1, "file_name": "kb.png", "width": 300, "height": 200}],
+            "categories": [{"id": 1, "name": "keyboard", "keypoints": list(obj.keypoint_names)}],
+            "annotations": [{"id": 1, "image_id": 1, "category_id": 1,
+                             "keypoints": [60, 130, 2, 240, 130, 2, 240, 70, 2, 60, 70, 2]}]}
+    (tmp_path / "coco.json").write_text(json.dumps(coco))
+    views = coco_full_views(obj, tmp_path / "coco.json")
+    assert len(views) == 1
+    b = make_batch(views, np.array([0, 0]), np.random.default_rng(0), 0.5, 64, 64, 2.0)
+    assert b.images.shape == (2, 3, 64, 64) and b.heatmaps.shape == (2, 4, 64, 64)
+    coco["categories"][0]["keypoints"] = ["a", "b", "c", "d"]
+    (tmp_path / "bad.json").write_text(json.dumps(coco))
+    with pytest.raises(UserError, match="do not match"):
+        coco_full_views(obj, tmp_path / "bad.json")
+
+
+def test_torchrun_ddp_two_processes(tmp_path):
+    """The same train command under torchrun (DDP, gloo on the CPU) for a few steps."""
+    exe = os.path.join(os.path.dirname(sys.executable), "torchrun")
+    out = tmp_path / "ddp.pt"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    r = subprocess.run([exe, "--nproc-per-node", "2", "--master-port", "29533", "-m", "oovpipe", "train", "chair",
+                        "--config", "tiny", "--steps", "3", "--batch", "2", "--full-views", "10", "--val-every", "3",
+                        "--threads", "1", "--out", str(out)], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    from oovpipe.nn.train import load_checkpoint
+
+    assert load_checkpoint(out)["step"] == 3

@@ -1,0 +1,77 @@
+import numpy as np
+import pytest
+
+from oovpipe.errors import UserError
+from oovpipe.geometry import Camera, Pose, project
+from oovpipe.objects import load_object
+from oovpipe.synth import backgrounds
+from oovpipe.synth.render import render
+
+
+@pytest.mark.parametrize("name,count", [("chair", 10), ("screen", 4), ("keyboard", 4)])
+def test_builtins(name, count):
+    obj = load_object(name)
+    assert len(obj.keypoints) == len(obj.keypoint_names) == count
+    assert 0.3 < obj.diameter < 1.5  # real-world sizes in metres
+    lo, hi = obj.mesh.vertices.min(0), obj.mesh.vertices.max(0)
+    assert ((obj.keypoints >= lo - 1e-6) & (obj.keypoints <= hi + 1e-6)).all()  # keypoints lie on the mesh box
+
+
+def test_user_object_with_obj_mesh(tmp_path):
+    (tmp_path / "tetra.obj").write_text("v 0 0 0\nv 0.2 0 0\nv 0 0.2 0\nv 0 0 0.2\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    (tmp_path / "tetra.toml").write_text('name = "tetra"\nmesh = "tetra.obj"\n[keypoints]\n'
+                                         'names = ["a", "b", "c", "d"]\n'
+                                         'points = [[0,0,0],[0.2,0,0],[0,0.2,0],[0,0,0.2]]\n')
+    obj = load_object(tmp_path / "tetra.toml")
+    assert obj.name == "tetra" and len(obj.mesh.faces) == 4
+
+
+@pytest.mark.parametrize("text,field", [
+    ('name = "x"\n', "keypoints"),
+    ('name = "x"\n[keypoints]\nnames = ["a"]\n', "points"),
+    ('name = "x"\n[keypoints]\nnames = ["a", "b"]\npoints = [[0, 0, 0]]\n[[parts]]\ncenter=[0,0,0]\nsize=[1,1,1]\n', "names"),
+    ('name = "x"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0]]\n', "points"),
+    ('name = "x"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n[[parts]]\ncenter = [0, 0, 0]\n', "size"),
+    ('name = \n', "TOML"),
+])
+def test_malformed_object_names_the_field(tmp_path, text, field):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(UserError, match=field):
+        load_object(p)
+
+
+def test_background_pools_are_disjoint():
+    train, test = backgrounds.pool("train"), backgrounds.pool("test")
+    assert set(backgrounds.PHOTOS["train"]).isdisjoint(backgrounds.PHOTOS["test"])
+    small = lambda im: __import__("cv2").resize(im, (16, 16)).astype(int)  # noqa: E731
+    for a in train:
+        for b in test:
+            assert a.shape != b.shape or np.abs(small(a) - small(b)).mean() > 5
+
+
+def test_render_ground_truth_matches_pixels():
+    obj = load_object("chair")
+    cam = Camera.from_fov(256, 256, 60)
+    pose = Pose.look_at(obj.centre + np.array([0.9, -1.6, 0.9]), obj.centre)
+    r = render(obj, cam, pose, np.random.default_rng(0))
+    assert r.image.shape == (256, 256, 3) and r.image.dtype == np.uint8
+    assert r.visible_fraction == 1.0 and r.in_image.all()
+    assert np.allclose(r.keypoints, project(cam, pose, obj.keypoints))
+    assert 0.03 < r.mask.mean() < 0.6
+    # the seat corners are on the object: the mask is set within 2 px of each
+    for x, y in r.keypoints[4:8]:
+        xi, yi = int(round(x)), int(round(y))
+        assert r.mask[max(yi - 2, 0):yi + 3, max(xi - 2, 0):xi + 3].any()
+    # same seed, same image
+    again = render(obj, cam, pose, np.random.default_rng(0))
+    assert np.array_equal(r.image, again.image)
+
+
+def test_render_close_up_clips_and_reports_visibility():
+    obj = load_object("chair")
+    cam = Camera.from_fov(320, 240, 60)
+    pose = Pose.look_at(obj.keypoints[5] + np.array([0.1, -0.25, 0.15]), obj.keypoints[5])
+    r = render(obj, cam, pose, np.random.default_rng(1))
+    assert r.visible_fraction < 0.6 and not r.in_image.all()
+    assert r.mask.mean() > 0.05

@@ -1,0 +1,97 @@
+"""The three pose stages pass one shared suite on oracle heatmaps (exact Gaussians at the truth)."""
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from oovpipe.geometry import Pose, project
+from oovpipe.heatmaps.base import Heatmaps, input_affine
+from oovpipe.heatmaps.oracle import OracleHeatmapper
+from oovpipe.heatmaps.peaks import find_peaks
+from oovpipe.io.mcap_source import McapSource
+from oovpipe.objects import load_object
+from oovpipe.pipeline import make_stage
+from oovpipe.pose.registry import TRACKERS
+from oovpipe.synth.views import gaussian_heatmaps
+from oovpipe.track import run_track, summarise
+
+
+@pytest.fixture(scope="module")
+def clip():
+    """60 frames of the shipped chair recording as the camera comes close (visible 1.0 -> ~0.3)."""
+    frames = list(McapSource(ROOT / "recordings" / "chair.mcap", max_frames=200))
+    return frames[110:170]
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_stage_tracks_oracle_clip(name, clip):
+    obj = load_object("chair")
+    vis = [r for r in run_track(clip, OracleHeatmapper(obj), make_stage(name, particles=600), obj)]
+    s = summarise(vis)
+    assert s["all"]["frames"] == 60
+    assert min(r.visible for r in vis) < 0.5  # the clip does reach low visibility
+    assert s["all"]["rot_median_deg"] < 1.0, s["all"]
+    assert s["all"]["tracked"] >= 0.99, s["all"]
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_stage_reports_no_pose_on_empty_heatmaps(name, clip):
+    """Empty heatmaps (nothing detected) give no pose from a fresh stage, not a made-up one."""
+    obj = load_object("chair")
+    stage = make_stage(name)
+    f = clip[0]
+    stage.reset(f.camera, obj, None)
+    A = input_affine(f.camera.width, f.camera.height, 128)
+    est = stage(f, Heatmaps(np.zeros((10, 128, 128), np.float32), 0.5, 128, A))
+    assert est.pose is None
+
+
+def test_particle_filter_recovers_from_a_bad_init(clip):
+    """Initialised 12 deg / 10% off (an explicit init), the filter pulls back onto the truth."""
+    from scipy.spatial.transform import Rotation
+
+    obj = load_object("chair")
+    f0 = clip[0]
+    bad = Pose(Rotation.from_rotvec([0, np.radians(12), 0]).as_matrix() @ f0.gt.R, f0.gt.t * 1.1)
+    stage = make_stage("particle")
+    hm = OracleHeatmapper(obj)
+    stage.reset(f0.camera, obj, bad)
+    errs = []
+    for f in clip[:30]:
+        est = stage(f, hm(f))
+        dR = est.pose.R @ f.gt.R.T
+        errs.append(np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1))))
+    assert errs[-1] < 2.0 and errs[-1] < errs[0]
+
+
+def test_heatmaps_mapping_and_sampling():
+    A = input_affine(640, 480, 128)
+    h = Heatmaps(np.zeros((2, 64, 64), np.float32), 0.5, 128, A)
+    pts = np.array([[10.0, 20.0], [900.0, -300.0]])
+    assert np.allclose(h.to_frame(h.to_heatmap(pts)), pts)
+    # a point at the frame centre lands at the canvas centre
+    assert np.allclose(h.to_heatmap(np.array([[319.5, 239.5]])), 31.5)
+    maps = gaussian_heatmaps(h.to_heatmap(np.array([[100.0, 100.0], [500.0, 400.0]])), 64, 2.0)
+    h = Heatmaps(maps, 0.5, 128, A)
+    v = h.sample(np.array([[[100.0, 100.0], [500.0, 400.0]], [[5000.0, 0.0], [-5000.0, 0.0]]]))
+    assert v[0, 0] > 0.95 and v[0, 1] > 0.95
+    assert v[1, 0] == 0 and v[1, 1] == 0  # off the map reads 0
+    peaks, val = h.peaks()
+    assert np.allclose(peaks, [[100, 100], [500, 400]], atol=1.0)
+
+
+def test_subpixel_peaks():
+    pts = np.array([[20.3, 40.7], [5.5, 60.2]])
+    p, v = find_peaks(gaussian_heatmaps(pts, 64, 3.0))
+    assert np.allclose(p, pts, atol=0.1) and (v > 0.9).all()
+
+
+def test_oracle_heatmaps_peak_at_projections(clip):
+    obj = load_object("chair")
+    f = clip[-1]
+    h = OracleHeatmapper(obj)(f)
+    peaks, val = h.peaks()
+    truth = project(f.camera, f.gt, obj.keypoints)
+    on = val > 0.5
+    assert on.sum() >= 6  # most points, also out-of-view ones, are on the s = 0.5 canvas
+    assert np.abs(peaks[on] - truth[on]).max() < 4.0  # frame px; a heatmap px is 7.5 frame px here
