@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from oovpipe.evaluate.heatmap_accuracy import run_network
-from oovpipe.evaluate.views import BIN_EDGES, TestViews, bin_of, make_test_views
+from oovpipe.evaluate.views import BIN_EDGES, ViewSet, bin_of, make_test_views
 from oovpipe.geometry import Camera, Pose, apply_affine, in_image, invert_affine, pose_error, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.onnx import OnnxHeatmapper
@@ -71,7 +71,7 @@ def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str) -> tupl
     return est.pose, used_prior
 
 
-def _poses_for(name: str, maps_fn, tv: TestViews, obj: ObjectModel, s: float, N: int, stage: str,
+def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: int, stage: str,
                progress=None) -> dict:
     cam = tv.camera
     V = len(tv.images)
@@ -94,7 +94,7 @@ def _poses_for(name: str, maps_fn, tv: TestViews, obj: ObjectModel, s: float, N:
     return {"R": R, "t": t, "ok": ok, "prior": prior, "ms_net": 1000 * t_net / V, "ms_stage": 1000 * t_stage / V}
 
 
-def _epnp_gt(tv: TestViews, obj: ObjectModel, N: int) -> dict:
+def _epnp_gt(tv: ViewSet, obj: ObjectModel, N: int) -> dict:
     """EPnP on the true 2D points inside the crop: the best an in-view-only pipeline could do."""
     cam = tv.camera
     V = len(tv.images)
@@ -113,7 +113,7 @@ def _epnp_gt(tv: TestViews, obj: ObjectModel, N: int) -> dict:
             "ms_stage": 1000 * (time.perf_counter() - t0) / V}
 
 
-def metrics(poses: dict, tv: TestViews, obj: ObjectModel) -> list[dict]:
+def metrics(poses: dict, tv: ViewSet, obj: ObjectModel) -> list[dict]:
     """Per visibility bin: median reprojection (px, original image), translation (% of distance),
     rotation (deg); ADD accuracy at 10% of the diameter; 2D-projection accuracy at 5 px; failures."""
     cam = tv.camera
@@ -163,7 +163,7 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
     cfg.out.mkdir(parents=True, exist_ok=True)
     vpath = cfg.out / f"views-{obj.name}-{cfg.views}-{cfg.seed}-N{N}.npz"
     if vpath.exists():
-        tv = TestViews.load(vpath)
+        tv = ViewSet.load(vpath)
     else:
         tv = make_test_views(obj, cfg.views, N, cfg.seed)
         tv.save(vpath)

@@ -19,7 +19,7 @@ TEST_SEED_OFFSET = 100_003                           # full views never rendered
 
 
 @dataclass(frozen=True)
-class TestViews:
+class ViewSet:
     """``images``: [V x N x N x 3] uint8; ``A``: [V x 2 x 3] full-view px -> input px;
     ``R``, ``t``: [V x 3 x 3], [V x 3] T_cam_obj of the full view; ``visible``: [V];
     ``K``: the full-view intrinsics (``width`` x ``height``)."""
@@ -47,13 +47,13 @@ class TestViews:
                             visible=self.visible, K=self.K, size=[self.width, self.height])
 
     @staticmethod
-    def load(path: Path) -> TestViews:
+    def load(path: Path) -> ViewSet:
         z = np.load(path)
-        return TestViews(str(z["object"]), z["images"], z["A"], z["R"], z["t"], z["visible"], z["K"],
+        return ViewSet(str(z["object"]), z["images"], z["A"], z["R"], z["t"], z["visible"], z["K"],
                          int(z["size"][0]), int(z["size"][1]))
 
 
-def make_test_views(obj: ObjectModel, count: int, N: int, seed: int = 0, progress=None) -> TestViews:
+def make_test_views(obj: ObjectModel, count: int, N: int, seed: int = 0, progress=None) -> ViewSet:
     full_count = max(8, count // 4)
     fulls = render_full_views(obj, full_count, seed + TEST_SEED_OFFSET)
     rng = np.random.default_rng(seed + TEST_SEED_OFFSET + 1)
@@ -66,7 +66,7 @@ def make_test_views(obj: ObjectModel, count: int, N: int, seed: int = 0, progres
         if progress:
             progress(i)
     cam = full_view_camera()
-    return TestViews(obj.name, np.stack([v.image for v in views]), np.stack([v.A for v in views]),
+    return ViewSet(obj.name, np.stack([v.image for v in views]), np.stack([v.A for v in views]),
                      np.stack([fulls[v.full_index].pose.R for v in views]),
                      np.stack([fulls[v.full_index].pose.t for v in views]),
                      np.array([v.visible_fraction for v in views]), cam.K, cam.width, cam.height)

@@ -132,7 +132,9 @@ def shade(mesh: Mesh, pose: Pose, face: np.ndarray, uv: np.ndarray, background: 
         img[mask] = face_rgb[f] * tex
     if rng.random() < cfg.blur_prob:
         img = cv2.GaussianBlur(img, (0, 0), rng.uniform(*cfg.blur_sigma))
-    img += rng.normal(0, rng.uniform(*cfg.noise_std), img.shape).astype(np.float32)
+    std = rng.uniform(*cfg.noise_std)
+    if std > 0:
+        img += rng.standard_normal(img.shape, dtype=np.float32) * std
     return np.clip(img, 0, 255).astype(np.uint8)
 
 

@@ -55,6 +55,7 @@ def texture(name: str) -> np.ndarray:
     return np.ones((s, s, 3), np.float32)
 
 
+@cache
 def texture_stack() -> np.ndarray:
     """All textures as [T x S x S x 3], indexed like ``TEXTURES``."""
     return np.stack([texture(n) for n in TEXTURES])

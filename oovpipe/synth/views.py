@@ -116,7 +116,7 @@ def compose(full: FullView, A: np.ndarray, N: int, rng: np.random.Generator, poo
     if jitter and rng.random() < 0.4:
         img = cv2.GaussianBlur(img, (0, 0), rng.uniform(0.3, 1.0))
     if jitter:
-        img += rng.normal(0, rng.uniform(0, 6), img.shape).astype(np.float32)
+        img += rng.standard_normal(img.shape, dtype=np.float32) * rng.uniform(0, 6)
     return np.clip(img, 0, 255).astype(np.uint8)
 
 

@@ -1,0 +1,54 @@
+"""End-to-end fps of `track` on recordings/chair.mcap with the lite model, per stage, with and
+without Rerun logging; and particle-filter step time for 100 / 1,000 / 10,000 particles.
+Prints JSON. Usage: python benchmarks/track.py [MODEL.onnx] [--frames N]"""
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from oovpipe.heatmaps.onnx import OnnxHeatmapper
+from oovpipe.heatmaps.oracle import OracleHeatmapper
+from oovpipe.io.mcap_source import McapSource
+from oovpipe.io.rerun_log import RerunLogger, open_recording
+from oovpipe.objects import load_object
+from oovpipe.pipeline import make_stage
+from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
+from oovpipe.track import run_track, summarise
+
+ap = argparse.ArgumentParser()
+ap.add_argument("model", nargs="?", default="models/chair_s0.5.onnx")
+ap.add_argument("--frames", type=int, default=150)
+a = ap.parse_args()
+
+obj = load_object("chair")
+frames = list(McapSource("recordings/chair.mcap", max_frames=a.frames))
+hm = OnnxHeatmapper(a.model, threads=2) if Path(a.model).exists() else OracleHeatmapper(obj)
+out = {"model": a.model if Path(a.model).exists() else "oracle (model not found)", "frames": len(frames), "runs": []}
+for tracker in ("particle", "optimise", "pnp"):
+    for log in (False, True):
+        logger = None
+        with tempfile.TemporaryDirectory() as d:
+            if log:
+                logger = RerunLogger(open_recording("save", str(Path(d) / "b.rrd")), obj)
+            t = time.perf_counter()
+            rs = run_track(frames, hm, make_stage(tracker), obj, logger=logger)
+            wall = time.perf_counter() - t
+        s = summarise(rs)
+        out["runs"].append({"tracker": tracker, "logging": log, "fps_end_to_end": len(frames) / wall,
+                            "ms_per_frame": s["ms_per_frame"], "tracked": s["all"].get("tracked")})
+heat = hm(frames[100])
+steps = {}
+for P in (100, 1000, 10000):
+    pf = ParticleFilter(ParticleConfig(particles=P))
+    pf.reset(frames[100].camera, obj, frames[100].gt)
+    pf(frames[100], heat)
+    t = time.perf_counter()
+    for _ in range(10):
+        pf(frames[100], heat)
+    steps[str(P)] = 1000 * (time.perf_counter() - t) / 10
+out["particle_step_ms"] = steps
+print(json.dumps(out, indent=1))
