@@ -47,3 +47,14 @@ train-q2:
     {{bin}}oovpipe export checkpoints/chair_s0.25.pt models/chair_s0.25.onnx
     {{bin}}oovpipe train keyboard --s 0.5 --steps 2500 --threads 1 --out checkpoints/keyboard_s0.5.pt
     {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
+
+# render the Rerun viewer headless (software Vulkan) to a PNG, as a user would see track's output
+screenshot rrd="runs/chair-particle-s0.5.rrd" png="runs/screenshot.png":
+    command -v apt-get >/dev/null && (dpkg -s mesa-vulkan-drivers >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq mesa-vulkan-drivers))
+    XDG_RUNTIME_DIR=/tmp {{bin}}rerun {{rrd}} --headless --window-size 1600x900 --screenshot-to {{png}}
+    @echo "wrote {{png}}"
+
+bench:
+    {{bin}}python benchmarks/render.py
+    {{bin}}python benchmarks/inference.py
+    {{bin}}python benchmarks/track.py

@@ -33,11 +33,13 @@ def blueprint() -> rrb.Blueprint:
             rrb.Vertical(
                 rrb.Spatial3DView(name="object and camera", origin="world"),
                 rrb.TimeSeriesView(name="errors", origin="metrics/error"),
-                rrb.TimeSeriesView(name="visibility, ESS, fps", origin="metrics/run"),
+                rrb.Horizontal(rrb.TimeSeriesView(name="visible fraction, ESS / particles", origin="metrics/run"),
+                               rrb.TimeSeriesView(name="frames per second", origin="metrics/fps")),
+                row_shares=[3, 2, 2],
             ),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline="frame", play_state="following"),
         collapse_panels=True,
     )
 
@@ -91,6 +93,11 @@ class RerunLogger:
                                                      labels=self.names), static=True)
         self._camera_logged = None
 
+    def _jpeg(self, rgb: np.ndarray) -> rr.EncodedImage:
+        # OpenCV's encoder is ~3x faster than the PIL path behind rr.Image(...).compress() (rerun 0.41)
+        ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, self.q])
+        return rr.EncodedImage(contents=buf.tobytes(), media_type="image/jpeg")
+
     def _pinhole(self, entity: str, camera: Camera, with_plane: float | None = None) -> None:
         self.rec.log(entity, rr.Pinhole(image_from_camera=camera.K, resolution=[camera.width, camera.height],
                                         camera_xyz=rr.ViewCoordinates.RDF,
@@ -107,7 +114,7 @@ class RerunLogger:
             if frame.gt is not None:
                 self._pinhole("world/gt_camera/image", cam, 0.1 * self.obj.diameter)
             self._camera_logged = cam
-        rec.log("world/camera/image", rr.Image(frame.image).compress(jpeg_quality=self.q))
+        rec.log("world/camera/image", self._jpeg(frame.image))
         if est_pose is not None:
             T = est_pose.inverse()  # camera in the object (world) frame
             rec.log("world/camera", rr.Transform3D(translation=T.t, mat3x3=T.R))
@@ -124,7 +131,7 @@ class RerunLogger:
                     rr.Points2D(peaks, radii=4, labels=self.names,
                                 colors=np.c_[np.full((len(conf), 2), (255, 60)), (np.clip(conf, 0, 1) * 255)].astype(np.uint8)))
             if self.log_heatmaps:
-                rec.log("heatmaps/canvas", rr.Image(canvas_image(frame, heat)).compress(jpeg_quality=self.q))
+                rec.log("heatmaps/canvas", self._jpeg(canvas_image(frame, heat)))
                 hp = heat.to_heatmap(peaks)
                 rec.log("heatmaps/peaks", rr.Points2D(hp, radii=1.5, labels=self.names, colors=(0, 200, 255)))
                 corners = heat.to_heatmap(np.array([[-0.5, -0.5], [cam.width - 0.5, -0.5], [cam.width - 0.5, cam.height - 0.5],
@@ -151,6 +158,6 @@ class RerunLogger:
             rec.log("metrics/run/ess_fraction", rr.Scalars(extras["ess"] / len(extras["weights"])))
         total = sum(timings.values())
         if total > 0:
-            rec.log("metrics/run/fps_div100", rr.Scalars(1.0 / total / 100))
+            rec.log("metrics/fps/pipeline", rr.Scalars(1.0 / total))
         if extras.get("lost"):
             rec.log("events", rr.TextLog(f"frame {frame.index}: track lost, re-initialising", level="WARN"))
