@@ -8,8 +8,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from oovpipe.heatmaps.onnx import OnnxHeatmapper
 from oovpipe.heatmaps.oracle import OracleHeatmapper
 from oovpipe.io.mcap_source import McapSource

@@ -4,9 +4,9 @@ import subprocess
 import sys
 
 import pytest
+from conftest import rerun_verify
 from typer.testing import CliRunner
 
-from conftest import rerun_verify
 from oovpipe.cli import app
 
 runner = CliRunner()

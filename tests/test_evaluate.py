@@ -19,7 +19,7 @@ def test_views_are_stratified_seeded_and_reload(tmp_path):
     b = make_test_views(obj, 14, 64, seed=3)
     assert np.array_equal(a.images, b.images)
     counts = np.bincount(bin_of(a.visible)[bin_of(a.visible) >= 0], minlength=7)
-    assert counts.sum() >= 12 and counts.max() <= 4  # about the same number per bin
+    assert counts.sum() == 14 and counts.min() == counts.max() == 2  # the same number per bin
     a.save(tmp_path / "v.npz")
     c = ViewSet.load(tmp_path / "v.npz")
     assert np.array_equal(c.images, a.images) and np.allclose(c.R, a.R) and c.object == "chair"

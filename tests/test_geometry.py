@@ -3,8 +3,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from oovpipe.geometry import (Camera, Pose, apply_affine, average_quaternions, canvas_to_input, crop_affine,
-                              invert_affine, pose_error, project, scale_to_canvas, visible_fraction)
+from oovpipe.geometry import (
+    Camera,
+    Pose,
+    apply_affine,
+    average_quaternions,
+    canvas_to_input,
+    crop_affine,
+    invert_affine,
+    pose_error,
+    project,
+    scale_to_canvas,
+    visible_fraction,
+)
 
 quats = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda q: np.linalg.norm(q) > 0.1)
 vec3 = st.lists(st.floats(-5, 5), min_size=3, max_size=3)

@@ -118,7 +118,7 @@ def test_calibration_files(tmp_path):
 
 def test_ros2_bag_from_rosbags(tmp_path):
     """A ROS 2 bag in MCAP written by an independent writer (rosbags) is read, with ground truth."""
-    rosbags = pytest.importorskip("rosbags")
+    pytest.importorskip("rosbags")
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 

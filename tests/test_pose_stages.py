@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import ROOT
+
 from oovpipe.geometry import Pose, project
 from oovpipe.heatmaps.base import Heatmaps, input_affine
 from oovpipe.heatmaps.oracle import OracleHeatmapper

@@ -14,7 +14,7 @@ import numpy as np
 
 from oovpipe.evaluate.heatmap_accuracy import run_network
 from oovpipe.evaluate.views import BIN_EDGES, ViewSet, bin_of, make_test_views
-from oovpipe.geometry import Camera, Pose, apply_affine, in_image, invert_affine, pose_error, project
+from oovpipe.geometry import Camera, Pose, apply_affine, in_image, pose_error, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.onnx import OnnxHeatmapper
 from oovpipe.models import resolve_model
@@ -135,7 +135,7 @@ def metrics(poses: dict, tv: ViewSet, obj: ObjectModel) -> list[dict]:
         sel = bins == b
         okb = sel & poses["ok"]
 
-        def med(x):
+        def med(x, okb=okb):
             return float(np.nanmedian(x[okb])) if okb.any() else float("nan")
 
         rows.append({"visible": f"{BIN_EDGES[b]:.1f}-{BIN_EDGES[b + 1]:.1f}", "views": int(sel.sum()),

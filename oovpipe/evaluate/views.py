@@ -61,7 +61,8 @@ def make_test_views(obj: ObjectModel, count: int, N: int, seed: int = 0, progres
     views = []
     for i in range(count):
         lo = BIN_EDGES[i % nb]
-        v = make_view(fulls, i % full_count, N, rng, "test", target_vis=float(lo + rng.uniform(0.01, 0.09)))
+        # aim at the bin centre and accept only views inside the bin, so that bins fill evenly
+        v = make_view(fulls, i % full_count, N, rng, "test", target_vis=float(lo + 0.05), tries=200, tol=0.045)
         views.append(v)
         if progress:
             progress(i)

@@ -111,7 +111,7 @@ def split(count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 def batch_picture(batch: Batch, s: float, path: Path, rows: int = 4) -> None:
     """PNG: each row an input image beside the max over its heatmaps, drawn on the zoomed-out canvas
     (the input at scale s in its centre), so a person can check the labels."""
-    N, M = batch.images.shape[-1], batch.heatmaps.shape[-1]
+    M = batch.heatmaps.shape[-1]
     tiles = []
     for b in range(min(rows, len(batch.images))):
         img = (batch.images[b].transpose(1, 2, 0) * 255).astype(np.uint8)

@@ -1,7 +1,7 @@
 """``optimise``: the paper's second tracker. Cost images C_i = -log of the normalised, smoothed
 heatmaps; Phi(R, t) = sum_i C_i(p^s_i) minimised from the previous pose (first frame: PnP from
-peaks) with L-BFGS on analytic gradients (cost-image gradients times the projection Jacobian),
-coarse to fine: heavy smoothing first for long-range support, then less."""
+peaks) with damped Newton steps on analytic derivatives (cost-image derivatives times the
+projection Jacobian), coarse to fine: heavy smoothing first for long-range support, then less."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
 from oovpipe.frame import Frame
@@ -24,7 +23,7 @@ from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
 class OptimiserConfig:
     blur_sigmas: tuple[float, ...] = (8.0, 3.0, 0.0)   # heatmap px at M = 128: coarse to fine, first frame
     track_sigmas: tuple[float, ...] = (1.0,)           # from the previous frame's pose
-    iterations: int = 8
+    iterations: int = 15
     eps: float = 1e-6
     lost_score: float = 0.05
     lost_frames: int = 5
@@ -33,26 +32,42 @@ class OptimiserConfig:
 def cost_images(maps: np.ndarray, sigma: float, eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """[n x M x M] heatmaps -> cost images and their x / y gradients, each [n x M x M]."""
     m = maps.astype(np.float32)
-    if sigma > 0:  # OpenCV blurs all maps in one call as the channels of one image
-        m = cv2.GaussianBlur(np.ascontiguousarray(m.transpose(1, 2, 0)), (0, 0), sigma).reshape(m.shape[1], m.shape[2], -1)
-        m = m.transpose(2, 0, 1)
+    if sigma > 0:
+        m = np.stack([cv2.GaussianBlur(h, (0, 0), sigma) for h in m])
     m = m / np.maximum(m.sum((1, 2), keepdims=True), 1e-12)
     C = -np.log(m + eps)
     gy, gx = np.gradient(C, axis=(1, 2))
     return C, gx, gy
 
 
+def downsampled(heat: Heatmaps, factor: int) -> Heatmaps:
+    """The same heatmaps on a grid ``factor`` times coarser (area average): a heavily smoothed
+    cost needs no fine grid, and blurring the small maps is ``factor**2`` times cheaper."""
+    if factor <= 1:
+        return heat
+    M = heat.M // factor
+    small = np.stack([cv2.resize(h, (M, M), interpolation=cv2.INTER_AREA) for h in heat.maps])
+    return Heatmaps(small, heat.s, heat.N, heat.A)
+
+
 class PoseCost:
-    """Phi and its gradient in 6 parameters around ``pose``: a rotation vector (rad) about the
-    object centre, in camera axes, and a translation in object diameters."""
+    """Phi, its gradient and a Gauss-Newton-style Hessian in 6 parameters around a base pose: a
+    rotation vector (rad) about the object centre, in camera axes, and a translation in object
+    diameters. Every derivative is analytic: cost-image derivatives (sampled bilinearly) times the
+    projection Jacobian."""
 
     def __init__(self, heat: Heatmaps, camera: Camera, obj: ObjectModel, sigma: float, eps: float):
+        factor = max(1, int(sigma // 2))
+        heat = downsampled(heat, factor)
         self.heat, self.K, self.obj = heat, camera.K, obj
-        C, gx, gy = cost_images(heat.maps, sigma, eps)
+        C, gx, gy = cost_images(heat.maps, sigma / factor, eps)
+        gxy, gxx = np.gradient(gx, axis=(1, 2))
+        gyy, _ = np.gradient(gy, axis=(1, 2))
         self.cmax = C.max(axis=(1, 2))
         # cost minus its maximum, so that off the map it reads 0, i.e. the map's highest cost
-        self.stack = np.stack([C - self.cmax[:, None, None], gx, gy])
+        self.stack = np.stack([C - self.cmax[:, None, None], gx, gy, gxx, gxy, gyy])
         self.G = heat.s * heat.M / heat.N * heat.A[:, :2]  # d(heatmap px) / d(frame px)
+        self.lever = obj.keypoints - obj.centre
 
     def pose_at(self, base: Pose, x: np.ndarray) -> Pose:
         c, d = self.obj.centre, self.obj.diameter
@@ -61,34 +76,71 @@ class PoseCost:
         t = base.R @ c + base.t - R @ c + d * x[3:]
         return Pose(R, t)
 
-    def __call__(self, base: Pose, x: np.ndarray) -> tuple[float, np.ndarray]:
-        pose = self.pose_at(base, x)
+    def _project(self, pose: Pose):
         X = pose.apply(self.obj.keypoints)                       # [n x 3] camera frame
         Z = np.maximum(X[:, 2], 1e-6)
         uv = X[:, :2] / Z[:, None] * self.K[[0, 1], [0, 1]] + self.K[:2, 2]
-        c0, gx, gy = self.heat.sample(uv[None], self.stack)[:, 0]
-        cost = c0 + self.cmax
-        gh = np.stack([gx, gy], 1)
-        gp = gh @ self.G                                          # dC / d(frame px)   [n x 2]
+        return X, Z, uv
+
+    def cost(self, pose: Pose) -> float:
+        _, _, uv = self._project(pose)
+        return float((self.heat.sample(uv[None], self.stack[:1])[0, 0] + self.cmax).sum())
+
+    def derivatives(self, pose: Pose) -> tuple[float, np.ndarray, np.ndarray]:
+        """(Phi, gradient [6], PSD Hessian approximation [6 x 6]) at ``pose`` (x = 0)."""
+        X, Z, uv = self._project(pose)
+        c0, gx, gy, gxx, gxy, gyy = self.heat.sample(uv[None], self.stack)[:, 0]
         fx, fy = self.K[0, 0], self.K[1, 1]
-        gX = np.stack([gp[:, 0] * fx / Z, gp[:, 1] * fy / Z,
-                       -(gp[:, 0] * fx * X[:, 0] + gp[:, 1] * fy * X[:, 1]) / Z**2], 1)   # dC / dX  [n x 3]
-        v = (self.obj.keypoints - self.obj.centre) @ pose.R.T    # R (X_obj - c): the lever of the rotation
-        g_rot = np.cross(v, gX).sum(0)
-        g_t = gX.sum(0) * self.obj.diameter
-        return float(cost.sum()), np.concatenate([g_rot, g_t])
+        n = len(Z)
+        P = np.zeros((n, 2, 3))                                   # d(frame px) / dX
+        P[:, 0, 0], P[:, 0, 2] = fx / Z, -fx * X[:, 0] / Z**2
+        P[:, 1, 1], P[:, 1, 2] = fy / Z, -fy * X[:, 1] / Z**2
+        v = self.lever @ pose.R.T                                 # R (X_obj - c): the lever of the rotation
+        dX = np.zeros((n, 3, 6))
+        dX[:, :, :3] = -_skew(v)                                  # d(dR v)/d(omega) at 0 = -[v]x
+        dX[:, :, 3:] = np.eye(3) * self.obj.diameter
+        J = np.einsum("ij,njk,nkl->nil", self.G, P, dX)           # d(heatmap px) / dx   [n x 2 x 6]
+        gh = np.stack([gx, gy], 1)
+        grad = np.einsum("nil,ni->l", J, gh)
+        Hc = np.stack([np.stack([gxx, gxy], 1), np.stack([gxy, gyy], 1)], 1)   # [n x 2 x 2]
+        w, V = np.linalg.eigh(Hc)
+        Hc = np.einsum("nij,nj,nkj->nik", V, np.maximum(w, 1e-3), V)  # keep it positive definite
+        H = np.einsum("nil,nij,njm->lm", J, Hc, J)
+        return float((c0 + self.cmax).sum()), grad, H
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    S = np.zeros(v.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    S[..., 1, 0], S[..., 2, 0], S[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return S
 
 
 def refine(heat: Heatmaps, camera: Camera, obj: ObjectModel, init: Pose, cfg: OptimiserConfig,
            sigmas: tuple[float, ...] | None = None) -> tuple[Pose, float]:
-    """Coarse-to-fine minimisation of Phi from ``init``; returns the pose and the final cost."""
+    """Coarse-to-fine minimisation of Phi from ``init`` by damped Newton steps (Levenberg-Marquardt
+    on the analytic gradient and PSD Hessian); returns the pose and the final cost."""
     pose, cost = init, np.inf
     for sigma in sigmas or cfg.blur_sigmas:
         f = PoseCost(heat, camera, obj, sigma * heat.M / 128, cfg.eps)
-        res = minimize(lambda x, base=pose: f(base, x), np.zeros(6), jac=True, method="L-BFGS-B",
-                       options={"maxiter": cfg.iterations})
-        pose, cost = f.pose_at(pose, res.x), float(res.fun)
-    return pose, cost
+        cost, g, H = f.derivatives(pose)
+        lam = 1e-2
+        for _ in range(cfg.iterations):
+            A = H + lam * (np.diag(np.diag(H)) + 1e-6 * np.trace(H) / 6 * np.eye(6) + 1e-9 * np.eye(6))
+            step = -np.linalg.solve(A, g)
+            cand = f.pose_at(pose, step)
+            c1 = f.cost(cand)
+            if c1 < cost:
+                pose, lam = cand, max(lam * 0.3, 1e-6)
+                done = cost - c1 < 1e-6 * abs(cost) or np.abs(step).max() < 1e-7
+                cost, g, H = f.derivatives(pose)
+                if done:
+                    break
+            else:
+                lam *= 10
+                if lam > 1e8:
+                    break
+    return pose, float(cost)
 
 
 class Optimiser:

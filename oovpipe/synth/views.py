@@ -79,10 +79,11 @@ class View:
 
 
 def sample_affine(full: FullView, N: int, rng: np.random.Generator, target_vis: float | None = None,
-                  tries: int = 30) -> tuple[np.ndarray, float]:
+                  tries: int = 30, tol: float = 0.05) -> tuple[np.ndarray, float]:
     """A random similarity (rotation +-30 deg, zoom, shift) from full-view px to N x N input px.
 
-    With ``target_vis`` (0.3..1), draws until the visible fraction rounds to within 0.05 of it.
+    With ``target_vis`` (0.3..1), draws until the visible fraction is within ``tol`` of it
+    (``tries`` draws at most; then the closest).
     """
     kp = full.keypoints
     c = kp.mean(0)
@@ -96,7 +97,7 @@ def sample_affine(full: FullView, N: int, rng: np.random.Generator, target_vis: 
         A = cv2.getRotationMatrix2D((float(c[0] + shift[0]), float(c[1] + shift[1])), angle, scale)
         A[:, 2] += (N - 1) / 2 - (c + shift)
         vis = visible_fraction(apply_affine(A, kp), N, N)
-        if target_vis is None or abs(vis - target_vis) <= 0.05:
+        if target_vis is None or abs(vis - target_vis) <= tol:
             return A, vis
         if best is None or abs(vis - target_vis) < abs(best[1] - target_vis):
             best = (A, vis)
@@ -121,9 +122,9 @@ def compose(full: FullView, A: np.ndarray, N: int, rng: np.random.Generator, poo
 
 
 def make_view(full_views: list[FullView], index: int, N: int, rng: np.random.Generator, pool: str,
-              target_vis: float | None = None, jitter: bool = True) -> View:
+              target_vis: float | None = None, jitter: bool = True, tries: int = 30, tol: float = 0.05) -> View:
     full = full_views[index]
-    A, vis = sample_affine(full, N, rng, target_vis)
+    A, vis = sample_affine(full, N, rng, target_vis, tries, tol)
     kp = apply_affine(A, full.keypoints)
     return View(compose(full, A, N, rng, pool, jitter), kp, in_image(kp, N, N), vis, A, index)
 
