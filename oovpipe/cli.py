@@ -84,6 +84,7 @@ def train(
     out: Annotated[Path | None, typer.Option(help="Checkpoint path [default: checkpoints/OBJECT[_hourglass]_sS.pt].")] = None,
     resume: Annotated[bool, typer.Option(help="Resume from OUT if it exists.")] = True,
     picture: Annotated[Path | None, typer.Option(help="Write a PNG of the first batch (image beside heatmaps).")] = None,
+    init_from: Annotated[Path | None, typer.Option(help="Start from this checkpoint's weights where shapes fit.")] = None,
 ) -> None:
     """Train a heatmap network on synthetic views (or COCO-labelled photos).
 
@@ -96,7 +97,7 @@ def train(
 
     cfg = TrainConfig(object=object, s=s, arch=arch.value, config=config.value, data=data, steps=steps, batch=batch,
                       lr=lr, sigma=sigma, full_views=full_views, seed=seed, threads=threads, device=device,
-                      val_every=val_every)
+                      val_every=val_every, init_from=str(init_from) if init_from else None)
     out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
     with _progress() as bar:
         task = bar.add_task(f"train {out.name}", total=steps, info="")
@@ -298,6 +299,7 @@ def track(
     rrd: Annotated[Path | None, typer.Option(help="Rerun file [default: runs/<rec>-<tracker>-<model>.rrd].")] = None,
     out_mcap: Annotated[Path | None, typer.Option(help="Also write the estimates (/oovpipe/estimate) to this MCAP.")] = None,
     particles: Annotated[int, typer.Option(min=1, help="Particle count (particle tracker).")] = 1000,
+    weighting: Annotated[str, typer.Option(help="Particle weights: sum (the paper's sum of heatmap values) or loglik.")] = "sum",
     heatmaps: Annotated[bool, typer.Option(help="Log heatmaps to Rerun (--no-heatmaps: faster, smaller).")] = True,
     log: Annotated[bool, typer.Option(help="Log to Rerun at all (--no-log for timing).")] = True,
     init: Annotated[str, typer.Option(help="Initial pose: pnp (from the first frame's heatmaps) or gt.")] = "pnp",
@@ -323,12 +325,14 @@ def track(
     """
     from oovpipe.pipeline import TrackOptions, run_track_command
 
+    if weighting not in ("sum", "loglik"):
+        raise typer.BadParameter("--weighting must be sum or loglik")
     if init not in ("pnp", "gt"):
         raise typer.BadParameter("--init must be pnp or gt")
     if rec is None and camera is None and video is None:
         raise typer.BadParameter("give a recording, --camera or --video")
     opts = TrackOptions(rec=rec, model=model, tracker=tracker.value, rrd=rrd, out_mcap=out_mcap, particles=particles,
-                        log_heatmaps=heatmaps, log=log, init=init, oracle=oracle, spawn=spawn, connect=connect,
+                        weighting=weighting, log_heatmaps=heatmaps, log=log, init=init, oracle=oracle, spawn=spawn, connect=connect,
                         camera=camera, video=video, calib=calib, object=object, record=record_to,
                         image_topic=image_topic, max_frames=max_frames, threads=threads, seed=seed)
     summary = run_track_command(opts, _progress)

@@ -87,7 +87,7 @@ def test_console_script_has_no_traceback(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr and "not an MCAP file" in r.stderr
 
 
-def test_record_from_video_and_live_track(tmp_path, tiny_rec):
+def test_record_from_video_and_live_track(tmp_path, tiny_rec, tiny_model):
     """A video file stands in for the camera: record it, and track it live with --record."""
     import cv2
 
@@ -107,7 +107,13 @@ def test_record_from_video_and_live_track(tmp_path, tiny_rec):
     assert r.exit_code == 0, r.output
     assert len(list(McapSource(out))) == 12 and McapSource(out).object_name == "chair"
     live = tmp_path / "live.mcap"
-    r = runner.invoke(app, ["track", "--video", str(video), "--calib", str(cal), "--object", "chair", "--tracker",
-                            "pnp", "--oracle", "--record", str(live), "--no-log"])
+    r = runner.invoke(app, ["track", "--video", str(video), "--calib", str(cal), "--object", "chair", "--model",
+                            str(tiny_model), "--tracker", "pnp", "--record", str(live), "--no-log"])
+    assert r.exit_code == 0, r.output
+    rec = McapSource(live)
+    assert rec.object_name == "chair" and len(list(rec)) == 12
+    assert {t.topic for t in rec.topics} >= {"/camera/image", "/camera/calibration"}
     # no ground truth in a live feed: the oracle cannot run, and says so in one line
+    r = runner.invoke(app, ["track", "--video", str(video), "--calib", str(cal), "--object", "chair", "--oracle",
+                            "--no-log"])
     assert r.exit_code == 2 and "ground-truth" in r.output

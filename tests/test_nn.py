@@ -82,6 +82,12 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path, monkeypatch):
     assert load_checkpoint(ck)["step"] == 4
     with pytest.raises(UserError, match="another config"):
         train(TrainConfig(**{**cfg.__dict__, "lr": 1e-4}), ck, resume=True)
+    # weights carry over to an object with another number of points, all but the output layer
+    kb = tmp_path / "kb.pt"
+    train(TrainConfig(**{**cfg.__dict__, "object": "keyboard", "steps": 1, "val_every": 1, "init_from": str(ck)}), kb,
+          resume=False)
+    kbw, chw = load_checkpoint(kb)["model"], first["model"]
+    assert kbw["head.weight"].shape[0] == 4 and chw["head.weight"].shape[0] == 10
     onnx_path = tmp_path / "m.onnx"
     info = export(ck, onnx_path)
     assert info["max_abs_diff"] < 1e-4

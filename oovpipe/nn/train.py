@@ -41,6 +41,7 @@ class TrainConfig:
     seed: int = 0
     threads: int = 2
     device: str = "cpu"
+    init_from: str | None = None     # a checkpoint whose weights start this run (shapes that fit)
 
 
 def build_model(arch: str, config: str, num_points: int) -> nn.Module:
@@ -119,6 +120,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     val_batch = make_batch(full, np.resize(val_idx, cfg.val_views), np.random.default_rng(cfg.seed + 1), cfg.s,
                            N, M, sigma, pool="train", jitter=False)
     model = build_model(cfg.arch, cfg.config, len(obj.keypoints)).to(device)
+    if cfg.init_from:
+        _init_weights(model, Path(cfg.init_from))
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.steps, pct_start=0.15)
     step, history, elapsed = 0, [], 0.0
@@ -162,6 +165,18 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     if world > 1:
         dist.barrier()
     return {"history": history, "elapsed_s": time.time() - t0}
+
+
+def _init_weights(model: nn.Module, ckpt_path: Path) -> None:
+    """Start from another run's weights where the shapes fit (e.g. all but the output layer when the
+    object has another number of points): on a CPU budget this saves most of the training."""
+    src = load_checkpoint(ckpt_path)["model"]
+    own = model.state_dict()
+    fit = {k: v for k, v in src.items() if k in own and own[k].shape == v.shape}
+    if not fit:
+        raise UserError(f"{ckpt_path}: no weights fit this network; give a checkpoint of the same arch and config")
+    own.update(fit)
+    model.load_state_dict(own)
 
 
 def _save(out: Path, model, opt, sched, step, history, cfg, obj, elapsed) -> None:
