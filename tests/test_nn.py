@@ -68,7 +68,7 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path, monkeypatch):
     from oovpipe.heatmaps.onnx import OnnxHeatmapper
     from oovpipe.heatmaps.torch import TorchHeatmapper
     from oovpipe.nn.export import export
-    from oovpipe.nn.train import TrainConfig, load_checkpoint, train
+    from oovpipe.nn.train import TrainConfig, build_model, load_checkpoint, train
 
     monkeypatch.chdir(tmp_path)
     cfg = TrainConfig(config="tiny", steps=4, batch=2, full_views=10, val_views=4, val_every=2, threads=1)
@@ -88,6 +88,9 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path, monkeypatch):
           resume=False)
     kbw, chw = load_checkpoint(kb)["model"], first["model"]
     assert kbw["head.weight"].shape[0] == 4 and chw["head.weight"].shape[0] == 10
+    fresh = build_model("renet", "tiny", 4).state_dict()["encoder.0.0.weight"]
+    moved = (kbw["encoder.0.0.weight"] - chw["encoder.0.0.weight"]).abs().max()
+    assert moved < 1e-2 < (fresh - chw["encoder.0.0.weight"]).abs().max()  # started from the chair's weights
     onnx_path = tmp_path / "m.onnx"
     info = export(ck, onnx_path)
     assert info["max_abs_diff"] < 1e-4
