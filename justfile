@@ -26,27 +26,34 @@ recordings:
     {{bin}}oovpipe synth screen --out recordings/screen.mcap --trajectory approach --frames 300 --seed 1 --overwrite
     {{bin}}oovpipe synth keyboard --out recordings/keyboard.mcap --trajectory approach --frames 300 --seed 0 --overwrite
 
-# the shipped models, in two queues that run side by side on the two cores (1 torch thread each)
-train-all: 
+# the shipped models: two queues side by side on the two cores (1 torch thread each). The later
+# models start from chair_s0.5's weights (--init-from): on a CPU budget that saves most of the steps.
+train-all:
     just train-q1 & just train-q2 & wait
 
 train-q1:
     {{bin}}oovpipe train chair --s 0.5 --steps 4000 --threads 1 --out checkpoints/chair_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx
-    {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 3000 --threads 1 --out checkpoints/chair_hourglass_s0.5.pt
-    {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
-    {{bin}}oovpipe train screen --s 0.5 --steps 2500 --threads 1 --out checkpoints/screen_s0.5.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 1200 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/screen_s0.5.pt
     {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
-    {{bin}}oovpipe train chair --s 0.33 --steps 2500 --threads 1 --out checkpoints/chair_s0.33.pt
-    {{bin}}oovpipe export checkpoints/chair_s0.33.pt models/chair_s0.33.onnx
+    {{bin}}oovpipe train keyboard --s 0.5 --steps 1200 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/keyboard_s0.5.pt
+    {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
+    {{bin}}oovpipe train chair --s 0.25 --steps 1000 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.25.pt
+    {{bin}}oovpipe export checkpoints/chair_s0.25.pt models/chair_s0.25.onnx
 
 train-q2:
     {{bin}}oovpipe train chair --s 1 --steps 3500 --threads 1 --out checkpoints/chair_s1.pt
     {{bin}}oovpipe export checkpoints/chair_s1.pt models/chair_s1.onnx
-    {{bin}}oovpipe train chair --s 0.25 --steps 3000 --threads 1 --out checkpoints/chair_s0.25.pt
-    {{bin}}oovpipe export checkpoints/chair_s0.25.pt models/chair_s0.25.onnx
-    {{bin}}oovpipe train keyboard --s 0.5 --steps 2500 --threads 1 --out checkpoints/keyboard_s0.5.pt
-    {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
+    {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 2000 --threads 1 --out checkpoints/chair_hourglass_s0.5.pt
+    {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
+
+# the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare
+eval-all:
+    for m in s0.5 s1 s0.25 hourglass_s0.5; do [ -f models/chair_$m.onnx ] && {{bin}}oovpipe evaluate-heatmaps $m --views 500 --json runs/eval-chair_$m.json || true; done
+    for o in screen keyboard; do [ -f models/${o}_s0.5.onnx ] && {{bin}}oovpipe evaluate-heatmaps s0.5 --object $o --views 500 --json runs/eval-${o}_s0.5.json || true; done
+    for o in chair screen keyboard; do {{bin}}oovpipe track recordings/$o.mcap --summary-json runs/track-$o-s0.5.json || true; done
+    {{bin}}oovpipe track recordings/chair.mcap --model s1 --summary-json runs/track-chair-s1.json || true
+    for t in particle optimise pnp; do {{bin}}oovpipe track recordings/chair.mcap --oracle --tracker $t --no-log --summary-json runs/track-chair-oracle-$t.json; done
 
 # render the Rerun viewer headless (software Vulkan) to a PNG, as a user would see track's output
 screenshot rrd="runs/chair-particle-s0.5.rrd" png="runs/screenshot.png":

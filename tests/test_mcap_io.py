@@ -171,3 +171,6 @@ def test_rerun_mcap_check_and_convert(tiny_rec, tmp_path):
                           timeout=120)
     assert conv.returncode == 0, conv.stderr
     assert out.stat().st_size > 10_000
+    from conftest import rerun_verify
+
+    assert rerun_verify(out).returncode == 0
