@@ -85,6 +85,8 @@ def train(
     resume: Annotated[bool, typer.Option(help="Resume from OUT if it exists.")] = True,
     picture: Annotated[Path | None, typer.Option(help="Write a PNG of the first batch (image beside heatmaps).")] = None,
     init_from: Annotated[Path | None, typer.Option(help="Start from this checkpoint's weights where shapes fit.")] = None,
+    full_circle: Annotated[bool, typer.Option(help="Views from all azimuths, not only the object's [views] envelope.")] = False,
+    stop_at: Annotated[int | None, typer.Option(help="End this run at step K (schedule of --steps kept; resumable).")] = None,
 ) -> None:
     """Train a heatmap network on synthetic views (or COCO-labelled photos).
 
@@ -97,7 +99,8 @@ def train(
 
     cfg = TrainConfig(object=object, s=s, arch=arch.value, config=config.value, data=data, steps=steps, batch=batch,
                       lr=lr, sigma=sigma, full_views=full_views, seed=seed, threads=threads, device=device,
-                      val_every=val_every, init_from=str(init_from) if init_from else None)
+                      val_every=val_every, init_from=str(init_from) if init_from else None,
+                      full_circle=full_circle)
     out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
     with _progress() as bar:
         task = bar.add_task(f"train {out.name}", total=steps, info="")
@@ -106,7 +109,7 @@ def train(
             val = {k[4:]: round(v, 3) for k, v in row.items() if k.startswith("val_")}
             bar.update(task, completed=row["step"], info=f"loss {row['loss']:.4f} " + (str(val) if val else ""))
 
-        result = run_train(cfg, out, resume=resume, progress=show, picture=picture)
+        result = run_train(cfg, out, resume=resume, progress=show, picture=picture, stop_at=stop_at)
     if result["history"]:
         typer.echo(f"saved {out} ({result['elapsed_s']:.0f} s); last validation: {result['history'][-1]}")
 

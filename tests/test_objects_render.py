@@ -33,6 +33,7 @@ def test_user_object_with_obj_mesh(tmp_path):
     ('name = "x"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0]]\n', "points"),
     ('name = "x"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n[[parts]]\ncenter = [0, 0, 0]\n', "size"),
     ('name = \n', "TOML"),
+    ('name = "x"\n[views]\nazimuth_deg = [10, -10]\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "views"),
 ])
 def test_malformed_object_names_the_field(tmp_path, text, field):
     p = tmp_path / "bad.toml"
@@ -75,3 +76,14 @@ def test_render_close_up_clips_and_reports_visibility():
     r = render(obj, cam, pose, np.random.default_rng(1))
     assert r.visible_fraction < 0.6 and not r.in_image.all()
     assert r.mask.mean() > 0.05
+
+
+def test_viewing_envelope_bounds_training_views():
+    from oovpipe.synth.views import full_view_camera, random_viewpoint
+
+    obj = load_object("chair")
+    assert obj.view_azimuth_deg == (-90.0, 90.0)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        eye = random_viewpoint(obj, rng, full_view_camera()).camera_centre() - obj.centre
+        assert eye[1] < 0.05 * obj.diameter  # in front of the chair (-y), never behind it

@@ -26,7 +26,8 @@ CACHE_DIR = Path("runs/cache")
 
 def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None) -> list[FullView]:
     """Rendered full views, cached on disk under runs/cache (they are the same for every s)."""
-    path = CACHE_DIR / f"{obj.name}-{count}-{seed}-{FULL_SIZE}.npz"
+    az = "_".join(f"{a:g}" for a in obj.view_azimuth_deg + obj.view_elevation_deg)
+    path = CACHE_DIR / f"{obj.name}-{count}-{seed}-{FULL_SIZE}-{az}.npz"
     if path.exists():
         with np.load(path) as z:  # each z[key] reads the whole array again: read each once
             rgb, alpha, kp = z["rgb"], z["alpha"], z["kp"]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +42,7 @@ class TrainConfig:
     threads: int = 2
     device: str = "cpu"
     init_from: str | None = None     # a checkpoint whose weights start this run (shapes that fit)
+    full_circle: bool = False        # views from all azimuths, not only the object's envelope
 
 
 def build_model(arch: str, config: str, num_points: int) -> nn.Module:
@@ -102,13 +103,17 @@ def validate(model: nn.Module, val_batch, cfg: TrainConfig, N: int, device) -> d
             "out_pck10_vis<0.5": pck(out & lo[:, None], 0.1)}
 
 
-def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, picture: Path | None = None) -> dict:
-    """Train and save ``out`` (a checkpoint, rewritten at every validation). Returns the history."""
+def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, picture: Path | None = None,
+          stop_at: int | None = None) -> dict:
+    """Train and save ``out`` (a checkpoint, rewritten at every validation). Returns the history.
+    ``stop_at``: end this run at that step (the schedule stays that of ``cfg.steps``; resume later)."""
     rank, world = _dist_info()
     torch.manual_seed(cfg.seed + rank)
     torch.set_num_threads(cfg.threads)
     device = torch.device(cfg.device)
     obj = load_object(cfg.object)
+    if cfg.full_circle:
+        obj = replace(obj, view_azimuth_deg=(-180.0, 180.0))
     net = CONFIGS[cfg.config]
     N = M = net.N
     sigma = cfg.sigma * M / 128
@@ -138,7 +143,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     model.train()
     t0 = time.time() - elapsed
     loss_avg = None
-    while step < cfg.steps:
+    while step < min(cfg.steps, stop_at or cfg.steps):
         batch = make_batch(full, rng.choice(train_idx, cfg.batch), rng, cfg.s, N, M, sigma)
         if picture is not None and step == 0 and rank == 0:
             batch_picture(batch, cfg.s, picture)
@@ -154,7 +159,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
         step += 1
         loss_avg = loss.item() if loss_avg is None else 0.98 * loss_avg + 0.02 * loss.item()
         row = {"step": step, "loss": loss_avg, "lr": sched.get_last_lr()[0]}
-        if step % cfg.val_every == 0 or step == cfg.steps:
+        if step % cfg.val_every == 0 or step == cfg.steps or step == stop_at:
             row.update({"val_" + k: v for k, v in validate(model, val_batch, cfg, N, device).items()})
             row["elapsed_s"] = time.time() - t0
             history.append(row)

@@ -51,6 +51,10 @@ class ObjectModel:
     keypoint_names: tuple[str, ...]
     keypoints: np.ndarray
     mesh: Mesh
+    # where cameras are expected: azimuth (deg) from the object's front (-y) and elevation (deg);
+    # training and test views are drawn from this envelope
+    view_azimuth_deg: tuple[float, float] = (-180.0, 180.0)
+    view_elevation_deg: tuple[float, float] = (3.0, 57.0)
 
     @property
     def diameter(self) -> float:
@@ -139,7 +143,15 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
             except (ValueError, TypeError):
                 raise UserError(f"{pw}: 'center', 'size' and 'color' must be 3 numbers each") from None
         mesh = merge_meshes(meshes)
-    return ObjectModel(str(name), tuple(map(str, names)), pts, mesh)
+    views = data.get("views", {})
+    try:
+        az = tuple(float(x) for x in views.get("azimuth_deg", (-180.0, 180.0)))
+        el = tuple(float(x) for x in views.get("elevation_deg", (3.0, 57.0)))
+    except (TypeError, ValueError):
+        raise UserError(f"{where}: fields 'views.azimuth_deg' and 'views.elevation_deg' must be [min, max] in degrees") from None
+    if len(az) != 2 or len(el) != 2 or az[0] >= az[1] or el[0] >= el[1]:
+        raise UserError(f"{where}: fields 'views.azimuth_deg' and 'views.elevation_deg' must be [min, max] with min < max")
+    return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el)
 
 
 BUILTINS = ("chair", "screen", "keyboard")

@@ -38,8 +38,8 @@ def full_view_camera() -> Camera:
 
 def random_viewpoint(obj: ObjectModel, rng: np.random.Generator, camera: Camera) -> Pose:
     """A camera on a sphere around the object, far enough that all of it is in view."""
-    az = rng.uniform(0, 2 * np.pi)
-    el = rng.uniform(0.05, 1.0)
+    az = -np.pi / 2 + np.radians(rng.uniform(*obj.view_azimuth_deg))  # azimuth 0: in front (-y)
+    el = np.radians(rng.uniform(*obj.view_elevation_deg))
     r = obj.diameter / 2 / np.tan(np.radians(FULL_HFOV) / 2) * rng.uniform(1.05, 1.3)
     eye = obj.centre + r * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     pose = Pose.look_at(eye, obj.centre + rng.normal(0, 0.03 * obj.diameter, 3))
