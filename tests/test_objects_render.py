@@ -33,7 +33,8 @@ def test_user_object_with_obj_mesh(tmp_path):
     ('name = "x"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0]]\n', "points"),
     ('name = "x"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n[[parts]]\ncenter = [0, 0, 0]\n', "size"),
     ('name = \n', "TOML"),
-    ('name = "x"\n[views]\nazimuth_deg = [10, -10]\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "views"),
+    ('name = "x"\n[views]\nazimuth_deg = [10, -10]\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n'
+     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "views"),
 ])
 def test_malformed_object_names_the_field(tmp_path, text, field):
     p = tmp_path / "bad.toml"
