@@ -174,3 +174,25 @@ def test_rerun_mcap_check_and_convert(tiny_rec, tmp_path):
     from conftest import rerun_verify
 
     assert rerun_verify(out).returncode == 0
+
+
+def test_ctrl_c_leaves_a_valid_finished_file(tmp_path):
+    p = tmp_path / "cut.mcap"
+    with pytest.raises(KeyboardInterrupt):
+        with RecordingWriter(p, {"object": "chair"}) as w:
+            w.calibration(Camera.from_fov(64, 48), 0)
+            for i in range(5):
+                w.image(np.full((48, 64, 3), i, np.uint8), 10 + i)
+            raise KeyboardInterrupt
+    src = McapSource(p)
+    assert not src.truncated and len(list(src)) == 5
+
+
+def test_nan_calibration_is_a_clear_error(tmp_path):
+    p = tmp_path / "nan.mcap"
+    cam = Camera(np.array([[np.nan, 0, 32], [0, 50, 24], [0, 0, 1]]), 64, 48)
+    with RecordingWriter(p) as w:
+        w.calibration(cam, 0)
+        w.image(np.zeros((48, 64, 3), np.uint8), 1)
+    with pytest.raises(UserError, match="corrupt foxglove.CameraCalibration"):
+        McapSource(p)
