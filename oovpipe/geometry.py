@@ -106,11 +106,14 @@ def project(camera: Camera, pose: Pose, pts_obj: np.ndarray) -> np.ndarray:
     return uv @ camera.K[:2, :2].T + camera.K[:2, 2]
 
 
-def project_batch(K: np.ndarray, R: np.ndarray, t: np.ndarray, pts_obj: np.ndarray) -> np.ndarray:
-    """Vectorised projection of P poses. R: [P x 3 x 3], t: [P x 3], pts: [n x 3] -> [P x n x 2]."""
+def project_batch(K: np.ndarray, R: np.ndarray, t: np.ndarray, pts_obj: np.ndarray,
+                  return_depth: bool = False):
+    """Vectorised projection of P poses. R: [P x 3 x 3], t: [P x 3], pts: [n x 3] -> [P x n x 2]
+    (and the camera-frame depths [P x n] with ``return_depth``)."""
     pc = np.einsum("pij,nj->pni", R, pts_obj) + t[:, None, :]
     z = np.maximum(pc[..., 2:3], 1e-6)
-    return (pc[..., :2] / z) @ K[:2, :2].T + K[:2, 2]
+    uv = (pc[..., :2] / z) @ K[:2, :2].T + K[:2, 2]
+    return (uv, pc[..., 2]) if return_depth else uv
 
 
 # ---- eq. 2 label scaling, between network-input pixels (N x N) and heatmap pixels (M x M) ----

@@ -76,9 +76,9 @@ class ParticleFilter:
 
     def _weights(self, heat: Heatmaps) -> np.ndarray:
         Rm = Rotation.from_quat(self.q).as_matrix()
-        uv = project_batch(self.camera.K, Rm, self.t, self.obj.keypoints)      # [P x n x 2]
+        uv, depth = project_batch(self.camera.K, Rm, self.t, self.obj.keypoints, return_depth=True)  # [P x n x 2]
         h = heat.sample(uv)                                                     # [P x n]
-        behind = (np.einsum("pij,nj->pni", Rm, self.obj.keypoints)[..., 2] + self.t[:, None, 2] <= 0).any(1)
+        behind = (depth <= 0).any(1)
         if self.cfg.weighting == "sum":
             w = h.sum(1) ** self.cfg.power
         else:
