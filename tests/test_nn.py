@@ -151,3 +151,16 @@ def test_torchrun_ddp_two_processes(tmp_path):
     from oovpipe.nn.train import load_checkpoint
 
     assert load_checkpoint(out)["step"] == 3
+
+
+def test_training_is_seeded_and_reproducible(tmp_path, monkeypatch):
+    from oovpipe.nn.train import TrainConfig, load_checkpoint, train
+
+    monkeypatch.chdir(tmp_path)
+    cfg = TrainConfig(config="tiny", steps=2, batch=2, full_views=10, val_views=4, val_every=2, threads=1)
+    train(cfg, tmp_path / "a.pt", resume=False)
+    train(cfg, tmp_path / "b.pt", resume=False)
+    train(TrainConfig(**{**cfg.__dict__, "seed": 1}), tmp_path / "c.pt", resume=False)
+    a, b, c = (load_checkpoint(tmp_path / f"{k}.pt")["model"] for k in "abc")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)
