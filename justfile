@@ -38,20 +38,20 @@ train-q1:
     {{bin}}oovpipe train chair --s 0.5 --steps 4000 --stop-at 2250 --full-circle --threads 1 --out checkpoints/chair_s0.5_stage1.pt
     {{bin}}oovpipe train chair --s 0.5 --steps 2000 --threads 1 --init-from checkpoints/chair_s0.5_stage1.pt --out checkpoints/chair_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx
-    {{bin}}oovpipe train screen --s 0.5 --steps 1000 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/screen_s0.5.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 800 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/screen_s0.5.pt
     {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
-    {{bin}}oovpipe train keyboard --s 0.5 --steps 1000 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/keyboard_s0.5.pt
+    {{bin}}oovpipe train keyboard --s 0.5 --steps 800 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/keyboard_s0.5.pt
     {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
-    {{bin}}oovpipe train chair --s 0.25 --steps 800 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.25.pt
+    {{bin}}oovpipe train chair --s 0.25 --steps 600 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.25.pt
     {{bin}}oovpipe export checkpoints/chair_s0.25.pt models/chair_s0.25.onnx
 
 train-q2:
     {{bin}}oovpipe train chair --s 1 --steps 3500 --stop-at 1750 --full-circle --threads 1 --out checkpoints/chair_s1_stage1.pt
     {{bin}}oovpipe train chair --s 1 --steps 1200 --threads 1 --init-from checkpoints/chair_s1_stage1.pt --out checkpoints/chair_s1.pt
     {{bin}}oovpipe export checkpoints/chair_s1.pt models/chair_s1.onnx
-    {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 1500 --threads 1 --out checkpoints/chair_hourglass_s0.5.pt
+    {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 900 --threads 1 --out checkpoints/chair_hourglass_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
-    {{bin}}oovpipe train chair --s 0.33 --steps 800 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.33.pt
+    {{bin}}oovpipe train chair --s 0.33 --steps 600 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.33.pt
     {{bin}}oovpipe export checkpoints/chair_s0.33.pt models/chair_s0.33.onnx
 
 # the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare
