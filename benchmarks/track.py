@@ -32,21 +32,25 @@ for tracker in ("particle", "optimise", "pnp"):
         with tempfile.TemporaryDirectory() as d:
             if log:
                 logger = RerunLogger(open_recording("save", str(Path(d) / "b.rrd")), obj)
-            t = time.perf_counter()
-            rs = run_track(frames, hm, make_stage(tracker), obj, logger=logger)
-            wall = time.perf_counter() - t
+            t, c = time.perf_counter(), time.process_time()
+            # end to end: MCAP reading and JPEG decoding are inside the timing
+            rs = run_track(McapSource("recordings/chair.mcap", max_frames=a.frames), hm, make_stage(tracker), obj,
+                           logger=logger)
+            wall, cpu = time.perf_counter() - t, time.process_time() - c
         s = summarise(rs)
         out["runs"].append({"tracker": tracker, "logging": log, "fps_end_to_end": len(frames) / wall,
+                            "fps_per_cpu_s": len(frames) / cpu,
                             "ms_per_frame": s["ms_per_frame"], "tracked": s["all"].get("tracked")})
-heat = hm(frames[100])
+f = frames[len(frames) // 2]
+heat = hm(f)
 steps = {}
 for P in (100, 1000, 10000):
     pf = ParticleFilter(ParticleConfig(particles=P))
-    pf.reset(frames[100].camera, obj, frames[100].gt)
-    pf(frames[100], heat)
+    pf.reset(f.camera, obj, f.gt)
+    pf(f, heat)
     t = time.perf_counter()
     for _ in range(10):
-        pf(frames[100], heat)
+        pf(f, heat)
     steps[str(P)] = 1000 * (time.perf_counter() - t) / 10
 out["particle_step_ms"] = steps
 print(json.dumps(out, indent=1))
