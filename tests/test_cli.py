@@ -117,3 +117,29 @@ def test_record_from_video_and_live_track(tmp_path, tiny_rec, tiny_model):
     r = runner.invoke(app, ["track", "--video", str(video), "--calib", str(cal), "--object", "chair", "--oracle",
                             "--no-log"])
     assert r.exit_code == 2 and "ground-truth" in r.output
+
+
+def test_record_from_image_folder(tmp_path):
+    import cv2
+    import numpy as np
+
+    from oovpipe.geometry import Camera
+    from oovpipe.io.calibration import save_calibration
+    from oovpipe.io.mcap_source import McapSource
+
+    d = tmp_path / "imgs"
+    d.mkdir()
+    for i in range(3):
+        cv2.imwrite(str(d / f"{i:03d}.png"), np.full((48, 64, 3), 40 * i, np.uint8))
+    cal = tmp_path / "cal.yaml"
+    save_calibration(Camera.from_fov(64, 48), cal)
+    out = tmp_path / "f.mcap"
+    r = runner.invoke(app, ["record", "--images", str(d), "--calib", str(cal), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    frames = list(McapSource(out))
+    assert [int(f.image[0, 0, 0]) for f in frames] == [0, 40, 80]
+    wrong = tmp_path / "wrong.yaml"
+    save_calibration(Camera.from_fov(640, 480), wrong)
+    r = runner.invoke(app, ["record", "--images", str(d), "--calib", str(wrong), "--out", str(tmp_path / "w.mcap")])
+    assert r.exit_code == 2 and "calibration is 640x480" in r.output
+    assert not (tmp_path / "w.mcap").exists()
