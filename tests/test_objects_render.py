@@ -88,3 +88,15 @@ def test_viewing_envelope_bounds_training_views():
     for _ in range(50):
         eye = random_viewpoint(obj, rng, full_view_camera()).camera_centre() - obj.centre
         assert eye[1] < 0.05 * obj.diameter  # in front of the chair (-y), never behind it
+
+
+def test_close_range_views_see_part_of_the_object():
+    from oovpipe.synth.views import make_view, render_full_views
+
+    obj = load_object("chair")
+    views = render_full_views(obj, 6, 2, close_fraction=0.5)
+    assert [v.close for v in views] == [True] * 3 + [False] * 3
+    for v in views[:3]:
+        assert v.pose.apply(obj.keypoints)[:, 2].min() > 0  # every point in front of the camera
+    vis = [make_view(views, i, 64, np.random.default_rng(i), "train").visible_fraction for i in range(6)]
+    assert min(vis[:3]) < 0.9  # a close-up leaves points out of view without any zoom

@@ -24,19 +24,21 @@ from oovpipe.synth.views import FULL_SIZE, FullView, View, gaussian_heatmaps, ma
 CACHE_DIR = Path("runs/cache")
 
 
-def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None) -> list[FullView]:
+def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None, close_fraction: float = 0.0) -> list[FullView]:
     """Rendered full views, cached on disk under runs/cache (they are the same for every s)."""
     az = "_".join(f"{a:g}" for a in obj.view_azimuth_deg + obj.view_elevation_deg)
-    path = CACHE_DIR / f"{obj.name}-{count}-{seed}-{FULL_SIZE}-{az}.npz"
+    close = f"-close{close_fraction:g}" if close_fraction else ""
+    path = CACHE_DIR / f"{obj.name}-{count}-{seed}-{FULL_SIZE}-{az}{close}.npz"
     if path.exists():
         with np.load(path) as z:  # each z[key] reads the whole array again: read each once
             rgb, alpha, kp = z["rgb"], z["alpha"], z["kp"]
-        return [FullView(rgb[i], alpha[i], kp[i], None) for i in range(len(rgb))]
-    views = render_full_views(obj, count, seed, progress)
+            near = z["close"] if "close" in z else np.zeros(len(rgb), bool)
+        return [FullView(rgb[i], alpha[i], kp[i], None, bool(near[i])) for i in range(len(rgb))]
+    views = render_full_views(obj, count, seed, progress, close_fraction)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")  # two trainings may render at once
     np.savez(tmp, rgb=np.stack([v.rgb for v in views]), alpha=np.stack([v.alpha for v in views]),
-             kp=np.stack([v.keypoints for v in views]))
+             kp=np.stack([v.keypoints for v in views]), close=np.array([v.close for v in views]))
     tmp.replace(path)
     return views
 

@@ -43,6 +43,7 @@ class TrainConfig:
     device: str = "cpu"
     init_from: str | None = None     # a checkpoint whose weights start this run (shapes that fit)
     full_circle: bool = False        # views from all azimuths, not only the object's envelope
+    close_fraction: float = 0.0      # share of full views rendered from close range
 
 
 def build_model(arch: str, config: str, num_points: int) -> nn.Module:
@@ -118,7 +119,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     N = M = net.N
     sigma = cfg.sigma * M / 128
     if cfg.data == "synth":
-        full = synth_full_views(obj, cfg.full_views, cfg.seed)
+        full = synth_full_views(obj, cfg.full_views, cfg.seed, close_fraction=cfg.close_fraction)
     else:
         full = coco_full_views(obj, Path(cfg.data))
     train_idx, val_idx = split(len(full), cfg.seed)

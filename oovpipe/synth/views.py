@@ -30,6 +30,7 @@ class FullView:
     alpha: np.ndarray
     keypoints: np.ndarray
     pose: Pose
+    close: bool = False   # rendered from close range (most of the object out of view)
 
 
 def full_view_camera() -> Camera:
@@ -48,7 +49,24 @@ def random_viewpoint(obj: ObjectModel, rng: np.random.Generator, camera: Camera)
     return Pose(Rz @ pose.R, Rz @ pose.t)
 
 
-def render_full_views(obj: ObjectModel, count: int, seed: int, progress=None) -> list[FullView]:
+def close_viewpoint(obj: ObjectModel, rng: np.random.Generator) -> Pose:
+    """A camera 0.45-1.0 object diameters from a point on the object, in the viewing envelope, with
+    every keypoint in front of it: the strong perspective of a real close-up, which zooming into a
+    distant view does not give."""
+    c, d = obj.centre, obj.diameter
+    for _ in range(100):
+        target = c + rng.uniform(0.3, 0.8) * (obj.keypoints[rng.integers(len(obj.keypoints))] - c)
+        az = -np.pi / 2 + np.radians(rng.uniform(*obj.view_azimuth_deg))
+        el = np.radians(rng.uniform(*obj.view_elevation_deg))
+        eye = target + rng.uniform(0.45, 1.0) * d * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        pose = Pose.look_at(eye, target + rng.normal(0, 0.05 * d, 3))
+        if pose.apply(obj.keypoints)[:, 2].min() > 0.05 * d:
+            return pose
+    return pose
+
+
+def render_full_views(obj: ObjectModel, count: int, seed: int, progress=None, close_fraction: float = 0.0) -> list[FullView]:
+    """``count`` renders over black with their masks; ``close_fraction`` of them from close range."""
     rng = np.random.default_rng(seed)
     camera = full_view_camera()
     black = np.zeros((FULL_SIZE, FULL_SIZE, 3), np.uint8)
@@ -57,10 +75,11 @@ def render_full_views(obj: ObjectModel, count: int, seed: int, progress=None) ->
     from oovpipe.geometry import project
 
     for i in range(count):
-        pose = random_viewpoint(obj, rng, camera)
+        close = i < round(close_fraction * count)
+        pose = close_viewpoint(obj, rng) if close else random_viewpoint(obj, rng, camera)
         face, uv, _ = rasterise(obj.mesh, camera, pose)
         rgb = shade(obj.mesh, pose, face, uv, black, rng, cfg)
-        views.append(FullView(rgb, (face >= 0).astype(np.uint8) * 255, project(camera, pose, obj.keypoints), pose))
+        views.append(FullView(rgb, (face >= 0).astype(np.uint8) * 255, project(camera, pose, obj.keypoints), pose, close))
         if progress:
             progress(i)
     return views
@@ -86,6 +105,13 @@ def sample_affine(full: FullView, N: int, rng: np.random.Generator, target_vis: 
     (``tries`` draws at most; then the closest).
     """
     kp = full.keypoints
+    if full.close:  # already a close-up: only a mild similarity around the image centre
+        S = full.rgb.shape[0]
+        centre = (S - 1) / 2 + rng.uniform(-0.05, 0.05, 2) * S
+        A = cv2.getRotationMatrix2D((float(centre[0]), float(centre[1])), rng.uniform(-15, 15),
+                                    rng.uniform(0.95, 1.25) * N / S)
+        A[:, 2] += (N - 1) / 2 - centre
+        return A, visible_fraction(apply_affine(A, kp), N, N)
     c = kp.mean(0)
     extent = max(np.ptp(kp[:, 0]), np.ptp(kp[:, 1]), 1.0)
     best = None
