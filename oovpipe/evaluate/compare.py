@@ -175,7 +175,9 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
     for name, m in entries:
         key = f"{name}-{cfg.tracker}"
         cache = cfg.out / f"poses-{key}.npz"
-        stamp = "" if m is None else f"{m.path.stat().st_size}-{int(m.path.stat().st_mtime)}"
+        oracle_s = next(iter(models.values())).s if models else 0.5
+        # what the cached poses depend on: the model file, or for the oracle its s
+        stamp = f"s{oracle_s}" if m is None else f"{m.path.stat().st_size}-{int(m.path.stat().st_mtime)}"
         if cache.exists() and str(np.load(cache)["stamp"]) == f"{stamp}-{vpath.name}":
             z = np.load(cache)
             poses = {k: z[k] for k in ("R", "t", "ok", "prior")} | {"ms_net": float(z["ms_net"]), "ms_stage": float(z["ms_stage"])}
@@ -183,7 +185,7 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
             if name == "epnp-gt":
                 poses = _epnp_gt(tv, obj, N)
             elif name == "oracle":
-                s = next(iter(models.values())).s if models else 0.5
+                s = oracle_s
                 sigma = 4.0 * N / 128
 
                 def oracle_maps(a, b, s=s, sigma=sigma):
