@@ -223,19 +223,22 @@ def plot(res: dict, path: Path, object_name: str) -> None:
 
     centres = [float(b.split("-")[0]) + 0.05 for b in res["bins"]]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
-    panels = (("reproj_px", "median reprojection error (px)"), ("trans_pct", "median translation error (% of distance)"),
-              ("rot_deg", "median rotation error (deg)"))
-    for ax, (key, title) in zip(axes, panels, strict=True):
+    # floors keep near-exact references (epnp-gt on true points: ~1e-12) from squashing the models
+    panels = (("reproj_px", "median reprojection error (px)", 0.1), ("trans_pct", "median translation error (% of distance)", 0.05),
+              ("rot_deg", "median rotation error (deg)", 0.05))
+    for ax, (key, title, floor) in zip(axes, panels, strict=True):
         for name, m in res["models"].items():
             style = "--" if name in REFERENCES else "-"
-            ax.plot(centres, [r[key] for r in m["rows"]], style, marker="o", label=name)
+            ax.plot(centres, [max(r[key], floor) for r in m["rows"]], style, marker="o", label=name)
         ax.set_yscale("log")
+        ax.set_ylim(bottom=floor * 0.8)
         ax.set_xlabel("visible fraction")
         ax.set_title(title)
         ax.invert_xaxis()
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend()
-    fig.suptitle(f"pose recovery, {object_name}: {res['views']} views, less visible to the right")
+    fig.suptitle(f"pose recovery, {object_name}: {res['views']} views, less visible to the right "
+                 f"(values below the floor of a panel are drawn on it)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
