@@ -63,6 +63,7 @@ eval-all:
     for o in chair screen keyboard; do {{bin}}oovpipe track recordings/$o.mcap --summary-json runs/track-$o-s0.5.json || true; done
     {{bin}}oovpipe track recordings/chair.mcap --model s1 --summary-json runs/track-chair-s1.json || true
     for t in particle optimise pnp; do {{bin}}oovpipe track recordings/chair.mcap --oracle --tracker $t --no-log --summary-json runs/track-chair-oracle-$t.json; done
+    {{bin}}oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5
 
 # render the Rerun viewer headless (software Vulkan) to a PNG, as a user would see track's output
 screenshot rrd="runs/chair-particle-s0.5.rrd" png="runs/screenshot.png":

@@ -11,6 +11,7 @@ import numpy as np
 from oovpipe.frame import Frame
 from oovpipe.geometry import Pose, PoseError, pose_error, project, visible_fraction
 from oovpipe.heatmaps.base import Heatmapper
+from oovpipe.io.mcap_sink import TOPIC_ESTIMATE
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import PoseStage
 
@@ -69,8 +70,6 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
             logger.log_frame(frame, heat, pose, est.extras, err, vis, timings)
             timings["log"] = time.perf_counter() - t2
         if writer is not None and pose is not None:
-            from oovpipe.io.mcap_sink import TOPIC_ESTIMATE
-
             writer.pose(pose, frame.timestamp, topic=TOPIC_ESTIMATE)
         r = FrameResult(frame.index, frame.timestamp, pose, est.pose is not None, err, vis, est.score,
                         est.extras.get("ess"), timings, bool(est.extras.get("reinit")), bool(est.extras.get("lost")))
