@@ -29,27 +29,32 @@ recordings:
 # the shipped models: two queues side by side on the two cores (1 torch thread each).
 # chair s0.5 and s1 in three stages: (1) views from all azimuths, stopped part-way through the
 # schedule; (2) the object's viewing envelope ([views] in its TOML); (3) half of the views rendered
-# from close range (--close-fraction 0.5), each from the previous stage's weights. The other models
+# from close range (--close-fraction 0.5), each from the previous stage's weights; chair s0.5 and
+# screen s0.5 got one more run at a lower peak rate as the session's last minutes allowed. The other models
 # start from chair_s0.5's weights (--init-from): on a CPU budget that saves most of the steps.
 train-all:
-    just train-q1 & just train-q2 & wait
+    rm -f checkpoints/.chair_s0.5_stage2.done
+    just train-q1 & (while [ ! -f checkpoints/.chair_s0.5_stage2.done ]; do sleep 30; done; just train-q2) & wait
 
 train-q1:
     {{bin}}oovpipe train chair --s 0.5 --steps 4000 --stop-at 2250 --full-circle --threads 1 --out checkpoints/chair_s0.5_stage1.pt
     {{bin}}oovpipe train chair --s 0.5 --steps 2000 --threads 1 --init-from checkpoints/chair_s0.5_stage1.pt --out checkpoints/chair_s0.5_stage2.pt
-    {{bin}}oovpipe train chair --s 0.5 --steps 1000 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage2.pt --out checkpoints/chair_s0.5.pt
+    touch checkpoints/.chair_s0.5_stage2.done
+    {{bin}}oovpipe train chair --s 0.5 --steps 1000 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage2.pt --out checkpoints/chair_s0.5_stage3.pt
+    {{bin}}oovpipe train chair --s 0.5 --steps 1000 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage3.pt --out checkpoints/chair_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx
-    {{bin}}oovpipe train chair --s 0.25 --steps 600 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.25.pt
+    {{bin}}oovpipe train chair --s 0.25 --steps 600 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage3.pt --out checkpoints/chair_s0.25.pt
     {{bin}}oovpipe export checkpoints/chair_s0.25.pt models/chair_s0.25.onnx
     {{bin}}oovpipe train chair --s 1 --steps 3500 --stop-at 1750 --full-circle --threads 1 --out checkpoints/chair_s1_stage1.pt
     {{bin}}oovpipe train chair --s 1 --steps 1200 --threads 1 --init-from checkpoints/chair_s1_stage1.pt --out checkpoints/chair_s1_stage2.pt
     {{bin}}oovpipe train chair --s 1 --steps 1000 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s1_stage2.pt --out checkpoints/chair_s1.pt
     {{bin}}oovpipe export checkpoints/chair_s1.pt models/chair_s1.onnx
-    {{bin}}oovpipe train chair --s 0.33 --steps 600 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.33.pt
+    {{bin}}oovpipe train chair --s 0.33 --steps 600 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage3.pt --out checkpoints/chair_s0.33.pt
     {{bin}}oovpipe export checkpoints/chair_s0.33.pt models/chair_s0.33.onnx
 
 train-q2:
-    {{bin}}oovpipe train screen --s 0.5 --steps 800 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage2.pt --out checkpoints/screen_s0.5.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 800 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage2.pt --out checkpoints/screen_s0.5_stage1.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 600 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage1.pt --out checkpoints/screen_s0.5.pt
     {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
     {{bin}}oovpipe train keyboard --s 0.5 --steps 800 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage2.pt --out checkpoints/keyboard_s0.5.pt
     {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
