@@ -172,10 +172,10 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
     entries = list(models.items())
     if cfg.references:
         entries += [(r, None) for r in REFERENCES]
+    oracle_s = next(iter(models.values())).s if models else 0.5  # the oracle draws at the first model's s
     for name, m in entries:
         key = f"{name}-{cfg.tracker}"
         cache = cfg.out / f"poses-{key}.npz"
-        oracle_s = next(iter(models.values())).s if models else 0.5
         # what the cached poses depend on: the model file, or for the oracle its s
         stamp = f"s{oracle_s}" if m is None else f"{m.path.stat().st_size}-{int(m.path.stat().st_mtime)}"
         if cache.exists() and str(np.load(cache)["stamp"]) == f"{stamp}-{vpath.name}":

@@ -10,7 +10,7 @@ import numpy as np
 from oovpipe.evaluate.pck import on_canvas, pck_table, peak_errors
 from oovpipe.evaluate.views import make_test_views
 from oovpipe.geometry import apply_affine, in_image, project
-from oovpipe.heatmaps.onnx import OnnxHeatmapper
+from oovpipe.heatmaps.onnx import OnnxHeatmapper, images_to_input
 from oovpipe.objects import load_object
 
 
@@ -18,8 +18,7 @@ def run_network(model: OnnxHeatmapper, images: np.ndarray, batch: int = 32, prog
     """[V x N x N x 3] uint8 -> [V x n x M x M] float32, in batches."""
     out = []
     for i in range(0, len(images), batch):
-        x = images[i:i + batch].transpose(0, 3, 1, 2).astype(np.float32) / 255
-        out.append(model.run(x))
+        out.append(model.run(images_to_input(images[i:i + batch])))
         if progress:
             progress(min(i + batch, len(images)))
     return np.concatenate(out)

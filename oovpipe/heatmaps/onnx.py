@@ -18,10 +18,15 @@ log = logging.getLogger(__name__)
 REQUIRED = ("object", "keypoint_names", "s", "N", "M", "arch")
 
 
+def images_to_input(images: np.ndarray) -> np.ndarray:
+    """[B x N x N x 3] uint8 -> [B x 3 x N x N] float32 in [0, 1]: the networks' input."""
+    return images.transpose(0, 3, 1, 2).astype(np.float32) / 255
+
+
 def to_input(image: np.ndarray, A: np.ndarray, N: int) -> np.ndarray:
     """[H x W x 3] uint8 -> [3 x N x N] float32 in [0, 1] through the affine ``A``."""
     x = cv2.warpAffine(image, A, (N, N), flags=cv2.INTER_AREA if A[0, 0] < 1 else cv2.INTER_LINEAR)
-    return x.transpose(2, 0, 1).astype(np.float32) / 255
+    return images_to_input(x[None])[0]
 
 
 class OnnxHeatmapper:

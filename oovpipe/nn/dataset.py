@@ -18,6 +18,7 @@ import numpy as np
 
 from oovpipe.errors import UserError
 from oovpipe.geometry import scale_to_canvas
+from oovpipe.heatmaps.onnx import images_to_input
 from oovpipe.objects import ObjectModel
 from oovpipe.synth.views import FULL_SIZE, FullView, View, gaussian_heatmaps, make_view, render_full_views
 
@@ -98,7 +99,7 @@ def make_batch(full_views: list[FullView], indices: np.ndarray, rng: np.random.G
                M: int, sigma: float, pool: str = "train", jitter: bool = True) -> Batch:
     views = [make_view(full_views, int(i), N, rng, pool, target_vis=rng.uniform(0.25, 1.0), jitter=jitter)
              for i in indices]
-    return Batch(np.stack([v.image for v in views]).transpose(0, 3, 1, 2).astype(np.float32) / 255,
+    return Batch(images_to_input(np.stack([v.image for v in views])),
                  np.stack([labels(v, s, N, M, sigma) for v in views]),
                  np.stack([v.keypoints for v in views]), np.stack([v.in_image for v in views]),
                  np.array([v.visible_fraction for v in views]))
