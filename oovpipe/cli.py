@@ -304,6 +304,8 @@ def track(
     out_mcap: Annotated[Path | None, typer.Option(help="Also write the estimates (/oovpipe/estimate) to this MCAP.")] = None,
     particles: Annotated[int, typer.Option(min=1, help="Particle count (particle tracker).")] = 1000,
     weighting: Annotated[str, typer.Option(help="Particle weights: sum (the paper's sum of heatmap values) or loglik.")] = "sum",
+    refine: Annotated[bool, typer.Option(
+        help="Particle filter: polish each estimate by Newton steps on the heatmaps (--no-refine: the paper's filter alone).")] = True,
     heatmaps: Annotated[bool, typer.Option(help="Log heatmaps to Rerun (--no-heatmaps: faster, smaller).")] = True,
     log: Annotated[bool, typer.Option(help="Log to Rerun at all (--no-log for timing).")] = True,
     init: Annotated[str, typer.Option(help="Initial pose: pnp (from the first frame's heatmaps) or gt.")] = "pnp",
@@ -336,7 +338,8 @@ def track(
     if rec is None and camera is None and video is None:
         raise typer.BadParameter("give a recording, --camera or --video")
     opts = TrackOptions(rec=rec, model=model, tracker=tracker.value, rrd=rrd, out_mcap=out_mcap, particles=particles,
-                        weighting=weighting, log_heatmaps=heatmaps, log=log, init=init, oracle=oracle, spawn=spawn, connect=connect,
+                        weighting=weighting, refine=refine,
+                        log_heatmaps=heatmaps, log=log, init=init, oracle=oracle, spawn=spawn, connect=connect,
                         camera=camera, video=video, calib=calib, object=object, record=record_to,
                         image_topic=image_topic, max_frames=max_frames, threads=threads, seed=seed)
     summary = run_track_command(opts, _progress)

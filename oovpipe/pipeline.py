@@ -27,6 +27,7 @@ class TrackOptions:
     out_mcap: Path | None = None
     particles: int = 1000
     weighting: str = "sum"
+    refine: bool = True
     log_heatmaps: bool = True
     log: bool = True
     init: str = "pnp"
@@ -44,13 +45,13 @@ class TrackOptions:
     seed: int = 0
 
 
-def make_stage(name: str, particles: int = 1000, seed: int = 0, weighting: str = "sum"):
+def make_stage(name: str, particles: int = 1000, seed: int = 0, weighting: str = "sum", refine: bool = True):
     if name not in TRACKERS:
         raise UserError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
     if name == "particle":
         from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
 
-        return ParticleFilter(ParticleConfig(particles=particles, seed=seed, weighting=weighting))
+        return ParticleFilter(ParticleConfig(particles=particles, seed=seed, weighting=weighting, refine=refine))
     return TRACKERS[name]()
 
 
@@ -112,7 +113,7 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
         heatmapper = OnnxHeatmapper(path, threads=o.threads)
         heatmapper.check_object(obj, str(o.rec or "the input"))
         model_label = path.stem.removeprefix(obj.name + "_")
-    stage = make_stage(o.tracker, o.particles, o.seed, o.weighting)
+    stage = make_stage(o.tracker, o.particles, o.seed, o.weighting, o.refine)
     con = Console()
     logger, stream, rrd_path = None, None, None
     if o.log:

@@ -46,14 +46,18 @@ def test_stage_reports_no_pose_on_empty_heatmaps(name, clip):
     assert est.pose is None
 
 
-def test_particle_filter_recovers_from_a_bad_init(clip):
-    """Initialised 12 deg / 10% off (an explicit init), the filter pulls back onto the truth."""
+@pytest.mark.parametrize("refine", [False, True])
+def test_particle_filter_recovers_from_a_bad_init(clip, refine):
+    """Initialised 12 deg / 10% off (an explicit init), the filter pulls back onto the truth: the
+    plain filter over some frames, the refined one at once."""
     from scipy.spatial.transform import Rotation
+
+    from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
 
     obj = load_object("chair")
     f0 = clip[0]
     bad = Pose(Rotation.from_rotvec([0, np.radians(12), 0]).as_matrix() @ f0.gt.R, f0.gt.t * 1.1)
-    stage = make_stage("particle")
+    stage = ParticleFilter(ParticleConfig(refine=refine))
     hm = OracleHeatmapper(obj)
     stage.reset(f0.camera, obj, bad)
     errs = []
@@ -61,7 +65,11 @@ def test_particle_filter_recovers_from_a_bad_init(clip):
         est = stage(f, hm(f))
         dR = est.pose.R @ f.gt.R.T
         errs.append(np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1))))
-    assert errs[-1] < 2.0 and errs[-1] < errs[0]
+    assert errs[-1] < 2.0
+    if refine:
+        assert errs[0] < 1.0, errs[:3]
+    else:
+        assert errs[-1] < errs[0]
 
 
 def test_heatmaps_mapping_and_sampling():

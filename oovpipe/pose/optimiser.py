@@ -29,13 +29,16 @@ class OptimiserConfig:
     lost_frames: int = 5
 
 
-def cost_images(maps: np.ndarray, sigma: float, eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """[n x M x M] heatmaps -> cost images and their x / y gradients, each [n x M x M]."""
+def cost_images(maps: np.ndarray, sigma: float, eps: float, gradients: bool = True
+                ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """[n x M x M] heatmaps -> cost images and (with ``gradients``) their x / y gradients, each [n x M x M]."""
     m = maps.astype(np.float32)
     if sigma > 0:
         m = np.stack([cv2.GaussianBlur(h, (0, 0), sigma) for h in m])
     m = m / np.maximum(m.sum((1, 2), keepdims=True), 1e-12)
     C = -np.log(m + eps)
+    if not gradients:
+        return C, None, None
     gy, gx = np.gradient(C, axis=(1, 2))
     return C, gx, gy
 
@@ -60,13 +63,13 @@ class PoseCost:
         factor = max(1, int(sigma // 2))
         heat = downsampled(heat, factor)
         self.heat, self.K, self.obj = heat, camera.K, obj
-        C, gx, gy = cost_images(heat.maps, sigma / factor, eps)
-        gxy, gxx = np.gradient(gx, axis=(1, 2))
-        gyy, _ = np.gradient(gy, axis=(1, 2))
+        C, _, _ = cost_images(heat.maps, sigma / factor, eps, gradients=False)
         self.cmax = C.max(axis=(1, 2))
         # cost minus its maximum, so that off the map it reads 0, i.e. the map's highest cost
-        self.stack = np.stack([C - self.cmax[:, None, None], gx, gy, gxx, gxy, gyy])
+        self.C = C - self.cmax[:, None, None]
         self.G = heat.s * heat.M / heat.N * heat.A[:, :2]  # d(heatmap px) / d(frame px)
+        # the derivative stencil: heatmap-px offsets, as frame-px offsets for Heatmaps.sample
+        self.offsets = _STENCIL @ np.linalg.inv(self.G).T
         self.lever = obj.keypoints - obj.centre
 
     def pose_at(self, base: Pose, x: np.ndarray) -> Pose:
@@ -84,12 +87,19 @@ class PoseCost:
 
     def cost(self, pose: Pose) -> float:
         _, _, uv = self._project(pose)
-        return float((self.heat.sample(uv[None], self.stack[:1])[0, 0] + self.cmax).sum())
+        return float((self.heat.sample(uv[None], self.C) + self.cmax).sum())
 
     def derivatives(self, pose: Pose) -> tuple[float, np.ndarray, np.ndarray]:
         """(Phi, gradient [6], PSD Hessian approximation [6 x 6]) at ``pose`` (x = 0)."""
         X, Z, uv = self._project(pose)
-        c0, gx, gy, gxx, gxy, gyy = self.heat.sample(uv[None], self.stack)[:, 0]
+        # Bilinear interpolation commutes with shifts, so central differences of the sampled cost
+        # at +-1 and +-2 heatmap px are exactly the sampled np.gradient images (first and
+        # second derivatives), without differentiating whole maps.
+        v = self.heat.sample(uv[None] + self.offsets[:, None], self.C)           # [9 x n]
+        c0 = v[0]
+        gx, gy = (v[1] - v[2]) / 2, (v[3] - v[4]) / 2
+        gxx, gyy = (v[5] - 2 * c0 + v[6]) / 4, (v[7] - 2 * c0 + v[8]) / 4
+        gxy = (v[9] - v[10] - v[11] + v[12]) / 4
         fx, fy = self.K[0, 0], self.K[1, 1]
         n = len(Z)
         P = np.zeros((n, 2, 3))                                   # d(frame px) / dX
@@ -107,6 +117,11 @@ class PoseCost:
         Hc = np.einsum("nij,nj,nkj->nik", V, np.maximum(w, 1e-3), V)  # keep it positive definite
         H = np.einsum("nil,nij,njm->lm", J, Hc, J)
         return float((c0 + self.cmax).sum()), grad, H
+
+
+# offsets (heatmap px) of the samples: centre, +-x, +-y, +-2x, +-2y, and the four diagonals
+_STENCIL = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1], [2, 0], [-2, 0], [0, 2], [0, -2],
+                     [1, 1], [-1, 1], [1, -1], [-1, -1]], np.float64)
 
 
 def _skew(v: np.ndarray) -> np.ndarray:

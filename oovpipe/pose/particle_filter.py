@@ -16,6 +16,7 @@ from oovpipe.geometry import Camera, Pose, average_quaternions, project_batch
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
+from oovpipe.pose.optimiser import OptimiserConfig, refine
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
 
 WEIGHTINGS = ("sum", "loglik")
@@ -36,6 +37,7 @@ class ParticleConfig:
     init_rot_deg: float = 5.0
     lost_score: float = 0.05      # mean heatmap value at the estimate below which a frame is weak
     lost_frames: int = 5          # this many weak frames in a row: re-initialise
+    refine: bool = True           # polish the estimate by the optimiser's damped Newton steps
     seed: int = 0
 
 
@@ -87,6 +89,17 @@ class ParticleFilter:
         w[behind] = 0
         return w
 
+    def _refine(self, heat: Heatmaps, pose: Pose) -> Pose:
+        """The particles sample the pose space too coarsely for the last pixel: a few Newton steps
+        on the cost images from the weighted mean, and the whole cloud moved by the same correction
+        (left-multiplied, in camera axes), so that the next frame starts from the polished pose."""
+        better, _ = refine(heat, self.camera, self.obj, pose, OptimiserConfig(), (1.0,))
+        dR = better.R @ pose.R.T
+        dt = better.t - dR @ pose.t
+        R = Rotation.from_matrix(dR) * Rotation.from_quat(self.q)
+        self.q, self.t = R.as_quat(), self.t @ dR.T + dt
+        return better
+
     def _init_from(self, frame: Frame, heat: Heatmaps) -> bool:
         pose, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig())
         if pose is None:
@@ -113,6 +126,8 @@ class ParticleFilter:
         t_est = w @ self.t
         q_est = average_quaternions(self.q, w)
         pose = Pose.from_quat(q_est, t_est)
+        if self.cfg.refine:
+            pose = self._refine(heat, pose)
         score = float(heat.sample(project_batch(self.camera.K, pose.R[None], pose.t[None], self.obj.keypoints))[0].mean())
         extras = {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w, "ess": float(ess),
                   "reinit": reinit}
