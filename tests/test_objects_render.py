@@ -100,3 +100,30 @@ def test_close_range_views_see_part_of_the_object():
         assert v.pose.apply(obj.keypoints)[:, 2].min() > 0  # every point in front of the camera
     vis = [make_view(views, i, 64, np.random.default_rng(i), "train").visible_fraction for i in range(6)]
     assert min(vis[:3]) < 0.9  # a close-up leaves points out of view without any zoom
+
+
+def test_keyboard_key_field_tells_its_parts_apart():
+    """The keyboard's key texture is one picture of a layout, not a tiling: its left and right
+    halves (main block vs keypad) and front and back rows differ."""
+    from oovpipe.synth.textures import DENSITY, texture
+
+    g = texture("keys")[..., 0]
+    w = int(0.43 * DENSITY["keys"])
+    rows = int(0.12 * DENSITY["keys"])
+    left, right = g[:rows, : w // 2], g[:rows, w - w // 2 : w]
+    assert np.abs(left - right[:, ::-1]).mean() > 0.05       # not mirror-symmetric
+    assert np.abs(g[:rows] - g[:rows][::-1]).mean() > 0.05    # front and back rows differ
+    assert 0.2 < (g[:rows, :w] < 0.5).mean() < 0.9            # mostly keys, with gaps between them
+
+
+def test_view_cache_key_follows_the_object_appearance(tmp_path):
+    """A changed colour or texture gives a new cache key, so no training reads stale renders."""
+    import dataclasses
+
+    from oovpipe.nn.dataset import appearance_key
+
+    chair = load_object("chair")
+    assert appearance_key(chair) == appearance_key(load_object("chair"))
+    assert appearance_key(chair) != appearance_key(load_object("screen"))
+    recoloured = dataclasses.replace(chair, mesh=dataclasses.replace(chair.mesh, colors=chair.mesh.colors // 2))
+    assert appearance_key(recoloured) != appearance_key(chair)

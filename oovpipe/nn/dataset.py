@@ -8,6 +8,7 @@ Gaussians at the scaled points p^s (eq. 2), also for points outside the crop.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from dataclasses import dataclass
@@ -25,11 +26,26 @@ from oovpipe.synth.views import FULL_SIZE, FullView, View, gaussian_heatmaps, ma
 CACHE_DIR = Path("runs/cache")
 
 
+def appearance_key(obj: ObjectModel) -> str:
+    """8 hex digits that change with anything a render of ``obj`` depends on (mesh, colours,
+    keypoints, the textures it uses), so that a cache never serves views of an older object."""
+    from oovpipe.synth.textures import texture_density, texture_stack
+
+    m = obj.mesh
+    h = hashlib.sha1()
+    for a in (m.vertices, m.faces, m.colors, m.texture, m.uv, obj.keypoints):
+        h.update(np.ascontiguousarray(a).tobytes())
+    used = np.unique(m.texture)
+    h.update(np.ascontiguousarray(texture_stack()[used]).tobytes())
+    h.update(texture_density()[used].tobytes())
+    return h.hexdigest()[:8]
+
+
 def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None, close_fraction: float = 0.0) -> list[FullView]:
     """Rendered full views, cached on disk under runs/cache (they are the same for every s)."""
     az = "_".join(f"{a:g}" for a in obj.view_azimuth_deg + obj.view_elevation_deg)
     close = f"-close{close_fraction:g}" if close_fraction else ""
-    path = CACHE_DIR / f"{obj.name}-{count}-{seed}-{FULL_SIZE}-{az}{close}.npz"
+    path = CACHE_DIR / f"{obj.name}-{count}-{seed}-{FULL_SIZE}-{az}{close}-{appearance_key(obj)}.npz"
     if path.exists():
         with np.load(path) as z:  # each z[key] reads the whole array again: read each once
             rgb, alpha, kp = z["rgb"], z["alpha"], z["kp"]

@@ -15,7 +15,7 @@ import numpy as np
 from oovpipe.geometry import Camera, Pose, in_image, project, visible_fraction
 from oovpipe.objects import Mesh, ObjectModel
 from oovpipe.synth import backgrounds
-from oovpipe.synth.textures import PX_PER_M, TEX_SIZE, texture_stack
+from oovpipe.synth.textures import TEX_SIZE, texture_density, texture_stack
 
 NEAR = 0.02  # metres; triangles are clipped against this plane
 
@@ -127,7 +127,7 @@ def shade(mesh: Mesh, pose: Pose, face: np.ndarray, uv: np.ndarray, background: 
         tint = 1 + rng.uniform(-cfg.tint, cfg.tint, (1, 3))
         face_rgb = mesh.colors.astype(np.float32) * tint * lambert[:, None]      # [F x 3]
         f = face[mask]
-        texel = (uv[mask] * PX_PER_M).astype(np.int64) % TEX_SIZE
+        texel = (uv[mask] * texture_density()[mesh.texture[f], None]).astype(np.int64) % TEX_SIZE
         tex = texture_stack()[mesh.texture[f], texel[:, 1], texel[:, 0]]
         img[mask] = face_rgb[f] * tex
     if rng.random() < cfg.blur_prob:

@@ -11,6 +11,9 @@ from oovpipe.objects import TEXTURES
 
 TEX_SIZE = 256
 PX_PER_M = 800.0  # texture density: 256 px cover 0.32 m
+# textures that are a picture of one whole face rather than a tiling material: their density
+KEYS_WIDTH_M = 0.44
+DENSITY = {"keys": TEX_SIZE / KEYS_WIDTH_M}
 
 
 def _noise(rng: np.random.Generator, size: int, scale: int) -> np.ndarray:
@@ -45,14 +48,50 @@ def texture(name: str) -> np.ndarray:
             img[y0:y0 + 8, x0:x0 + w] = 0.4
         return img.astype(np.float32)
     if name == "keys":
-        pitch = 0.019 * PX_PER_M  # 19 mm key pitch
-        kx, ky = (x % pitch) / pitch, (y % pitch) / pitch
-        key = (kx > 0.12) & (kx < 0.88) & (ky > 0.12) & (ky < 0.88)
-        g = np.where(key, 0.25, 1.0).astype(np.float32)
-        legend = (np.abs(kx - 0.5) < 0.08) & (np.abs(ky - 0.45) < 0.15)
-        g[key & legend] = 0.9
-        return np.repeat(g[..., None], 3, axis=2)
+        return _key_layout()
     return np.ones((s, s, 3), np.float32)
+
+
+# A full-size keyboard, front row first: (width in key units, or a negative gap), per row; the
+# navigation block and the numeric keypad follow the main block. Keys are 19 mm apart.
+_ROWS = (
+    ((1.25, 1.25, 1.25, 6.25, 1.25, 1.25, 1.25, 1.25), (-0.5, 1, 1, 1), (-0.5, 2, 1)),
+    ((2.25, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 2.75), (-1.5, 1, -1), (-0.5, 1, 1, 1)),
+    ((1.75, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 2.25), (-3.5,), (-0.5, 1, 1, 1)),
+    ((1.5, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1.5), (-0.5, 1, 1, 1), (-0.5, 1, 1, 1)),
+    ((1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 2), (-0.5, 1, 1, 1), (-0.5, 1, 1, 1, 1)),
+    ((1, -1, 1, 1, 1, 1, -0.5, 1, 1, 1, 1, -0.5, 1, 1, 1, 1), (-0.5, 1, 1, 1), ()),
+)
+
+
+def _key_layout() -> np.ndarray:
+    """The top face of a keyboard (u: left to right, v: front to back, ``DENSITY['keys']`` px/m):
+    dark keys on a light body in a real layout, so that no two parts of it look alike: a wide
+    space bar at the front left of centre, the keypad on the right, Esc and Enter lighter."""
+    s = TEX_SIZE
+    px = DENSITY["keys"] * 0.019                      # one key unit in texels
+    g = np.ones((s, s), np.float32)
+    y0 = 0.006 * DENSITY["keys"]                      # front margin
+    for r, blocks in enumerate(_ROWS):
+        x = 0.006 * DENSITY["keys"]
+        for block in blocks:
+            for w in block:
+                if w < 0:
+                    x += -w * px
+                    continue
+                shade = 0.25
+                if (r == 5 and x < px) or (r == 2 and w == 2.25):
+                    shade = 0.55                      # Esc, Enter
+                cv2.rectangle(g, (int(x + 0.1 * px), int(y0 + r * px + 0.1 * px)),
+                              (int(x + (w - 0.1) * px), int(y0 + (r + 0.9) * px)), shade, -1)
+                x += w * px
+    return np.repeat(g[..., None], 3, axis=2)
+
+
+@cache
+def texture_density() -> np.ndarray:
+    """Texels per metre of every texture, indexed like ``TEXTURES``."""
+    return np.array([DENSITY.get(n, PX_PER_M) for n in TEXTURES])
 
 
 @cache
