@@ -103,3 +103,17 @@ def test_oracle_heatmaps_peak_at_projections(clip):
     on = val > 0.5
     assert on.sum() >= 6  # most points, also out-of-view ones, are on the s = 0.5 canvas
     assert np.abs(peaks[on] - truth[on]).max() < 4.0  # frame px; a heatmap px is 7.5 frame px here
+
+
+def test_off_canvas_reads_what_a_weak_map_says():
+    """An off-canvas projection reads 1 - the map's maximum: for an empty map (the label of an
+    off-canvas point) it is worth 1, for a confident one almost nothing."""
+    A = input_affine(640, 480, 128)
+    maps = gaussian_heatmaps(np.array([[64.0, 64.0], [10.0, 10.0]]), 128, 4.0)
+    maps[1] *= 0.1                                    # a weak map: the network sees little of point 1
+    h = Heatmaps(maps, 0.5, 128, A)
+    off = h.off_canvas()
+    assert np.allclose(off, [0.0, 0.9], atol=1e-3)
+    far = np.array([[[5000.0, 0.0], [5000.0, 0.0]]])
+    assert np.allclose(h.sample(far, off=off), [[0.0, 0.9]], atol=1e-3)
+    assert np.allclose(h.sample(far), 0.0)

@@ -34,8 +34,9 @@ class Heatmaps:
         """Heatmap px [..., 2] -> frame px."""
         return apply_affine(invert_affine(self.A), canvas_to_input(pts_heat, self.s, self.N, self.M))
 
-    def sample(self, pts_frame: np.ndarray, maps: np.ndarray | None = None) -> np.ndarray:
-        """Bilinear values of map i at point i. ``pts_frame``: [P x n x 2] -> [P x n]; off-map points read 0.
+    def sample(self, pts_frame: np.ndarray, maps: np.ndarray | None = None, off: np.ndarray | None = None) -> np.ndarray:
+        """Bilinear values of map i at point i. ``pts_frame``: [P x n x 2] -> [P x n]; off-map
+        points read 0, or ``off[i]`` for map i when given ([n]: what an off-canvas point is worth).
 
         ``maps``: other images on the same grid, [n x M x M] -> [P x n], or a stack [k x n x M x M]
         -> [k x P x n] (e.g. cost images and their gradients, sampled with one set of weights)."""
@@ -55,7 +56,15 @@ class Heatmaps:
                 ok = (xi >= 0) & (xi < M) & (yi >= 0) & (yi < M)
                 idx = base + np.clip(yi, 0, M - 1) * M + np.clip(xi, 0, M - 1)
                 out += flat[:, idx] * np.where(ok, wx * wy, 0.0)
+                if off is not None:
+                    out += np.where(ok, 0.0, wx * wy) * off
         return out if maps.ndim == 4 else out[0]
+
+    def off_canvas(self) -> np.ndarray:
+        """[n]: how much each map says its point lies off the canvas, 1 - its maximum. The labels
+        of an off-canvas point are an empty map, so a network that sees nothing of a point
+        outputs a weak one; an off-canvas projection then agrees with it, instead of reading 0."""
+        return np.clip(1.0 - self.maps.reshape(len(self.maps), -1).max(1), 0.0, 1.0)
 
     def peaks(self) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel peaks of every map in frame px [n x 2], and the peak values [n]."""

@@ -27,15 +27,19 @@ class OptimiserConfig:
     eps: float = 1e-6
     lost_score: float = 0.05
     lost_frames: int = 5
+    off_canvas: bool = True    # weak maps say "off the canvas": cost an off-canvas point by that
 
 
-def cost_images(maps: np.ndarray, sigma: float, eps: float, gradients: bool = True
-                ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """[n x M x M] heatmaps -> cost images and (with ``gradients``) their x / y gradients, each [n x M x M]."""
+def cost_images(maps: np.ndarray, sigma: float, eps: float, gradients: bool = True,
+                on: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """[n x M x M] heatmaps -> cost images and (with ``gradients``) their x / y gradients, each [n x M x M].
+    ``on``: [n] probability that each point lies on the canvas (the maps are scaled by it)."""
     m = maps.astype(np.float32)
     if sigma > 0:
         m = np.stack([cv2.GaussianBlur(h, (0, 0), sigma) for h in m])
     m = m / np.maximum(m.sum((1, 2), keepdims=True), 1e-12)
+    if on is not None:
+        m = m * on[:, None, None].astype(np.float32)
     C = -np.log(m + eps)
     if not gradients:
         return C, None, None
@@ -59,14 +63,19 @@ class PoseCost:
     diameters. Every derivative is analytic: cost-image derivatives (sampled bilinearly) times the
     projection Jacobian."""
 
-    def __init__(self, heat: Heatmaps, camera: Camera, obj: ObjectModel, sigma: float, eps: float):
+    def __init__(self, heat: Heatmaps, camera: Camera, obj: ObjectModel, sigma: float, eps: float,
+                 off_canvas: bool = True):
+        p_off = heat.off_canvas() if off_canvas else None
         factor = max(1, int(sigma // 2))
         heat = downsampled(heat, factor)
         self.heat, self.K, self.obj = heat, camera.K, obj
-        C, _, _ = cost_images(heat.maps, sigma / factor, eps, gradients=False)
+        C, _, _ = cost_images(heat.maps, sigma / factor, eps, gradients=False, on=None if p_off is None else 1 - p_off)
         self.cmax = C.max(axis=(1, 2))
-        # cost minus its maximum, so that off the map it reads 0, i.e. the map's highest cost
+        # cost minus its maximum, so that off the map it reads 0, i.e. the map's highest cost;
+        # with ``off_canvas``, off the map reads -log of the map's off-canvas probability spread
+        # over one canvas area instead (a weak map: cheap off the canvas)
         self.C = C - self.cmax[:, None, None]
+        self.off = None if p_off is None else -np.log(p_off / heat.M**2 + eps) - self.cmax
         self.G = heat.s * heat.M / heat.N * heat.A[:, :2]  # d(heatmap px) / d(frame px)
         # the derivative stencil: heatmap-px offsets, as frame-px offsets for Heatmaps.sample
         self.offsets = _STENCIL @ np.linalg.inv(self.G).T
@@ -87,7 +96,7 @@ class PoseCost:
 
     def cost(self, pose: Pose) -> float:
         _, _, uv = self._project(pose)
-        return float((self.heat.sample(uv[None], self.C) + self.cmax).sum())
+        return float((self.heat.sample(uv[None], self.C, self.off) + self.cmax).sum())
 
     def derivatives(self, pose: Pose) -> tuple[float, np.ndarray, np.ndarray]:
         """(Phi, gradient [6], PSD Hessian approximation [6 x 6]) at ``pose`` (x = 0)."""
@@ -95,7 +104,7 @@ class PoseCost:
         # Bilinear interpolation commutes with shifts, so central differences of the sampled cost
         # at +-1 and +-2 heatmap px are exactly the sampled np.gradient images (first and
         # second derivatives), without differentiating whole maps.
-        v = self.heat.sample(uv[None] + self.offsets[:, None], self.C)           # [9 x n]
+        v = self.heat.sample(uv[None] + self.offsets[:, None], self.C, self.off)   # [13 x n]
         c0 = v[0]
         gx, gy = (v[1] - v[2]) / 2, (v[3] - v[4]) / 2
         gxx, gyy = (v[5] - 2 * c0 + v[6]) / 4, (v[7] - 2 * c0 + v[8]) / 4
@@ -137,7 +146,7 @@ def refine(heat: Heatmaps, camera: Camera, obj: ObjectModel, init: Pose, cfg: Op
     on the analytic gradient and PSD Hessian); returns the pose and the final cost."""
     pose, cost = init, np.inf
     for sigma in sigmas or cfg.blur_sigmas:
-        f = PoseCost(heat, camera, obj, sigma * heat.M / 128, cfg.eps)
+        f = PoseCost(heat, camera, obj, sigma * heat.M / 128, cfg.eps, cfg.off_canvas)
         cost, g, H = f.derivatives(pose)
         lam = 1e-2
         for _ in range(cfg.iterations):

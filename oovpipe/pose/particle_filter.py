@@ -38,6 +38,7 @@ class ParticleConfig:
     lost_score: float = 0.05      # mean heatmap value at the estimate below which a frame is weak
     lost_frames: int = 5          # this many weak frames in a row: re-initialise
     refine: bool = True           # polish the estimate by the optimiser's damped Newton steps
+    off_canvas: bool = True       # an off-canvas projection reads 1 - the map's maximum, not 0
     seed: int = 0
 
 
@@ -79,7 +80,7 @@ class ParticleFilter:
     def _weights(self, heat: Heatmaps) -> np.ndarray:
         Rm = Rotation.from_quat(self.q).as_matrix()
         uv, depth = project_batch(self.camera.K, Rm, self.t, self.obj.keypoints, return_depth=True)  # [P x n x 2]
-        h = heat.sample(uv)                                                     # [P x n]
+        h = heat.sample(uv, off=heat.off_canvas() if self.cfg.off_canvas else None)   # [P x n]
         behind = (depth <= 0).any(1)
         if self.cfg.weighting == "sum":
             w = h.sum(1) ** self.cfg.power
