@@ -26,26 +26,28 @@ obj = load_object("chair")
 frames = list(McapSource("recordings/chair.mcap", max_frames=a.frames))
 hm = OnnxHeatmapper(a.model, threads=2) if Path(a.model).exists() else OracleHeatmapper(obj)
 out = {"model": a.model if Path(a.model).exists() else "oracle (model not found)", "frames": len(frames), "runs": []}
-for tracker in ("particle", "optimise", "pnp"):
+for tracker, refine in (("particle", True), ("particle", False), ("optimise", True), ("pnp", True)):
     for log in (False, True):
+        if not refine and log:
+            continue
         logger = None
         with tempfile.TemporaryDirectory() as d:
             if log:
                 logger = RerunLogger(open_recording("save", str(Path(d) / "b.rrd")), obj)
             t, c = time.perf_counter(), time.process_time()
             # end to end: MCAP reading and JPEG decoding are inside the timing
-            rs = run_track(McapSource("recordings/chair.mcap", max_frames=a.frames), hm, make_stage(tracker), obj,
+            rs = run_track(McapSource("recordings/chair.mcap", max_frames=a.frames), hm, make_stage(tracker, refine=refine), obj,
                            logger=logger)
             wall, cpu = time.perf_counter() - t, time.process_time() - c
         s = summarise(rs)
-        out["runs"].append({"tracker": tracker, "logging": log, "fps_end_to_end": len(frames) / wall,
+        out["runs"].append({"tracker": tracker if refine else "particle --no-refine", "logging": log, "fps_end_to_end": len(frames) / wall,
                             "fps_per_cpu_s": len(frames) / cpu,
                             "ms_per_frame": s["ms_per_frame"], "tracked": s["all"].get("tracked")})
 f = frames[len(frames) // 2]
 heat = hm(f)
 steps = {}
 for P in (100, 1000, 10000):
-    pf = ParticleFilter(ParticleConfig(particles=P))
+    pf = ParticleFilter(ParticleConfig(particles=P, refine=False))  # the filter alone
     pf.reset(f.camera, obj, f.gt)
     pf(f, heat)
     t = time.perf_counter()
