@@ -26,9 +26,9 @@ obj = load_object("chair")
 frames = list(McapSource("recordings/chair.mcap", max_frames=a.frames))
 hm = OnnxHeatmapper(a.model, threads=2) if Path(a.model).exists() else OracleHeatmapper(obj)
 out = {"model": a.model if Path(a.model).exists() else "oracle (model not found)", "frames": len(frames), "runs": []}
-for tracker, refine in (("particle", True), ("particle", False), ("optimise", True), ("pnp", True)):
+for tracker, refine in (("particle", None), ("particle", False), ("optimise", None), ("pnp", None)):
     for log in (False, True):
-        if not refine and log:
+        if refine is False and log:
             continue
         logger = None
         with tempfile.TemporaryDirectory() as d:
@@ -40,7 +40,8 @@ for tracker, refine in (("particle", True), ("particle", False), ("optimise", Tr
                            logger=logger)
             wall, cpu = time.perf_counter() - t, time.process_time() - c
         s = summarise(rs)
-        out["runs"].append({"tracker": tracker if refine else "particle --no-refine", "logging": log, "fps_end_to_end": len(frames) / wall,
+        name = tracker if refine is None else "particle --no-refine"
+        out["runs"].append({"tracker": name, "logging": log, "fps_end_to_end": len(frames) / wall,
                             "fps_per_cpu_s": len(frames) / cpu,
                             "ms_per_frame": s["ms_per_frame"], "tracked": s["all"].get("tracked")})
 f = frames[len(frames) // 2]

@@ -304,8 +304,9 @@ def track(
     out_mcap: Annotated[Path | None, typer.Option(help="Also write the estimates (/oovpipe/estimate) to this MCAP.")] = None,
     particles: Annotated[int, typer.Option(min=1, help="Particle count (particle tracker).")] = 1000,
     weighting: Annotated[str, typer.Option(help="Particle weights: sum (the paper's sum of heatmap values) or loglik.")] = "sum",
-    refine: Annotated[bool, typer.Option(
-        help="Particle filter: polish each estimate by Newton steps on the heatmaps (--no-refine: the paper's filter alone).")] = True,
+    refine: Annotated[bool | None, typer.Option(
+        help="Particle filter: polish each estimate by Newton steps on the heatmaps (default: when the keypoints are not coplanar).",
+        show_default=False)] = None,
     heatmaps: Annotated[bool, typer.Option(help="Log heatmaps to Rerun (--no-heatmaps: faster, smaller).")] = True,
     log: Annotated[bool, typer.Option(help="Log to Rerun at all (--no-log for timing).")] = True,
     init: Annotated[str, typer.Option(help="Initial pose: pnp (from the first frame's heatmaps) or gt.")] = "pnp",

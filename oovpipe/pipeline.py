@@ -27,7 +27,7 @@ class TrackOptions:
     out_mcap: Path | None = None
     particles: int = 1000
     weighting: str = "sum"
-    refine: bool = True
+    refine: bool | None = None
     log_heatmaps: bool = True
     log: bool = True
     init: str = "pnp"
@@ -45,7 +45,7 @@ class TrackOptions:
     seed: int = 0
 
 
-def make_stage(name: str, particles: int = 1000, seed: int = 0, weighting: str = "sum", refine: bool = True):
+def make_stage(name: str, particles: int = 1000, seed: int = 0, weighting: str = "sum", refine: bool | None = None):
     if name not in TRACKERS:
         raise UserError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
     if name == "particle":

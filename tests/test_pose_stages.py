@@ -117,3 +117,17 @@ def test_off_canvas_reads_what_a_weak_map_says():
     far = np.array([[[5000.0, 0.0], [5000.0, 0.0]]])
     assert np.allclose(h.sample(far, off=off), [[0.0, 0.9]], atol=1e-3)
     assert np.allclose(h.sample(far), 0.0)
+
+
+def test_polish_only_for_keypoints_that_span_3d():
+    """The Newton polish is on by default for the chair (10 points in 3D), off for the screen and
+    keyboard (4 coplanar corners: the planar pose ambiguity); --refine/--no-refine override it."""
+    from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter, keypoints_span_3d
+
+    assert keypoints_span_3d(load_object("chair"))
+    assert not keypoints_span_3d(load_object("screen")) and not keypoints_span_3d(load_object("keyboard"))
+    cam = next(iter(McapSource(ROOT / "recordings" / "chair.mcap", max_frames=1))).camera
+    for name, cfg, want in (("screen", None, False), ("chair", None, True), ("chair", False, False), ("screen", True, True)):
+        pf = ParticleFilter(ParticleConfig(refine=cfg))
+        pf.reset(cam, load_object(name), None)
+        assert pf.refine is want

@@ -141,23 +141,30 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 
 def refine(heat: Heatmaps, camera: Camera, obj: ObjectModel, init: Pose, cfg: OptimiserConfig,
-           sigmas: tuple[float, ...] | None = None) -> tuple[Pose, float]:
+           sigmas: tuple[float, ...] | None = None, prior: np.ndarray | None = None) -> tuple[Pose, float]:
     """Coarse-to-fine minimisation of Phi from ``init`` by damped Newton steps (Levenberg-Marquardt
-    on the analytic gradient and PSD Hessian); returns the pose and the final cost."""
-    pose, cost = init, np.inf
+    on the analytic gradient and PSD Hessian); returns the pose and the final cost.
+
+    ``prior``: [6] precisions of a Gaussian prior centred on ``init`` (rotation vector in rad,
+    translation in object diameters): Phi + x^T diag(prior) x / 2, so that directions the heatmaps
+    barely constrain (the tilt of a planar target) stay where the caller's estimate put them."""
+    p = np.zeros(6) if prior is None else np.asarray(prior, float)
+    pose, cost, x = init, np.inf, np.zeros(6)      # x: the summed steps away from init
     for sigma in sigmas or cfg.blur_sigmas:
         f = PoseCost(heat, camera, obj, sigma * heat.M / 128, cfg.eps, cfg.off_canvas)
         cost, g, H = f.derivatives(pose)
+        cost, g, H = cost + 0.5 * p @ x**2, g + p * x, H + np.diag(p)
         lam = 1e-2
         for _ in range(cfg.iterations):
             A = H + lam * (np.diag(np.diag(H)) + 1e-6 * np.trace(H) / 6 * np.eye(6) + 1e-9 * np.eye(6))
             step = -np.linalg.solve(A, g)
             cand = f.pose_at(pose, step)
-            c1 = f.cost(cand)
+            c1 = f.cost(cand) + 0.5 * p @ (x + step) ** 2
             if c1 < cost:
-                pose, lam = cand, max(lam * 0.3, 1e-6)
+                pose, lam, x = cand, max(lam * 0.3, 1e-6), x + step
                 done = cost - c1 < 1e-6 * abs(cost) or np.abs(step).max() < 1e-7
                 cost, g, H = f.derivatives(pose)
+                cost, g, H = cost + 0.5 * p @ x**2, g + p * x, H + np.diag(p)
                 if done:
                     break
             else:
