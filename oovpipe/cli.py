@@ -359,9 +359,14 @@ def evaluate_heatmaps(
     seed: Annotated[int, typer.Option(help="Seed of the test views.")] = 0,
     threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 2,
     json_out: Annotated[Path | None, typer.Option("--json", help="Also write the table as JSON.")] = None,
+    recording: Annotated[Path | None, typer.Option(
+        help="Evaluate on the frames of this MCAP recording (with ground truth) instead of test views.")] = None,
 ) -> None:
-    """Keypoint accuracy of a model: PCK@0.05 / @0.1 of N per visibility bin, for points inside and
-    outside the input image, and the mean peak value of correct vs wrong detections.
+    """Keypoint accuracy of a model: PCK@0.05 / @0.1 of N per visibility bin, for points inside
+    ("in") and outside ("out", on the canvas) the input image, and the mean peak value of correct
+    vs wrong detections. With
+    --recording, on the frames a tracker sees, plus the mean peak of maps whose point is off the
+    canvas (their label is an empty map).
 
     Example: [bold]oovpipe evaluate-heatmaps s0.5 --views 500[/bold]
     """
@@ -371,17 +376,34 @@ def evaluate_heatmaps(
     from rich.table import Table
 
     from oovpipe.evaluate.heatmap_accuracy import evaluate_heatmaps as run_eval
+    from oovpipe.evaluate.heatmap_accuracy import evaluate_recording
     from oovpipe.heatmaps.onnx import OnnxHeatmapper
     from oovpipe.models import resolve_model
 
-    m = OnnxHeatmapper(resolve_model(model, object), threads=threads)
-    res = run_eval(m, views, seed)
-    t = Table(title=f"{m.path.name}: s = {m.s}, {res['views']} test views, {res['ms_per_view']:.1f} ms/view")
-    for c in ("visible", "views", "in PCK@.05", "in PCK@.1", "out PCK@.05", "out PCK@.1", "peak ok", "peak wrong"):
+    cols = ["in_pck05", "in_pck10", "out_pck05", "out_pck10", "peak_correct", "peak_wrong"]
+    heads = ["vis", "views", "in@.05", "in@.1", "out@.05", "out@.1", "peak ok", "peak bad"]
+    if recording is not None:
+        from oovpipe.io.mcap_source import McapSource
+
+        obj_name = McapSource(recording).object_name
+        m = OnnxHeatmapper(resolve_model(model, obj_name or object), threads=threads)
+        if obj_name and obj_name != m.object_name:
+            raise UserError(f"{m.path}: a model of {m.object_name!r}, but {recording} shows {obj_name!r}; pick a {obj_name} model")
+        with _progress() as prog:
+            task = prog.add_task(f"heatmaps {recording.name}", total=len(McapSource(recording)), info="")
+            res = evaluate_recording(m, recording, progress=lambda i: prog.update(task, completed=i))
+        title = f"{m.path.name} on {recording.name}: s = {m.s}, {res['views']} frames, {res['ms_per_view']:.1f} ms/frame"
+        cols, heads = cols + ["off_peak"], heads + ["off peak"]
+        heads[1] = "frames"
+    else:
+        m = OnnxHeatmapper(resolve_model(model, object), threads=threads)
+        res = run_eval(m, views, seed)
+        title = f"{m.path.name}: s = {m.s}, {res['views']} test views, {res['ms_per_view']:.1f} ms/view"
+    t = Table(title=title)
+    for c in heads:
         t.add_column(c, justify="right")
     for r in res["rows"]:
-        t.add_row(r["bin"], str(r["views"]), *(f"{r[k]:.2f}" for k in ("in_pck05", "in_pck10", "out_pck05", "out_pck10",
-                                                                       "peak_correct", "peak_wrong")))
+        t.add_row(r["bin"], str(r["views"]), *(f"{r[k]:.2f}" for k in cols))
     Console().print(t)
     if json_out:
         json_out.write_text(json.dumps(res, indent=1))

@@ -60,3 +60,29 @@ def test_evaluate_heatmaps_command(tiny_model, tmp_path):
     res = json.loads(j.read_text())
     assert [row["bin"] for row in res["rows"]] == [">=0.8", "0.5-0.8", "0.3-0.5", "<0.3"]
     assert sum(row["views"] for row in res["rows"]) == 14
+
+
+def test_evaluate_heatmaps_on_a_recording(tmp_path):
+    """--recording: the shipped chair model on the first 40 frames of the shipped recording, all
+    with most of the chair in view: its in-view peaks are good there; a screen model is refused."""
+    from conftest import ROOT
+
+    from oovpipe.io.mcap_sink import RecordingWriter
+    from oovpipe.io.mcap_source import McapSource
+
+    src = McapSource(ROOT / "recordings" / "chair.mcap", max_frames=40)
+    short = tmp_path / "short.mcap"
+    with RecordingWriter(short, {"object": src.object_name}) as w:
+        for f in src:
+            w.calibration(f.camera, f.timestamp)
+            w.image(f.image, f.timestamp)
+            w.pose(f.gt, f.timestamp)
+    j = tmp_path / "r.json"
+    r = runner.invoke(app, ["evaluate-heatmaps", str(ROOT / "models" / "chair_s0.5.onnx"), "--recording", str(short), "--json", str(j)])
+    assert r.exit_code == 0, r.output
+    res = json.loads(j.read_text())
+    top = res["rows"][0]
+    assert res["views"] == 40 and top["views"] == 40
+    assert top["in_pck05"] > 0.8
+    r = runner.invoke(app, ["evaluate-heatmaps", str(ROOT / "models" / "screen_s0.5.onnx"), "--recording", str(short)])
+    assert r.exit_code == 2 and "chair" in r.output

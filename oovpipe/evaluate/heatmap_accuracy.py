@@ -1,5 +1,6 @@
 """``oovpipe evaluate-heatmaps``: PCK per visibility bin on test-pool views (in- and out-of-view
-points separately) and the peak-value calibration."""
+points separately) and the peak-value calibration; or the same on the frames of a recording with
+ground truth, i.e. on what the tracker sees."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import time
 
 import numpy as np
 
-from oovpipe.evaluate.pck import on_canvas, pck_table, peak_errors
+from oovpipe.evaluate.pck import BINS, on_canvas, pck_table, peak_errors
 from oovpipe.evaluate.views import make_test_views
 from oovpipe.geometry import apply_affine, in_image, project
 from oovpipe.heatmaps.onnx import OnnxHeatmapper, images_to_input
@@ -37,3 +38,42 @@ def evaluate_heatmaps(model: OnnxHeatmapper, views: int = 500, seed: int = 0, pr
     canvas = on_canvas(kp_in, model.s, model.N, model.M)
     return {"model": str(model.path), "s": model.s, "views": len(tv.images), "ms_per_view": ms,
             "rows": pck_table(err, vals, inside, canvas, tv.visible, model.N)}
+
+
+def evaluate_recording(model: OnnxHeatmapper, path, progress=None) -> dict:
+    """The same table on every frame of an MCAP recording with ground truth; the visible fraction
+    is the frame's, "in" means inside the network's input square (the frame's centre crop)."""
+    from oovpipe.errors import UserError
+    from oovpipe.geometry import visible_fraction
+    from oovpipe.io.mcap_source import McapSource
+
+    src = McapSource(path)
+    obj = load_object(model.object_name)
+    maps, kp, vis = [], [], []
+    t0 = time.perf_counter()
+    for i, f in enumerate(src):
+        if f.gt is None:
+            raise UserError(f"{path}: frame {f.index} has no ground-truth pose; evaluate on a recording made by 'oovpipe synth'")
+        h = model(f)
+        g = project(f.camera, f.gt, obj.keypoints)
+        maps.append(h.maps)
+        kp.append(apply_affine(h.A, g))
+        vis.append(visible_fraction(g, f.camera.width, f.camera.height))
+        if progress:
+            progress(i + 1)
+    if not maps:
+        raise UserError(f"{path}: no frames")
+    ms = 1000 * (time.perf_counter() - t0) / len(maps)
+    maps, kp_in, vis = np.stack(maps), np.stack(kp), np.array(vis)
+    err, vals = peak_errors(maps, kp_in, model.s, model.N)
+    inside = np.stack([in_image(k, model.N, model.N) for k in kp_in])
+    canvas = on_canvas(kp_in, model.s, model.N, model.M)
+    off = ~canvas
+    rows = pck_table(err, vals, inside, canvas, vis, model.N)
+    for row, (lo, hi, _) in zip(rows, BINS):
+        sel = ((vis >= lo) & (vis < hi))[:, None] & off
+        # an off-canvas point's label is an empty map: how weak the network's map is there
+        row["off_points"] = int(sel.sum())
+        row["off_peak"] = float(vals[sel].mean()) if sel.any() else float("nan")
+    return {"model": str(model.path), "s": model.s, "recording": str(path), "views": len(maps), "ms_per_view": ms,
+            "rows": rows}
