@@ -1,7 +1,11 @@
 """``optimise``: the paper's second tracker. Cost images C_i = -log of the normalised, smoothed
 heatmaps; Phi(R, t) = sum_i C_i(p^s_i) minimised from the previous pose (first frame: PnP from
 peaks) with damped Newton steps on analytic derivatives (cost-image derivatives times the
-projection Jacobian), coarse to fine: heavy smoothing first for long-range support, then less."""
+projection Jacobian), coarse to fine: heavy smoothing first for long-range support, then less.
+The eps added before the log is about a map's peak, so that no point costs much more than
+log 2 above a perfect hit: one wrong or missing mode cannot drag the pose (on the chair
+recording, s0.5 + particle: 39% of frames tracked with eps 1e-6, 43-44% with 1e-3 to 1e-2;
+s1: 50% -> 67%)."""
 
 from __future__ import annotations
 
@@ -24,7 +28,7 @@ class OptimiserConfig:
     blur_sigmas: tuple[float, ...] = (8.0, 3.0, 0.0)   # heatmap px at M = 128: coarse to fine, first frame
     track_sigmas: tuple[float, ...] = (1.0,)           # from the previous frame's pose
     iterations: int = 15
-    eps: float = 1e-6
+    eps: float = 1e-2               # added to the normalised maps (peak ~1e-2 at sigma 4): bounds each point's cost
     lost_score: float = 0.05
     lost_frames: int = 5
     off_canvas: bool = True    # weak maps say "off the canvas": cost an off-canvas point by that
