@@ -89,9 +89,14 @@ def test_heatmaps_mapping_and_sampling():
 
 
 def test_subpixel_peaks():
-    pts = np.array([[20.3, 40.7], [5.5, 60.2]])
+    pts = np.array([[20.3, 40.7], [5.5, 60.2], [33.25, 12.6]])
     p, v = find_peaks(gaussian_heatmaps(pts, 64, 3.0))
-    assert np.allclose(p, pts, atol=0.1) and (v > 0.9).all()
+    assert np.allclose(p, pts, atol=0.05) and (v > 0.9).all()
+    maps = gaussian_heatmaps(np.array([[40.0, 40.0]]), 128, 4.0)[0] * 0.8
+    maps[40:, 41:] += 0.05                                   # a blob on a shelf: the peak stays put
+    p, _ = find_peaks(np.stack([maps, np.zeros((128, 128), np.float32)]))
+    assert np.abs(p[0] - 40.0).max() < 0.5
+    assert np.isfinite(p[1]).all()                           # an empty map: no NaN
 
 
 def test_oracle_heatmaps_peak_at_projections(clip):

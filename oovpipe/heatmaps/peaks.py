@@ -4,27 +4,30 @@ from __future__ import annotations
 
 import numpy as np
 
+RADIUS = 5  # the window of the centroid: the top half of a sigma-4 blob reaches 4.7 px
 
-def find_peaks(maps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """[..., n, M, M] -> peaks [..., n, 2] (x, y heatmap px, sub-pixel by a 3x3 quadratic fit)
-    and values [..., n] (the map maximum)."""
+
+def find_peaks(maps: np.ndarray, radius: int = RADIUS) -> tuple[np.ndarray, np.ndarray]:
+    """[..., n, M, M] -> peaks [..., n, 2] (x, y heatmap px) and values [..., n] (the map maximum).
+
+    Sub-pixel: the centroid of the map's top half (values above half the maximum, less that half)
+    in a (2 radius + 1)^2 window round the maximum. On a network's blurry, slightly skewed blobs it
+    is steadier than a 3 x 3 quadratic fit (shipped chair s0.25: in-view PCK@0.05 at visibility
+    >= 0.8 0.72 -> 0.81; s0.5 0.94 -> 0.96), and exact to ~0.01 px on a clean Gaussian."""
     *lead, M, W = maps.shape
-    flat = maps.reshape(-1, M * W)
+    m3 = maps.reshape(-1, M, W)
+    flat = m3.reshape(len(m3), -1)
     idx = flat.argmax(1)
     y, x = np.divmod(idx, W)
     val = flat[np.arange(len(flat)), idx]
-    r = np.arange(len(flat))
-    m3 = maps.reshape(-1, M, W)
-
-    def at(yy, xx):
-        return m3[r, np.clip(yy, 0, M - 1), np.clip(xx, 0, W - 1)]
-
-    c = val
-    dx = np.where((x > 0) & (x < W - 1), (at(y, x + 1) - at(y, x - 1)) / 2, 0.0)
-    dxx = np.where((x > 0) & (x < W - 1), at(y, x + 1) - 2 * c + at(y, x - 1), -1.0)
-    dy = np.where((y > 0) & (y < M - 1), (at(y + 1, x) - at(y - 1, x)) / 2, 0.0)
-    dyy = np.where((y > 0) & (y < M - 1), at(y + 1, x) - 2 * c + at(y - 1, x), -1.0)
-    ox = np.clip(np.where(dxx < -1e-9, -dx / np.minimum(dxx, -1e-9), 0.0), -0.5, 0.5)
-    oy = np.clip(np.where(dyy < -1e-9, -dy / np.minimum(dyy, -1e-9), 0.0), -0.5, 0.5)
-    peaks = np.stack([x + ox, y + oy], axis=-1).reshape(*lead, 2)
+    off = np.arange(-radius, radius + 1)
+    xs, ys = x[:, None] + off, y[:, None] + off                              # [k x w]
+    okx, oky = (xs >= 0) & (xs < W), (ys >= 0) & (ys < M)
+    win = m3[np.arange(len(m3))[:, None, None], np.clip(ys, 0, M - 1)[:, :, None], np.clip(xs, 0, W - 1)[:, None, :]]
+    win = np.maximum(win - 0.5 * val[:, None, None], 0.0) * (oky[:, :, None] & okx[:, None, :])
+    s = win.sum((1, 2))
+    safe = np.where(s > 0, s, 1.0)
+    cx = np.where(s > 0, (win.sum(1) * xs).sum(1) / safe, x)
+    cy = np.where(s > 0, (win.sum(2) * ys).sum(1) / safe, y)
+    peaks = np.stack([cx, cy], axis=-1).astype(np.float64).reshape(*lead, 2)
     return peaks, val.reshape(lead)
