@@ -385,13 +385,14 @@ def evaluate_heatmaps(
     if recording is not None:
         from oovpipe.io.mcap_source import McapSource
 
-        obj_name = McapSource(recording).object_name
+        src = McapSource(recording)
+        obj_name = src.object_name
         m = OnnxHeatmapper(resolve_model(model, obj_name or object), threads=threads)
         if obj_name and obj_name != m.object_name:
             raise UserError(f"{m.path}: a model of {m.object_name!r}, but {recording} shows {obj_name!r}; pick a {obj_name} model")
         with _progress() as prog:
-            task = prog.add_task(f"heatmaps {recording.name}", total=len(McapSource(recording)), info="")
-            res = evaluate_recording(m, recording, progress=lambda i: prog.update(task, completed=i))
+            task = prog.add_task(f"heatmaps {recording.name}", total=len(src), info="")
+            res = evaluate_recording(m, src, progress=lambda i: prog.update(task, completed=i))
         title = f"{m.path.name} on {recording.name}: s = {m.s}, {res['views']} frames, {res['ms_per_view']:.1f} ms/frame"
         cols, heads = cols + ["off_peak"], heads + ["off peak"]
         heads[1] = "frames"

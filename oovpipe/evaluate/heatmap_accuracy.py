@@ -33,21 +33,27 @@ def evaluate_heatmaps(model: OnnxHeatmapper, views: int = 500, seed: int = 0, pr
     ms = 1000 * (time.perf_counter() - t0) / len(tv.images)
     cam = tv.camera
     kp_in = np.stack([apply_affine(tv.A[i], project(cam, tv.pose(i), obj.keypoints)) for i in range(len(tv.images))])
+    rows, _, _ = _table(model, maps, kp_in, tv.visible)
+    return {"model": str(model.path), "s": model.s, "views": len(tv.images), "ms_per_view": ms, "rows": rows}
+
+
+def _table(model: OnnxHeatmapper, maps: np.ndarray, kp_in: np.ndarray, vis: np.ndarray):
+    """(rows of ``pck_table``, peak values [V x n], on-canvas mask [V x n]) for maps against the
+    true input px of their points."""
     err, vals = peak_errors(maps, kp_in, model.s, model.N)
     inside = np.stack([in_image(k, model.N, model.N) for k in kp_in])
     canvas = on_canvas(kp_in, model.s, model.N, model.M)
-    return {"model": str(model.path), "s": model.s, "views": len(tv.images), "ms_per_view": ms,
-            "rows": pck_table(err, vals, inside, canvas, tv.visible, model.N)}
+    return pck_table(err, vals, inside, canvas, vis, model.N), vals, canvas
 
 
-def evaluate_recording(model: OnnxHeatmapper, path, progress=None) -> dict:
-    """The same table on every frame of an MCAP recording with ground truth; the visible fraction
-    is the frame's, "in" means inside the network's input square (the frame's centre crop)."""
+def evaluate_recording(model: OnnxHeatmapper, src, progress=None) -> dict:
+    """The same table on every frame of a recording with ground truth (an ``McapSource``); the
+    visible fraction is the frame's, "in" means inside the network's input square (the frame's
+    centre crop)."""
     from oovpipe.errors import UserError
     from oovpipe.geometry import visible_fraction
-    from oovpipe.io.mcap_source import McapSource
 
-    src = McapSource(path)
+    path = src.path
     obj = load_object(model.object_name)
     maps, kp, vis = [], [], []
     t0 = time.perf_counter()
@@ -64,12 +70,9 @@ def evaluate_recording(model: OnnxHeatmapper, path, progress=None) -> dict:
     if not maps:
         raise UserError(f"{path}: no frames")
     ms = 1000 * (time.perf_counter() - t0) / len(maps)
-    maps, kp_in, vis = np.stack(maps), np.stack(kp), np.array(vis)
-    err, vals = peak_errors(maps, kp_in, model.s, model.N)
-    inside = np.stack([in_image(k, model.N, model.N) for k in kp_in])
-    canvas = on_canvas(kp_in, model.s, model.N, model.M)
+    vis = np.array(vis)
+    rows, vals, canvas = _table(model, np.stack(maps), np.stack(kp), vis)
     off = ~canvas
-    rows = pck_table(err, vals, inside, canvas, vis, model.N)
     for row, (lo, hi, _) in zip(rows, BINS):
         sel = ((vis >= lo) & (vis < hi))[:, None] & off
         # an off-canvas point's label is an empty map: how weak the network's map is there

@@ -37,28 +37,25 @@ class Heatmaps:
     def sample(self, pts_frame: np.ndarray, maps: np.ndarray | None = None, off: np.ndarray | None = None) -> np.ndarray:
         """Bilinear values of map i at point i. ``pts_frame``: [P x n x 2] -> [P x n]; off-map
         points read 0, or ``off[i]`` for map i when given ([n]: what an off-canvas point is worth).
-
-        ``maps``: other images on the same grid, [n x M x M] -> [P x n], or a stack [k x n x M x M]
-        -> [k x P x n] (e.g. cost images and their gradients, sampled with one set of weights)."""
+        ``maps``: other images on the same grid [n x M x M] (e.g. cost images) instead of the heatmaps."""
         maps = self.maps if maps is None else maps
-        stack = maps if maps.ndim == 4 else maps[None]
-        n, M = stack.shape[1], stack.shape[-1]
+        n, M = maps.shape[0], maps.shape[-1]
         h = self.to_heatmap(pts_frame)
         x, y = h[..., 0], h[..., 1]
         x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
         fx, fy = x - x0, y - y0
-        flat = stack.reshape(len(stack), -1)
+        flat = maps.reshape(-1)
         base = (np.arange(n) * M * M)[None, :]
-        out = np.zeros((len(stack),) + x.shape, np.float64)
+        out = np.zeros(x.shape, np.float64)
         for dy, wy in ((0, 1 - fy), (1, fy)):
             for dx, wx in ((0, 1 - fx), (1, fx)):
                 xi, yi = x0 + dx, y0 + dy
                 ok = (xi >= 0) & (xi < M) & (yi >= 0) & (yi < M)
                 idx = base + np.clip(yi, 0, M - 1) * M + np.clip(xi, 0, M - 1)
-                out += flat[:, idx] * np.where(ok, wx * wy, 0.0)
+                out += flat[idx] * np.where(ok, wx * wy, 0.0)
                 if off is not None:
                     out += np.where(ok, 0.0, wx * wy) * off
-        return out if maps.ndim == 4 else out[0]
+        return out
 
     def off_canvas(self) -> np.ndarray:
         """[n]: how much each map says its point lies off the canvas, 1 - its maximum. The labels

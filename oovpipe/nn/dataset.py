@@ -21,6 +21,7 @@ from oovpipe.errors import UserError
 from oovpipe.geometry import scale_to_canvas
 from oovpipe.heatmaps.onnx import images_to_input
 from oovpipe.objects import ObjectModel
+from oovpipe.synth.textures import texture_density, texture_stack
 from oovpipe.synth.views import FULL_SIZE, FullView, View, gaussian_heatmaps, make_view, render_full_views
 
 CACHE_DIR = Path("runs/cache")
@@ -29,8 +30,6 @@ CACHE_DIR = Path("runs/cache")
 def appearance_key(obj: ObjectModel) -> str:
     """8 hex digits that change with anything a render of ``obj`` depends on (mesh, colours,
     keypoints, the textures it uses), so that a cache never serves views of an older object."""
-    from oovpipe.synth.textures import texture_density, texture_stack
-
     m = obj.mesh
     h = hashlib.sha1()
     for a in (m.vertices, m.faces, m.colors, m.texture, m.uv, obj.keypoints):

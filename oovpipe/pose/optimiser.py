@@ -34,21 +34,17 @@ class OptimiserConfig:
     off_canvas: bool = True    # weak maps say "off the canvas": cost an off-canvas point by that
 
 
-def cost_images(maps: np.ndarray, sigma: float, eps: float, gradients: bool = True,
-                on: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """[n x M x M] heatmaps -> cost images and (with ``gradients``) their x / y gradients, each [n x M x M].
-    ``on``: [n] probability that each point lies on the canvas (the maps are scaled by it)."""
+def cost_images(maps: np.ndarray, sigma: float, eps: float, on: np.ndarray | None = None) -> np.ndarray:
+    """[n x M x M] heatmaps -> cost images [n x M x M] (their derivatives come from samples, see
+    ``PoseCost.derivatives``). ``on``: [n] probability that each point lies on the canvas (the maps
+    are scaled by it)."""
     m = maps.astype(np.float32)
     if sigma > 0:
         m = np.stack([cv2.GaussianBlur(h, (0, 0), sigma) for h in m])
     m = m / np.maximum(m.sum((1, 2), keepdims=True), 1e-12)
     if on is not None:
         m = m * on[:, None, None].astype(np.float32)
-    C = -np.log(m + eps)
-    if not gradients:
-        return C, None, None
-    gy, gx = np.gradient(C, axis=(1, 2))
-    return C, gx, gy
+    return -np.log(m + eps)
 
 
 def downsampled(heat: Heatmaps, factor: int) -> Heatmaps:
@@ -73,7 +69,7 @@ class PoseCost:
         factor = max(1, int(sigma // 2))
         heat = downsampled(heat, factor)
         self.heat, self.K, self.obj = heat, camera.K, obj
-        C, _, _ = cost_images(heat.maps, sigma / factor, eps, gradients=False, on=None if p_off is None else 1 - p_off)
+        C = cost_images(heat.maps, sigma / factor, eps, on=None if p_off is None else 1 - p_off)
         self.cmax = C.max(axis=(1, 2))
         # cost minus its maximum, so that off the map it reads 0, i.e. the map's highest cost;
         # with ``off_canvas``, off the map reads -log of the map's off-canvas probability spread
@@ -100,7 +96,7 @@ class PoseCost:
 
     def cost(self, pose: Pose) -> float:
         _, _, uv = self._project(pose)
-        return float((self.heat.sample(uv[None], self.C, self.off) + self.cmax).sum())
+        return float((self.heat.sample(uv[None], self.C, self.off)[0] + self.cmax).sum())
 
     def derivatives(self, pose: Pose) -> tuple[float, np.ndarray, np.ndarray]:
         """(Phi, gradient [6], PSD Hessian approximation [6 x 6]) at ``pose`` (x = 0)."""

@@ -112,7 +112,8 @@ class ParticleFilter:
         if self.cfg.refine_prior > 0:
             sd = np.r_[np.full(3, np.radians(self.cfg.rot_noise_deg)), np.full(3, self.cfg.trans_noise)]
             prior = self.cfg.refine_prior / sd**2
-        better, _ = refine(heat, self.camera, self.obj, pose, OptimiserConfig(), (1.0,), prior)
+        cfg = OptimiserConfig()
+        better, _ = refine(heat, self.camera, self.obj, pose, cfg, cfg.track_sigmas, prior)
         dR = better.R @ pose.R.T
         dt = better.t - dR @ pose.t
         R = Rotation.from_matrix(dR) * Rotation.from_quat(self.q)
