@@ -418,7 +418,7 @@ def compare(
     seed: Annotated[int, typer.Option(help="Seed of the views (every model sees the same).")] = 0,
     tracker: Annotated[Tracker, typer.Option(help="Pose stage per view.")] = Tracker.optimise,
     out: Annotated[Path | None, typer.Option(help="Output folder [default: runs/compare-<object>-<tracker>].")] = None,
-    references: Annotated[bool, typer.Option(help="Add the oracle and epnp-gt reference rows.")] = True,
+    references: Annotated[bool, typer.Option(help="Add the reference rows: oracle_s<s> (perfect heatmaps at each model's s) and epnp-gt.")] = True,
     threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 2,
 ) -> None:
     """The paper's pose-recovery experiment: per visibility bin, median reprojection, translation
@@ -438,7 +438,6 @@ def compare(
     cfg = CompareConfig(models=tuple(models), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
                         references=references, threads=threads)
     t0 = time.time()
-    n_rows = len(models) + (2 if references else 0)
     with _progress() as bar:
         tasks = {}
 
@@ -456,7 +455,7 @@ def compare(
                             ("proj5", "2D-projection accuracy at 5 px", "{:.2f}"),
                             ("fail", "failure rate (no pose or rotation error > 30 deg)", "{:.2f}")):
         t = Table(title=title)
-        t.add_column("model")
+        t.add_column("model", no_wrap=True, min_width=max(map(len, res["models"])))
         for b in res["bins"]:
             t.add_column(b, justify="right")
         for name, m in res["models"].items():
@@ -468,5 +467,5 @@ def compare(
     for name, m in res["models"].items():
         t.add_row(name, f"{m['ms_per_view_network']:.1f}", f"{m['ms_per_view_stage']:.1f}")
     con.print(t)
-    con.print(f"{n_rows} rows x {res['views']} views in {time.time() - t0:.0f} s; wrote {out / 'results.json'} and "
+    con.print(f"{len(res['models'])} rows x {res['views']} views in {time.time() - t0:.0f} s; wrote {out / 'results.json'} and "
               f"{out / 'plot.png'}")

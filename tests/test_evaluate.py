@@ -41,9 +41,10 @@ def test_compare_end_to_end(tiny_model, tmp_path):
         os.chdir(cwd)
     assert r.exit_code == 0, r.output
     res = json.loads((out / "results.json").read_text())
-    assert set(res["models"]) == {"s0.5", "s0.5b", "oracle", "epnp-gt"}
+    assert set(res["models"]) == {"s0.5", "s0.5b", "oracle_s0.5", "epnp-gt"}
+    assert res["models"]["oracle_s0.5"]["s"] == 0.5
     assert res["views"] == 14 and len(res["bins"]) == 7
-    oracle = res["models"]["oracle"]["rows"]
+    oracle = res["models"]["oracle_s0.5"]["rows"]
     # the oracle through the optimiser recovers poses well at every visibility
     assert np.nanmedian([row["rot_deg"] for row in oracle]) < 3.0
     assert all(row["fail"] <= 0.5 for row in oracle)

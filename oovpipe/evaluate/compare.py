@@ -23,7 +23,6 @@ from oovpipe.pose.optimiser import OptimiserConfig, refine
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
 from oovpipe.synth.views import FULL_HFOV, gaussian_heatmaps
 
-REFERENCES = ("oracle", "epnp-gt")
 STAGES = ("optimise", "pnp", "particle")
 FAIL_ROT_DEG = 30.0
 
@@ -69,6 +68,14 @@ def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str) -> tupl
     for _ in range(15):  # a static "sequence": the filter settles on the single view
         est = pf(frame, heat)
     return est.pose, used_prior
+
+
+def oracle_name(s: float) -> str:
+    return f"oracle_s{s:g}"
+
+
+def is_reference(name: str) -> bool:
+    return name == "epnp-gt" or name.startswith("oracle_s")
 
 
 def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: int, stage: str,
@@ -169,23 +176,24 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
         tv.save(vpath)
     results = {}
     # loop 1: poses per model, cached (keyed by model file, its size and time, and the stage)
-    entries = list(models.items())
+    entries = [(name, m, m.s) for name, m in models.items()]
     if cfg.references:
-        entries += [(r, None) for r in REFERENCES]
-    oracle_s = next(iter(models.values())).s if models else 0.5  # the oracle draws at the first model's s
-    for name, m in entries:
+        # perfect heatmaps at every label scale among the models (0.5 without models): at s = 1 even
+        # they lose the points that leave the image, which is the paper's argument for s < 1
+        scales = sorted({m.s for m in models.values()} or {0.5}, reverse=True)
+        entries += [(oracle_name(s), None, s) for s in scales] + [("epnp-gt", None, None)]
+    for name, m, s in entries:
         key = f"{name}-{cfg.tracker}"
         cache = cfg.out / f"poses-{key}.npz"
-        # what the cached poses depend on: the model file, or for the oracle its s
-        stamp = f"s{oracle_s}" if m is None else f"{m.path.stat().st_size}-{int(m.path.stat().st_mtime)}"
+        # what the cached poses depend on: the model file, or for the references their s
+        stamp = f"s{s}" if m is None else f"{m.path.stat().st_size}-{int(m.path.stat().st_mtime)}"
         if cache.exists() and str(np.load(cache)["stamp"]) == f"{stamp}-{vpath.name}":
             z = np.load(cache)
             poses = {k: z[k] for k in ("R", "t", "ok", "prior")} | {"ms_net": float(z["ms_net"]), "ms_stage": float(z["ms_stage"])}
         else:
             if name == "epnp-gt":
                 poses = _epnp_gt(tv, obj, N)
-            elif name == "oracle":
-                s = oracle_s
+            elif m is None:
                 sigma = 4.0 * N / 128
 
                 def oracle_maps(a, b, s=s, sigma=sigma):
@@ -203,9 +211,10 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
         results[name] = poses
     # loop 2: metrics from the cache
     table = {name: metrics(p, tv, obj) for name, p in results.items()}
+    scale_of = {name: s for name, _, s in entries}
     out = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
            "views": len(tv.images), "N": N, "bins": [r["visible"] for r in next(iter(table.values()))],
-           "models": {name: {"s": models[name].s if name in models else None,
+           "models": {name: {"s": scale_of[name],
                              "arch": models[name].arch if name in models else name,
                              "ms_per_view_network": results[name]["ms_net"],
                              "ms_per_view_stage": results[name]["ms_stage"], "rows": table[name]}
@@ -228,7 +237,7 @@ def plot(res: dict, path: Path, object_name: str) -> None:
               ("rot_deg", "median rotation error (deg)", 0.05))
     for ax, (key, title, floor) in zip(axes, panels, strict=True):
         for name, m in res["models"].items():
-            style = "--" if name in REFERENCES else "-"
+            style = "--" if is_reference(name) else "-"
             ax.plot(centres, [max(r[key], floor) for r in m["rows"]], style, marker="o", label=name)
         ax.set_yscale("log")
         ax.set_ylim(bottom=floor * 0.8)
