@@ -418,7 +418,7 @@ def compare(
     seed: Annotated[int, typer.Option(help="Seed of the views (every model sees the same).")] = 0,
     tracker: Annotated[Tracker, typer.Option(help="Pose stage per view.")] = Tracker.optimise,
     out: Annotated[Path | None, typer.Option(help="Output folder [default: runs/compare-<object>-<tracker>].")] = None,
-    references: Annotated[bool, typer.Option(help="Add the reference rows: oracle_s<s> (perfect heatmaps at each model's s) and epnp-gt.")] = True,
+    references: Annotated[bool, typer.Option(help="Add reference rows: oracle_s<s> (perfect maps per s), epnp-gt.")] = True,
     threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 2,
 ) -> None:
     """The paper's pose-recovery experiment: per visibility bin, median reprojection, translation
