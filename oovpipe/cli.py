@@ -322,6 +322,8 @@ def track(
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
     threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 2,
     seed: Annotated[int, typer.Option(help="Particle filter seed.")] = 0,
+    crop: Annotated[str, typer.Option(
+        help="Network input: object (a square around the object under the previous pose) or centre (the fixed centre square).")] = "object",
     summary_json: Annotated[Path | None, typer.Option(help="Write the summary as JSON here.")] = None,
 ) -> None:
     """Track the camera pose through a recording (or a live camera) and log every step to Rerun.
@@ -336,13 +338,15 @@ def track(
         raise typer.BadParameter("--weighting must be sum or loglik")
     if init not in ("pnp", "gt"):
         raise typer.BadParameter("--init must be pnp or gt")
+    if crop not in ("object", "centre"):
+        raise typer.BadParameter("--crop must be object or centre")
     if rec is None and camera is None and video is None:
         raise typer.BadParameter("give a recording, --camera or --video")
     opts = TrackOptions(rec=rec, model=model, tracker=tracker.value, rrd=rrd, out_mcap=out_mcap, particles=particles,
                         weighting=weighting, refine=refine,
                         log_heatmaps=heatmaps, log=log, init=init, oracle=oracle, spawn=spawn, connect=connect,
                         camera=camera, video=video, calib=calib, object=object, record=record_to,
-                        image_topic=image_topic, max_frames=max_frames, threads=threads, seed=seed)
+                        image_topic=image_topic, max_frames=max_frames, threads=threads, seed=seed, crop=crop)
     summary = run_track_command(opts, _progress)
     if summary_json:
         import json

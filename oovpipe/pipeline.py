@@ -43,6 +43,7 @@ class TrackOptions:
     max_frames: int | None = None
     threads: int = 2
     seed: int = 0
+    crop: str = "object"
 
 
 def make_stage(name: str, particles: int = 1000, seed: int = 0, weighting: str = "sum", refine: bool | None = None):
@@ -145,7 +146,7 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
 
         try:
             results = run_track(frames, heatmapper, stage, obj, init=o.init, logger=logger, writer=writer,
-                                on_frame=on_frame)
+                                on_frame=on_frame, crop=o.crop)
         except KeyboardInterrupt:
             results = None
     if stream is not None:

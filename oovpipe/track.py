@@ -10,13 +10,14 @@ import numpy as np
 
 from oovpipe.frame import Frame
 from oovpipe.geometry import Pose, PoseError, pose_error, project, visible_fraction
-from oovpipe.heatmaps.base import Heatmapper
+from oovpipe.heatmaps.base import Heatmapper, object_crop
 from oovpipe.io.mcap_sink import TOPIC_ESTIMATE
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import PoseStage
 
 TRACKED_ROT_DEG = 5.0
 TRACKED_TRANS_PCT = 5.0
+CROPS = ("object", "centre")
 VIS_BINS = ((0.8, 1.01, "0.8-1.0"), (0.6, 0.8, "0.6-0.8"), (0.4, 0.6, "0.4-0.6"), (0.2, 0.4, "0.2-0.4"),
             (0.0, 0.2, "<0.2"))
 
@@ -42,20 +43,30 @@ class FrameResult:
 
 
 def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage, obj: ObjectModel,
-              init: str = "pnp", logger=None, writer=None, on_frame: Callable[[FrameResult], None] | None = None
-              ) -> list[FrameResult]:
+              init: str = "pnp", logger=None, writer=None, on_frame: Callable[[FrameResult], None] | None = None,
+              crop: str = "object") -> list[FrameResult]:
     """Run the pipeline over ``frames``. ``init``: ``pnp`` (from the first frame's heatmap peaks)
     or ``gt`` (ground truth of the first frame; only when asked for explicitly).
+    ``crop``: the network's input square: ``object`` (around the object under the previous pose
+    while it is whole in the frame, see ``object_crop``; the centre square otherwise, on the first
+    frame and after a loss) or ``centre``.
     ``logger``: a RerunLogger or None; ``writer``: a RecordingWriter for estimates, or None."""
+    if crop not in CROPS:
+        raise ValueError(f"crop must be one of {CROPS}")
     results: list[FrameResult] = []
     last: Pose | None = None
-    started = False
+    started = lost = False
     for frame in frames:
         if not started:
             stage.reset(frame.camera, obj, frame.gt if init == "gt" else None)
             started = True
         t0 = time.perf_counter()
-        heat = heatmapper(frame)
+        A = None
+        if crop == "object" and last is not None and not lost:
+            if (last.apply(obj.keypoints)[:, 2] > 0).all():  # a point behind the camera: not whole in view
+                A = object_crop(project(frame.camera, last, obj.keypoints), frame.camera.width, frame.camera.height,
+                                heatmapper.N)
+        heat = heatmapper(frame, A)
         t1 = time.perf_counter()
         est = stage(frame, heat)
         t2 = time.perf_counter()
@@ -74,7 +85,7 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
         r = FrameResult(frame.index, frame.timestamp, pose, est.pose is not None, err, vis, est.score,
                         est.extras.get("ess"), timings, bool(est.extras.get("reinit")), bool(est.extras.get("lost")))
         results.append(r)
-        last = pose
+        last, lost = pose, r.lost
         if on_frame:
             on_frame(r)
     return results

@@ -75,9 +75,35 @@ def input_affine(width: int, height: int, N: int) -> np.ndarray:
     return crop_affine(np.array([(width - 1) / 2, (height - 1) / 2]), min(width, height), N)
 
 
+def object_crop(pts_frame: np.ndarray, width: int, height: int, N: int, fill: float = 0.6,
+                min_side: float = 0.3) -> np.ndarray:
+    """Frame px -> input px while the whole object is in the frame (``pts_frame``: its keypoints
+    projected under the previous pose): a square around it, sized so that it spans ``fill`` of the
+    input as in training (the object across 0.8 of the input at zoom 1), at least ``min_side`` and at
+    most the frame's shorter side, kept inside the frame. A far object is seen larger than in the
+    fixed centre square, and a wide one (a screen or keyboard at arm's length) whole instead of cut
+    at the square's edges. Otherwise (a close-up) the centre square, as training's close-ups are.
+    On the shipped recordings (s0.5, particle, 3 seeds) screen 34-39% -> 43-45% of frames tracked,
+    keyboard 12-14% -> 25-26%, chair 43% either way; centring on the part in the frame during
+    close-ups instead cost the screen 5-10 points."""
+    S = min(width, height)
+    p = np.asarray(pts_frame, float)
+    inside = np.isfinite(p).all(1) & (p[:, 0] >= 0) & (p[:, 0] <= width - 1) & (p[:, 1] >= 0) & (p[:, 1] <= height - 1)
+    if not inside.all():
+        return input_affine(width, height, N)
+    lo, hi = p.min(0), p.max(0)
+    side = float(np.clip(np.max(hi - lo) / fill, min_side * S, S))
+    half = side / 2
+    c = np.clip((lo + hi) / 2, half - 0.5, [width - 0.5 - half, height - 0.5 - half])
+    return crop_affine(c, side, N)
+
+
 class Heatmapper(Protocol):
+    """Maps one frame to heatmaps through the 2x3 affine ``A`` (frame px -> input px), by default
+    ``input_affine`` (the centred square)."""
+
     s: float
     N: int
     keypoint_names: tuple[str, ...]
 
-    def __call__(self, frame: Frame) -> Heatmaps: ...
+    def __call__(self, frame: Frame, A: np.ndarray | None = None) -> Heatmaps: ...

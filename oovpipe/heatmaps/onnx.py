@@ -72,6 +72,7 @@ class OnnxHeatmapper:
         """[B x 3 x N x N] float32 -> [B x n x M x M] float32."""
         return self.session.run(None, {self.input_name: np.ascontiguousarray(inputs, np.float32)})[0]
 
-    def __call__(self, frame: Frame) -> Heatmaps:
-        A = input_affine(frame.camera.width, frame.camera.height, self.N)
+    def __call__(self, frame: Frame, A: np.ndarray | None = None) -> Heatmaps:
+        if A is None:
+            A = input_affine(frame.camera.width, frame.camera.height, self.N)
         return Heatmaps(self.run(to_input(frame.image, A, self.N)[None])[0], self.s, self.N, A)

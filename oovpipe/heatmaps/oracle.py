@@ -18,10 +18,11 @@ class OracleHeatmapper:
         self.obj, self.s, self.N, self.sigma = obj, s, N, sigma
         self.keypoint_names = obj.keypoint_names
 
-    def __call__(self, frame: Frame) -> Heatmaps:
+    def __call__(self, frame: Frame, A: np.ndarray | None = None) -> Heatmaps:
         if frame.gt is None:
             raise UserError(f"frame {frame.index}: the oracle heatmapper needs ground-truth poses in the recording")
-        A = input_affine(frame.camera.width, frame.camera.height, self.N)
+        if A is None:
+            A = input_affine(frame.camera.width, frame.camera.height, self.N)
         h = Heatmaps(np.zeros((len(self.obj.keypoints), self.N, self.N), np.float32), self.s, self.N, A)
         pts = h.to_heatmap(project(frame.camera, frame.gt, self.obj.keypoints))
         return Heatmaps(gaussian_heatmaps(pts, self.N, self.sigma), self.s, self.N, A)

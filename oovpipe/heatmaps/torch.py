@@ -30,6 +30,7 @@ class TorchHeatmapper:
         with self.torch.no_grad():
             return self.model(self.torch.from_numpy(inputs).to(self.device)).cpu().numpy()
 
-    def __call__(self, frame: Frame) -> Heatmaps:
-        A = input_affine(frame.camera.width, frame.camera.height, self.N)
+    def __call__(self, frame: Frame, A: np.ndarray | None = None) -> Heatmaps:
+        if A is None:
+            A = input_affine(frame.camera.width, frame.camera.height, self.N)
         return Heatmaps(self.run(to_input(frame.image, A, self.N)[None])[0], self.s, self.N, A)
