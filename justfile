@@ -65,23 +65,27 @@ train-q2:
     while [ ! -f checkpoints/.chair_s0.5_stage2.done ]; do sleep 30; done
     {{bin}}oovpipe train screen --s 0.5 --steps 800 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage2.pt --out checkpoints/screen_s0.5_stage1.pt
     {{bin}}oovpipe train screen --s 0.5 --steps 600 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage1.pt --out checkpoints/screen_s0.5_stage2.pt
-    {{bin}}oovpipe train screen --s 0.5 --steps 1000 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage2.pt --out checkpoints/screen_s0.5.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 1000 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage2.pt --out checkpoints/screen_s0.5_stage3.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 1500 --lr 5e-4 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage3.pt --out checkpoints/screen_s0.5.pt
     {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 600 --close-fraction 0.5 --threads 1 --out checkpoints/chair_hourglass_s0.5_stage1.pt
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 2000 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_hourglass_s0.5_stage1.pt --out checkpoints/chair_hourglass_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
     while [ ! -f checkpoints/.chair_s0.5_stage4.done ]; do sleep 30; done
     {{bin}}oovpipe train keyboard --s 0.5 --steps 2000 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage4.pt --out checkpoints/keyboard_s0.5_stage1.pt
-    {{bin}}oovpipe train keyboard --s 0.5 --steps 800 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/keyboard_s0.5_stage1.pt --out checkpoints/keyboard_s0.5.pt
+    {{bin}}oovpipe train keyboard --s 0.5 --steps 800 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/keyboard_s0.5_stage1.pt --out checkpoints/keyboard_s0.5_stage2.pt
+    {{bin}}oovpipe train keyboard --s 0.5 --steps 1500 --lr 5e-4 --close-fraction 0.5 --threads 1 --init-from checkpoints/keyboard_s0.5_stage2.pt --out checkpoints/keyboard_s0.5.pt
     {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
+    {{bin}}oovpipe train keyboard --s 1 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/keyboard_s0.5_stage2.pt --out checkpoints/keyboard_s1.pt
+    {{bin}}oovpipe export checkpoints/keyboard_s1.pt models/keyboard_s1.onnx
 
 # the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare
 eval-all:
     for m in s0.5 s1 s0.33 s0.25 hourglass_s0.5; do [ -f models/chair_$m.onnx ] && {{bin}}oovpipe evaluate-heatmaps $m --views 500 --json runs/eval-chair_$m.json || true; done
-    for o in screen keyboard; do [ -f models/${o}_s0.5.onnx ] && {{bin}}oovpipe evaluate-heatmaps s0.5 --object $o --views 500 --json runs/eval-${o}_s0.5.json || true; done
+    for o in screen keyboard; do for m in s0.5 s1; do [ -f models/${o}_$m.onnx ] && {{bin}}oovpipe evaluate-heatmaps $m --object $o --views 500 --json runs/eval-${o}_$m.json || true; done; done
     for o in chair screen keyboard; do {{bin}}oovpipe evaluate-heatmaps s0.5 --recording recordings/$o.mcap --json runs/eval-rec-$o-s0.5.json || true; done
     for o in chair screen keyboard; do {{bin}}oovpipe track recordings/$o.mcap --summary-json runs/track-$o-s0.5.json || true; done
-    {{bin}}oovpipe track recordings/chair.mcap --model s1 --summary-json runs/track-chair-s1.json || true
+    for o in chair screen keyboard; do [ -f models/${o}_s1.onnx ] && {{bin}}oovpipe track recordings/$o.mcap --model s1 --summary-json runs/track-$o-s1.json || true; done
     for t in particle optimise pnp; do {{bin}}oovpipe track recordings/chair.mcap --oracle --tracker $t --no-log --summary-json runs/track-chair-oracle-$t.json; done
     {{bin}}oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5
 
