@@ -310,7 +310,7 @@ def track(
     heatmaps: Annotated[bool, typer.Option(help="Log heatmaps to Rerun (--no-heatmaps: faster, smaller).")] = True,
     log: Annotated[bool, typer.Option(help="Log to Rerun at all (--no-log for timing).")] = True,
     init: Annotated[str, typer.Option(help="Initial pose: pnp (from the first frame's heatmaps) or gt.")] = "pnp",
-    oracle: Annotated[bool, typer.Option(help="Use ground-truth Gaussians instead of a network (upper bound).")] = False,
+    oracle: Annotated[bool, typer.Option(help="Ground-truth Gaussians, not a network (upper bound), at the s --model names.")] = False,
     spawn: Annotated[bool, typer.Option(help="Stream to a new Rerun viewer instead of a file.")] = False,
     connect: Annotated[bool, typer.Option(help="Stream to a running Rerun viewer.")] = False,
     camera: Annotated[int | None, typer.Option(help="Live camera index instead of a recording.")] = None,

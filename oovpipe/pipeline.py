@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -105,8 +106,10 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
     if o.oracle:
         from oovpipe.heatmaps.oracle import OracleHeatmapper
 
-        heatmapper = OracleHeatmapper(obj)
-        model_label = "oracle"
+        # perfect heatmaps at the label scale that --model names (s0.5 unless it says otherwise)
+        m = re.fullmatch(r"(?:.*_)?s(\d+(?:\.\d+)?)", Path(o.model).name.removesuffix(".onnx"))
+        heatmapper = OracleHeatmapper(obj, s=float(m.group(1)) if m else 0.5)
+        model_label = f"oracle_s{heatmapper.s:g}"
     else:
         from oovpipe.heatmaps.onnx import OnnxHeatmapper
 

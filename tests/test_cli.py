@@ -1,5 +1,6 @@
 """The commands as a user runs them (typer's CliRunner), with real files."""
 
+import json
 import subprocess
 import sys
 
@@ -50,6 +51,17 @@ def test_track_oracle_writes_verified_rrd_and_estimates(tiny_rec, tmp_path):
         msgs = list(make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
     assert len(msgs) == 12 and {m.channel.topic for m in msgs} == {"/oovpipe/estimate"}
     assert msgs[0].schema.name == "foxglove.PoseInFrame" and msgs[-1].decoded_message.pose.position.z > 0
+
+
+@pytest.mark.parametrize("model,s", [("s0.5", 0.5), ("s0.25", 0.25), ("hourglass_s1", 1.0)])
+def test_track_oracle_at_the_scale_the_model_names(tiny_rec, tmp_path, model, s):
+    j = tmp_path / "s.json"
+    r = runner.invoke(app, ["track", str(tiny_rec), "--oracle", "--model", model, "--no-log", "--particles", "200",
+                            "--summary-json", str(j)])
+    assert r.exit_code == 0, r.output
+    res = json.loads(j.read_text())
+    assert res["model"] == f"oracle_s{s:g}"
+    assert s == 1.0 or res["all"]["tracked"] > 0.9
 
 
 def test_track_with_onnx_model(tiny_rec, tiny_model, tmp_path):
