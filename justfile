@@ -68,6 +68,8 @@ train-q2:
     {{bin}}oovpipe train screen --s 0.5 --steps 1000 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage2.pt --out checkpoints/screen_s0.5_stage3.pt
     {{bin}}oovpipe train screen --s 0.5 --steps 1500 --lr 5e-4 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage3.pt --out checkpoints/screen_s0.5.pt
     {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
+    {{bin}}oovpipe train screen --s 1 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage3.pt --out checkpoints/screen_s1.pt
+    {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 600 --close-fraction 0.5 --threads 1 --out checkpoints/chair_hourglass_s0.5_stage1.pt
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 2000 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_hourglass_s0.5_stage1.pt --out checkpoints/chair_hourglass_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
