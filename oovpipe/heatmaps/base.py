@@ -83,9 +83,9 @@ def object_crop(pts_frame: np.ndarray, width: int, height: int, N: int, fill: fl
     most the frame's shorter side, kept inside the frame. A far object is seen larger than in the
     fixed centre square, and a wide one (a screen or keyboard at arm's length) whole instead of cut
     at the square's edges. Otherwise (a close-up) the centre square, as training's close-ups are.
-    On the shipped recordings (s0.5, particle, 3 seeds) screen 34-39% -> 43-45% of frames tracked,
-    keyboard 12-14% -> 25-26%, chair 43% either way; centring on the part in the frame during
-    close-ups instead cost the screen 5-10 points."""
+    On the shipped recordings (s0.5 models, particle, 3 seeds): keyboard 12-13% -> 27-28% of frames
+    tracked, chair 42-44% and screen 44-49% either way (the screen's previous model: 34-39% -> 43-45%);
+    centring on the part in the frame during close-ups as well cost the screen 5-10 points."""
     S = min(width, height)
     p = np.asarray(pts_frame, float)
     inside = np.isfinite(p).all(1) & (p[:, 0] >= 0) & (p[:, 0] <= width - 1) & (p[:, 1] >= 0) & (p[:, 1] <= height - 1)
