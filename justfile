@@ -26,13 +26,14 @@ recordings:
     {{bin}}oovpipe synth screen --out recordings/screen.mcap --trajectory approach --frames 300 --seed 1 --overwrite
     {{bin}}oovpipe synth keyboard --out recordings/keyboard.mcap --trajectory approach --frames 300 --seed 0 --overwrite
 
-# the shipped models: two queues side by side on the two cores (1 torch thread each), ~5 h on
+# the shipped models: two queues side by side on the two cores (1 torch thread each), ~6.5 h on
 # this 2-core machine. chair s0.5 in six stages, each from the previous one's weights: (1) views
 # from all azimuths, stopped part-way through the schedule; (2) the object's viewing envelope
 # ([views] in its TOML); (3-4) half of the views rendered from close range; (5) 3000 more steps at
 # peak rate 1e-3; (6) 6000 full views, 60% of them close-range. chair s1 the same in three stages.
 # The other models start from a stage of chair s0.5 (--init-from; screen and keyboard: all but the
-# output layer): on a CPU budget that saves most of the steps. Queue 2 waits for the stages it needs.
+# output layer): on a CPU budget that saves most of the steps; their s1 and s0.25 models start from
+# their own s0.5 runs. Queue 2 waits for the stages it needs.
 # The exact commands that made the shipped models: two queues on the two cores
 train-all:
     rm -f checkpoints/.chair_s0.5_stage*.done
@@ -70,6 +71,8 @@ train-q2:
     {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
     {{bin}}oovpipe train screen --s 1 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage3.pt --out checkpoints/screen_s1.pt
     {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
+    {{bin}}oovpipe train screen --s 0.25 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s0.25.pt
+    {{bin}}oovpipe export checkpoints/screen_s0.25.pt models/screen_s0.25.onnx
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 600 --close-fraction 0.5 --threads 1 --out checkpoints/chair_hourglass_s0.5_stage1.pt
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 2000 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_hourglass_s0.5_stage1.pt --out checkpoints/chair_hourglass_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
@@ -84,10 +87,11 @@ train-q2:
 # the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare
 eval-all:
     for m in s0.5 s1 s0.33 s0.25 hourglass_s0.5; do [ -f models/chair_$m.onnx ] && {{bin}}oovpipe evaluate-heatmaps $m --views 500 --json runs/eval-chair_$m.json || true; done
-    for o in screen keyboard; do for m in s0.5 s1; do [ -f models/${o}_$m.onnx ] && {{bin}}oovpipe evaluate-heatmaps $m --object $o --views 500 --json runs/eval-${o}_$m.json || true; done; done
+    for o in screen keyboard; do for m in s0.5 s1 s0.25; do [ -f models/${o}_$m.onnx ] && {{bin}}oovpipe evaluate-heatmaps $m --object $o --views 500 --json runs/eval-${o}_$m.json || true; done; done
     for o in chair screen keyboard; do {{bin}}oovpipe evaluate-heatmaps s0.5 --recording recordings/$o.mcap --json runs/eval-rec-$o-s0.5.json || true; done
     for o in chair screen keyboard; do {{bin}}oovpipe track recordings/$o.mcap --summary-json runs/track-$o-s0.5.json || true; done
-    for o in chair screen keyboard; do [ -f models/${o}_s1.onnx ] && {{bin}}oovpipe track recordings/$o.mcap --model s1 --summary-json runs/track-$o-s1.json || true; done
+    for o in chair screen keyboard; do for m in s1 s0.25; do [ -f models/${o}_$m.onnx ] && {{bin}}oovpipe track recordings/$o.mcap --model $m --summary-json runs/track-$o-$m.json || true; done; done
+    for o in chair screen keyboard; do for m in s1 s0.5 s0.25; do {{bin}}oovpipe track recordings/$o.mcap --oracle --model $m --no-log --summary-json runs/track-$o-oracle-$m.json; done; done
     for t in particle optimise pnp; do {{bin}}oovpipe track recordings/chair.mcap --oracle --tracker $t --no-log --summary-json runs/track-chair-oracle-$t.json; done
     {{bin}}oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5
 

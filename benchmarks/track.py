@@ -26,9 +26,12 @@ obj = load_object("chair")
 frames = list(McapSource("recordings/chair.mcap", max_frames=a.frames))
 hm = OnnxHeatmapper(a.model, threads=2) if Path(a.model).exists() else OracleHeatmapper(obj)
 out = {"model": a.model if Path(a.model).exists() else "oracle (model not found)", "frames": len(frames), "runs": []}
-for tracker, refine in (("particle", None), ("particle", False), ("optimise", None), ("pnp", None)):
+# warm-up (ONNX Runtime's first runs, the page cache), so that the first timed row is not penalised
+run_track(McapSource("recordings/chair.mcap", max_frames=60), hm, make_stage("particle"), obj)
+for tracker, refine, crop in (("particle", None, "object"), ("particle", None, "centre"), ("particle", False, "object"),
+                              ("optimise", None, "object"), ("pnp", None, "object")):
     for log in (False, True):
-        if refine is False and log:
+        if (refine is False or crop == "centre") and log:
             continue
         logger = None
         with tempfile.TemporaryDirectory() as d:
@@ -37,10 +40,10 @@ for tracker, refine in (("particle", None), ("particle", False), ("optimise", No
             t, c = time.perf_counter(), time.process_time()
             # end to end: MCAP reading and JPEG decoding are inside the timing
             rs = run_track(McapSource("recordings/chair.mcap", max_frames=a.frames), hm, make_stage(tracker, refine=refine), obj,
-                           logger=logger)
+                           logger=logger, crop=crop)
             wall, cpu = time.perf_counter() - t, time.process_time() - c
         s = summarise(rs)
-        name = tracker if refine is None else "particle --no-refine"
+        name = tracker + (" --no-refine" if refine is False else "") + (" --crop centre" if crop == "centre" else "")
         out["runs"].append({"tracker": name, "logging": log, "fps_end_to_end": len(frames) / wall,
                             "fps_per_cpu_s": len(frames) / cpu,
                             "ms_per_frame": s["ms_per_frame"], "tracked": s["all"].get("tracked")})
