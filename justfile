@@ -96,9 +96,9 @@ eval-all:
     {{bin}}oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5
 
 # render the Rerun viewer headless (software Vulkan) to a PNG, as a user would see track's output
-# of a short run: the headless viewer takes its picture before a whole 300-frame file (8 MB) has
-# loaded, and would show empty views
-screenshot rrd="runs/screenshot.rrd" png="runs/screenshot.png" frames="40":
+# of a short run: the headless viewer takes its picture before a larger file has loaded (300 frames:
+# empty views; 40: no 2D overlays; 20: everything)
+screenshot rrd="runs/screenshot.rrd" png="runs/screenshot.png" frames="20":
     command -v apt-get >/dev/null && (dpkg -s mesa-vulkan-drivers >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq mesa-vulkan-drivers))
     [ "{{rrd}}" != "runs/screenshot.rrd" ] || {{bin}}oovpipe track recordings/chair.mcap --max-frames {{frames}} --rrd {{rrd}} > /dev/null
     XDG_RUNTIME_DIR=/tmp {{bin}}rerun {{rrd}} --headless --window-size 1600x900 --screenshot-to {{png}}
