@@ -338,8 +338,10 @@ def track(
         raise typer.BadParameter("--weighting must be sum or loglik")
     if init not in ("pnp", "gt"):
         raise typer.BadParameter("--init must be pnp or gt")
-    if crop not in ("object", "centre"):
-        raise typer.BadParameter("--crop must be object or centre")
+    from oovpipe.track import CROPS
+
+    if crop not in CROPS:
+        raise typer.BadParameter(f"--crop must be one of {', '.join(CROPS)}")
     if rec is None and camera is None and video is None:
         raise typer.BadParameter("give a recording, --camera or --video")
     opts = TrackOptions(rec=rec, model=model, tracker=tracker.value, rrd=rrd, out_mcap=out_mcap, particles=particles,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from oovpipe.errors import UserError
@@ -16,6 +17,18 @@ def format_s(s: float) -> str:
 def default_model_name(object_name: str, s: float, arch: str = "renet") -> str:
     prefix = "" if arch == "renet" else f"{arch}_"
     return f"{object_name}_{prefix}s{format_s(s)}"
+
+
+def scale_in_name(name: str) -> float | None:
+    """The label scale a model name or path names (``s0.25``, ``hourglass_s1``,
+    ``models/chair_s0.5.onnx`` -> 0.25, 1.0, 0.5), or None."""
+    m = re.fullmatch(r"(?:.*_)?s(\d+(?:\.\d+)?)", Path(name).name.removesuffix(".onnx"))
+    return float(m.group(1)) if m else None
+
+
+def oracle_name(s: float) -> str:
+    """The label of perfect heatmaps drawn at label scale ``s`` (track --oracle, compare's rows)."""
+    return f"oracle_s{s:g}"
 
 
 def resolve_model(name: str, object_name: str, models_dir: Path = MODELS_DIR) -> Path:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,7 +12,7 @@ from rich.console import Console
 from rich.table import Table
 
 from oovpipe.errors import UserError
-from oovpipe.models import resolve_model
+from oovpipe.models import oracle_name, resolve_model, scale_in_name
 from oovpipe.objects import load_object
 from oovpipe.pose.registry import TRACKERS
 from oovpipe.track import run_track, summarise
@@ -107,9 +106,8 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
         from oovpipe.heatmaps.oracle import OracleHeatmapper
 
         # perfect heatmaps at the label scale that --model names (s0.5 unless it says otherwise)
-        m = re.fullmatch(r"(?:.*_)?s(\d+(?:\.\d+)?)", Path(o.model).name.removesuffix(".onnx"))
-        heatmapper = OracleHeatmapper(obj, s=float(m.group(1)) if m else 0.5)
-        model_label = f"oracle_s{heatmapper.s:g}"
+        heatmapper = OracleHeatmapper(obj, s=scale_in_name(o.model) or 0.5)
+        model_label = oracle_name(heatmapper.s)
     else:
         from oovpipe.heatmaps.onnx import OnnxHeatmapper
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
-from oovpipe.geometry import Pose, project
+from oovpipe.geometry import Pose, apply_affine, invert_affine, project
 from oovpipe.heatmaps.base import Heatmaps, input_affine
 from oovpipe.heatmaps.oracle import OracleHeatmapper
 from oovpipe.heatmaps.peaks import find_peaks
@@ -146,18 +146,18 @@ def test_object_crop_frames_the_object():
     # a small object, all of it in the frame, right of centre: seen whole, larger, across ~0.6 of the input
     pts = np.array([[420.0, 200.0], [520.0, 210.0], [470.0, 300.0], [430.0, 280.0]])
     A = object_crop(pts, W, H, N)
-    q = pts @ A[:, :2].T + A[:, 2]
+    q = apply_affine(A, pts)
     assert A[0, 0] > 1.5 * centre[0, 0]                     # zoomed in
     assert (q >= 0).all() and (q <= N - 1).all()
     assert np.ptp(q, axis=0).max() == pytest.approx(0.6 * N, rel=1e-6)
     corners = np.array([[0, 0], [N - 1, N - 1]], float)
-    back = (corners - A[:, 2]) @ np.linalg.inv(A[:, :2]).T   # the square stays inside the frame
+    back = apply_affine(invert_affine(A), corners)           # the square stays inside the frame
     assert (back >= -0.5 - 1e-6).all() and (back[:, 0] <= W - 0.5 + 1e-6).all() and (back[:, 1] <= H - 0.5 + 1e-6).all()
     # a wide object (a keyboard at arm's length) wider than the centre square: the largest square, on it
     wide = np.array([[20.0, 200.0], [450.0, 210.0], [450.0, 300.0], [20.0, 290.0]])
     A = object_crop(wide, W, H, N)
     assert A[0, 0] == pytest.approx(centre[0, 0])
-    assert (wide @ A[:, :2].T + A[:, 2])[:, 0].min() >= 0 > (wide @ centre[:, :2].T + centre[:, 2])[:, 0].min()
+    assert apply_affine(A, wide)[:, 0].min() >= 0 > apply_affine(centre, wide)[:, 0].min()
     # part of the object out of the frame: the centre square, as in training's close-ups
     assert np.allclose(object_crop(wide - [100, 0], W, H, N), centre)
 
@@ -180,9 +180,12 @@ def test_track_crops_around_the_object_while_it_is_whole():
     rs = run_track(frames, spy, make_stage("particle", particles=600), obj)
     centre = input_affine(640, 480, 128)
     assert np.allclose(seen[0][0], centre)                     # the first frame: no pose yet
-    inside = [((p @ A[:, :2].T + A[:, 2] >= 0) & (p @ A[:, :2].T + A[:, 2] <= 127)).all() for A, p in seen[1:]]
-    inside_centre = [((p @ centre[:, :2].T + centre[:, 2] >= 0) & (p @ centre[:, :2].T + centre[:, 2] <= 127)).all()
-                     for _, p in seen[1:]]
+    def holds_all(A, p):
+        q = apply_affine(A, p)
+        return bool(((q >= 0) & (q <= 127)).all())
+
+    inside = [holds_all(A, p) for A, p in seen[1:]]
+    inside_centre = [holds_all(centre, p) for _, p in seen[1:]]
     assert sum(inside) > sum(inside_centre) + 10               # the corners the centre square cuts off
     assert summarise(rs)["all"]["tracked"] >= 0.99
     seen.clear()

@@ -17,7 +17,7 @@ from oovpipe.evaluate.views import BIN_EDGES, ViewSet, bin_of, make_test_views
 from oovpipe.geometry import Camera, Pose, apply_affine, in_image, pose_error, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.onnx import OnnxHeatmapper
-from oovpipe.models import resolve_model
+from oovpipe.models import oracle_name, resolve_model
 from oovpipe.objects import ObjectModel, load_object
 from oovpipe.pose.optimiser import OptimiserConfig, refine
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
@@ -68,10 +68,6 @@ def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str) -> tupl
     for _ in range(15):  # a static "sequence": the filter settles on the single view
         est = pf(frame, heat)
     return est.pose, used_prior
-
-
-def oracle_name(s: float) -> str:
-    return f"oracle_s{s:g}"
 
 
 def is_reference(name: str) -> bool:
