@@ -88,6 +88,7 @@ def train(
     full_circle: Annotated[bool, typer.Option(help="Views from all azimuths, not only the object's [views] envelope.")] = False,
     close_fraction: Annotated[float, typer.Option(min=0.0, max=1.0, help="Share of views rendered from close range.")] = 0.0,
     stop_at: Annotated[int | None, typer.Option(help="End this run at step K (schedule of --steps kept; resumable).")] = None,
+    precision: Annotated[str, typer.Option(help="auto (bf16 where the CPU/GPU has it natively, else fp32), fp32 or bf16.")] = "auto",
 ) -> None:
     """Train a heatmap network on synthetic views (or COCO-labelled photos).
 
@@ -101,7 +102,7 @@ def train(
     cfg = TrainConfig(object=object, s=s, arch=arch.value, config=config.value, data=data, steps=steps, batch=batch,
                       lr=lr, sigma=sigma, full_views=full_views, seed=seed, threads=threads, device=device,
                       val_every=val_every, init_from=str(init_from) if init_from else None,
-                      full_circle=full_circle, close_fraction=close_fraction)
+                      full_circle=full_circle, close_fraction=close_fraction, precision=precision)
     out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
     with _progress() as bar:
         task = bar.add_task(f"train {out.name}", total=steps, info="")

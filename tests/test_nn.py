@@ -164,3 +164,26 @@ def test_training_is_seeded_and_reproducible(tmp_path, monkeypatch):
     a, b, c = (load_checkpoint(tmp_path / f"{k}.pt")["model"] for k in "abc")
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert not all(torch.equal(a[k], c[k]) for k in a)
+
+
+def test_bf16_and_fp32_training_and_a_bad_precision(tmp_path, monkeypatch):
+    """bf16 (autocast; what ``auto`` picks on CPUs with AVX512-BF16 / AMX) trains the same fp32
+    weights as fp32 does, close to them after one step, and exports to the same ONNX model."""
+    from oovpipe.nn.export import export
+    from oovpipe.nn.train import TrainConfig, load_checkpoint, resolve_precision, train
+
+    monkeypatch.chdir(tmp_path)
+    cfg = TrainConfig(config="tiny", steps=1, batch=2, full_views=10, val_views=4, val_every=1, threads=1, lr=1e-3)
+    for p in ("fp32", "bf16"):
+        train(TrainConfig(**{**cfg.__dict__, "precision": p}), tmp_path / f"{p}.pt", resume=False)
+    a, b = (load_checkpoint(tmp_path / f"{p}.pt") for p in ("fp32", "bf16"))
+    assert [h["precision"] for h in a["history"] + b["history"]] == ["fp32", "bf16"]
+    assert all(v.dtype != torch.bfloat16 for v in b["model"].values())  # master weights stay fp32
+    w = "encoder.0.0.weight"  # same seed, same start: one Adam step moves each weight by <= lr
+    assert not torch.equal(a["model"][w], b["model"][w])  # bf16 really ran
+    assert (a["model"][w] - b["model"][w]).abs().max() <= 2 * cfg.lr
+    assert export(tmp_path / "bf16.pt", tmp_path / "m.onnx")["max_abs_diff"] < 1e-4
+    assert resolve_precision("fp32", torch.device("cpu")) == "fp32"
+    assert resolve_precision("auto", torch.device("cpu")) in ("fp32", "bf16")
+    with pytest.raises(UserError, match="unknown precision 'fp16'"):
+        resolve_precision("fp16", torch.device("cpu"))

@@ -44,6 +44,23 @@ class TrainConfig:
     init_from: str | None = None     # a checkpoint whose weights start this run (shapes that fit)
     full_circle: bool = False        # views from all azimuths, not only the object's envelope
     close_fraction: float = 0.0      # share of full views rendered from close range
+    precision: str = "auto"          # "fp32", "bf16" (autocast; weights stay fp32) or "auto"
+
+
+PRECISIONS = ("auto", "fp32", "bf16")
+
+
+def resolve_precision(precision: str, device: torch.device) -> str:
+    """``auto``: bf16 where the hardware computes it natively (CPUs with AVX512-BF16 / AMX, CUDA
+    cards with bf16), where it is 2-3x faster than fp32 (lite ReNet on this project's 2-core Xeon:
+    0.16 vs 0.40 s per step of 16); fp32 elsewhere, where emulated bf16 would be slower."""
+    if precision not in PRECISIONS:
+        raise UserError(f"unknown precision {precision!r}; choose one of {', '.join(PRECISIONS)}")
+    if precision != "auto":
+        return precision
+    if device.type == "cuda":
+        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
+    return "bf16" if torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported() else "fp32"
 
 
 def build_model(arch: str, config: str, num_points: int) -> nn.Module:
@@ -56,6 +73,7 @@ def build_model(arch: str, config: str, num_points: int) -> nn.Module:
 
 
 def weighted_mse(pred: torch.Tensor, target: torch.Tensor, pos_weight: float) -> torch.Tensor:
+    pred = pred.float()  # the loss in fp32 also when the network ran in bf16
     return ((pred - target) ** 2 * (1 + pos_weight * target)).mean()
 
 
@@ -87,7 +105,8 @@ def validate(model: nn.Module, val_batch, cfg: TrainConfig, N: int, device) -> d
     with torch.no_grad():
         maps = []
         for i in range(0, len(val_batch.images), 32):
-            maps.append(model(torch.from_numpy(val_batch.images[i:i + 32]).to(device)).cpu().numpy())
+            x = torch.from_numpy(val_batch.images[i:i + 32]).to(device, memory_format=torch.channels_last)
+            maps.append(model(x).float().cpu().numpy())
     model.train()
     maps = np.concatenate(maps)
     err, _ = peak_errors(maps, val_batch.keypoints, cfg.s, N)
@@ -125,7 +144,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     train_idx, val_idx = split(len(full), cfg.seed)
     val_batch = make_batch(full, np.resize(val_idx, cfg.val_views), np.random.default_rng(cfg.seed + 1), cfg.s,
                            N, M, sigma, pool="train", jitter=False)
-    model = build_model(cfg.arch, cfg.config, len(obj.keypoints)).to(device)
+    precision = resolve_precision(cfg.precision, device)
+    # channels-last: ~15% faster convolutions on CPU (oneDNN); the state dict is the same
+    model = build_model(cfg.arch, cfg.config, len(obj.keypoints)).to(device, memory_format=torch.channels_last)
     if cfg.init_from:
         _init_weights(model, Path(cfg.init_from))
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -148,9 +169,10 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
         batch = make_batch(full, rng.choice(train_idx, cfg.batch), rng, cfg.s, N, M, sigma)
         if picture is not None and step == 0 and rank == 0:
             batch_picture(batch, cfg.s, picture)
-        x = torch.from_numpy(batch.images).to(device)
+        x = torch.from_numpy(batch.images).to(device, memory_format=torch.channels_last)
         y = torch.from_numpy(batch.heatmaps).to(device)
-        pred = ddp(x)
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
+            pred = ddp(x)
         preds = pred if isinstance(pred, list) else [pred]  # hourglass: intermediate supervision
         loss = sum(weighted_mse(p, y, cfg.pos_weight) for p in preds)
         opt.zero_grad(set_to_none=True)
@@ -163,6 +185,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
         if step % cfg.val_every == 0 or step == cfg.steps or step == stop_at:
             row.update({"val_" + k: v for k, v in validate(model, val_batch, cfg, N, device).items()})
             row["elapsed_s"] = time.time() - t0
+            row["precision"] = precision
             history.append(row)
             if rank == 0:
                 _save(out, model, opt, sched, step, history, cfg, obj, time.time() - t0)
