@@ -26,62 +26,43 @@ recordings:
     {{bin}}oovpipe synth screen --out recordings/screen.mcap --trajectory approach --frames 300 --seed 1 --overwrite
     {{bin}}oovpipe synth keyboard --out recordings/keyboard.mcap --trajectory approach --frames 300 --seed 0 --overwrite
 
-# the shipped models: two queues side by side on the two cores (1 torch thread each), ~6.5 h on
-# this 2-core machine. chair s0.5 in six stages, each from the previous one's weights: (1) views
-# from all azimuths, stopped part-way through the schedule; (2) the object's viewing envelope
-# ([views] in its TOML); (3-4) half of the views rendered from close range; (5) 3000 more steps at
-# peak rate 1e-3; (6) 6000 full views, 60% of them close-range. chair s1 the same in three stages.
-# The other models start from a stage of chair s0.5 (--init-from; screen and keyboard: all but the
-# output layer): on a CPU budget that saves most of the steps; their s1 and s0.25 models start from
-# their own s0.5 runs. Queue 2 waits for the stages it needs.
-# The exact commands that made the shipped models: two queues on the two cores
+# The shipped models: one `oovpipe train` command each, then `oovpipe export`, in two queues side
+# by side on the two cores (1 torch thread each: on this 2-core Xeon two 1-thread runs train ~1.5x
+# more steps per second in all than one 2-thread run), bf16 autocast (--precision auto picks it on
+# this CPU). Chair s0.5 and s1 from scratch, 10000 steps over 6000 full views, 60% of them from close
+# range (~60 min each, side by side); every other model 3000 steps (~18 min) from the weights of
+# chair s0.5 (--init-from; screen and keyboard: all but the output layer) or of its object's s0.5.
+# Queue 2 waits for the checkpoints it starts from. ~2 h 40 min in all.
+views := "--full-views 6000 --close-fraction 0.6 --threads 1"
+tune := views + " --steps 3000 --lr 1e-3"
+
 train-all:
-    rm -f checkpoints/.chair_s0.5_stage*.done
+    rm -f checkpoints/.*.done
     just train-q1 & just train-q2 & wait
 
 train-q1:
-    {{bin}}oovpipe train chair --s 0.5 --steps 4000 --stop-at 2250 --full-circle --threads 1 --out checkpoints/chair_s0.5_stage1.pt
-    {{bin}}oovpipe train chair --s 0.5 --steps 2000 --threads 1 --init-from checkpoints/chair_s0.5_stage1.pt --out checkpoints/chair_s0.5_stage2.pt
-    touch checkpoints/.chair_s0.5_stage2.done
-    {{bin}}oovpipe train chair --s 0.5 --steps 1000 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage2.pt --out checkpoints/chair_s0.5_stage3.pt
-    {{bin}}oovpipe train chair --s 0.5 --steps 1000 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage3.pt --out checkpoints/chair_s0.5_stage4.pt
-    touch checkpoints/.chair_s0.5_stage4.done
-    {{bin}}oovpipe train chair --s 0.5 --steps 3000 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage4.pt --out checkpoints/chair_s0.5_stage5.pt
-    {{bin}}oovpipe train chair --s 0.5 --steps 2500 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 1 --init-from checkpoints/chair_s0.5_stage5.pt --out checkpoints/chair_s0.5.pt
-    {{bin}}oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx
-    {{bin}}oovpipe train chair --s 1 --steps 3500 --stop-at 1750 --full-circle --threads 1 --out checkpoints/chair_s1_stage1.pt
-    {{bin}}oovpipe train chair --s 1 --steps 1200 --threads 1 --init-from checkpoints/chair_s1_stage1.pt --out checkpoints/chair_s1_stage2.pt
-    {{bin}}oovpipe train chair --s 1 --steps 1000 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s1_stage2.pt --out checkpoints/chair_s1.pt
-    {{bin}}oovpipe export checkpoints/chair_s1.pt models/chair_s1.onnx
-    {{bin}}oovpipe train chair --s 0.33 --steps 600 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage3.pt --out checkpoints/chair_s0.33_stage1.pt
-    {{bin}}oovpipe train chair --s 0.33 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.33_stage1.pt --out checkpoints/chair_s0.33_stage2.pt
-    {{bin}}oovpipe train chair --s 0.33 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.33_stage2.pt --out checkpoints/chair_s0.33.pt
-    {{bin}}oovpipe export checkpoints/chair_s0.33.pt models/chair_s0.33.onnx
-    {{bin}}oovpipe train chair --s 0.25 --steps 600 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage3.pt --out checkpoints/chair_s0.25_stage1.pt
-    {{bin}}oovpipe train chair --s 0.25 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.25_stage1.pt --out checkpoints/chair_s0.25_stage2.pt
-    {{bin}}oovpipe train chair --s 0.25 --steps 1200 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.25_stage2.pt --out checkpoints/chair_s0.25.pt
+    {{bin}}oovpipe train chair --s 0.5 --steps 10000 {{views}} --out checkpoints/chair_s0.5.pt
+    {{bin}}oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx && touch checkpoints/.chair_s0.5.done
+    {{bin}}oovpipe train chair --s 0.25 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.25.pt
     {{bin}}oovpipe export checkpoints/chair_s0.25.pt models/chair_s0.25.onnx
+    {{bin}}oovpipe train screen --s 0.5 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/screen_s0.5.pt
+    {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
+    {{bin}}oovpipe train screen --s 0.25 {{tune}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s0.25.pt
+    {{bin}}oovpipe export checkpoints/screen_s0.25.pt models/screen_s0.25.onnx
+    {{bin}}oovpipe train screen --s 1 {{tune}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s1.pt
+    {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
+    {{bin}}oovpipe train chair --s 0.33 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.33.pt
+    {{bin}}oovpipe export checkpoints/chair_s0.33.pt models/chair_s0.33.onnx
 
 train-q2:
-    while [ ! -f checkpoints/.chair_s0.5_stage2.done ]; do sleep 30; done
-    {{bin}}oovpipe train screen --s 0.5 --steps 800 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage2.pt --out checkpoints/screen_s0.5_stage1.pt
-    {{bin}}oovpipe train screen --s 0.5 --steps 600 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage1.pt --out checkpoints/screen_s0.5_stage2.pt
-    {{bin}}oovpipe train screen --s 0.5 --steps 1000 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage2.pt --out checkpoints/screen_s0.5_stage3.pt
-    {{bin}}oovpipe train screen --s 0.5 --steps 1500 --lr 5e-4 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage3.pt --out checkpoints/screen_s0.5.pt
-    {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
-    {{bin}}oovpipe train screen --s 1 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5_stage3.pt --out checkpoints/screen_s1.pt
-    {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
-    {{bin}}oovpipe train screen --s 0.25 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s0.25.pt
-    {{bin}}oovpipe export checkpoints/screen_s0.25.pt models/screen_s0.25.onnx
-    {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 600 --close-fraction 0.5 --threads 1 --out checkpoints/chair_hourglass_s0.5_stage1.pt
-    {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 2000 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_hourglass_s0.5_stage1.pt --out checkpoints/chair_hourglass_s0.5.pt
+    {{bin}}oovpipe train chair --s 1 --steps 10000 {{views}} --out checkpoints/chair_s1.pt
+    {{bin}}oovpipe export checkpoints/chair_s1.pt models/chair_s1.onnx
+    {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 2500 {{views}} --out checkpoints/chair_hourglass_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
-    while [ ! -f checkpoints/.chair_s0.5_stage4.done ]; do sleep 30; done
-    {{bin}}oovpipe train keyboard --s 0.5 --steps 2000 --close-fraction 0.5 --threads 1 --init-from checkpoints/chair_s0.5_stage4.pt --out checkpoints/keyboard_s0.5_stage1.pt
-    {{bin}}oovpipe train keyboard --s 0.5 --steps 800 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/keyboard_s0.5_stage1.pt --out checkpoints/keyboard_s0.5_stage2.pt
-    {{bin}}oovpipe train keyboard --s 0.5 --steps 1500 --lr 5e-4 --close-fraction 0.5 --threads 1 --init-from checkpoints/keyboard_s0.5_stage2.pt --out checkpoints/keyboard_s0.5.pt
+    while [ ! -f checkpoints/.chair_s0.5.done ]; do sleep 30; done
+    {{bin}}oovpipe train keyboard --s 0.5 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/keyboard_s0.5.pt
     {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
-    {{bin}}oovpipe train keyboard --s 1 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --init-from checkpoints/keyboard_s0.5_stage2.pt --out checkpoints/keyboard_s1.pt
+    {{bin}}oovpipe train keyboard --s 1 {{tune}} --init-from checkpoints/keyboard_s0.5.pt --out checkpoints/keyboard_s1.pt
     {{bin}}oovpipe export checkpoints/keyboard_s1.pt models/keyboard_s1.onnx
 
 # the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare
