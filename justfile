@@ -89,3 +89,4 @@ bench:
     {{bin}}python benchmarks/render.py
     {{bin}}python benchmarks/inference.py
     {{bin}}python benchmarks/track.py
+    {{bin}}python benchmarks/train_step.py
