@@ -28,11 +28,11 @@ recordings:
 
 # The shipped models: one `oovpipe train` command each, then `oovpipe export`, in two queues side
 # by side on the two cores (1 torch thread each: on this 2-core Xeon two 1-thread runs train ~1.5x
-# more steps per second in all than one 2-thread run), bf16 autocast (--precision auto picks it on
-# this CPU). Chair s0.5 and s1 from scratch, 10000 steps over 6000 full views, 60% of them from close
-# range (~60 min each, side by side); every other model 3000 steps (~18 min) from the weights of
-# chair s0.5 (--init-from; screen and keyboard: all but the output layer) or of its object's s0.5.
-# Queue 2 waits for the checkpoints it starts from. ~2 h 40 min in all.
+# more steps per second in all than one 2-thread run), in bf16 autocast (--precision auto picks it
+# on this CPU). Chair s0.5 and s1 from scratch, 10000 steps over 6000 full views, 60% of them from
+# close range (57 min each, side by side); the hourglass from scratch, 1800 steps (41 min); the
+# chair s0.25 and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from). ~1 h 40 min
+# in all. The screen and keyboard models come from the earlier, staged fp32 recipe: `just train-legacy`.
 views := "--full-views 6000 --close-fraction 0.6 --threads 1"
 tune := views + " --steps 3000 --lr 1e-3"
 
@@ -45,25 +45,40 @@ train-q1:
     {{bin}}oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx && touch checkpoints/.chair_s0.5.done
     {{bin}}oovpipe train chair --s 0.25 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.25.pt
     {{bin}}oovpipe export checkpoints/chair_s0.25.pt models/chair_s0.25.onnx
-    {{bin}}oovpipe train screen --s 0.5 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/screen_s0.5.pt
-    {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
-    {{bin}}oovpipe train screen --s 0.25 {{tune}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s0.25.pt
-    {{bin}}oovpipe export checkpoints/screen_s0.25.pt models/screen_s0.25.onnx
-    {{bin}}oovpipe train screen --s 1 {{tune}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s1.pt
-    {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
     {{bin}}oovpipe train chair --s 0.33 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.33.pt
     {{bin}}oovpipe export checkpoints/chair_s0.33.pt models/chair_s0.33.onnx
 
 train-q2:
     {{bin}}oovpipe train chair --s 1 --steps 10000 {{views}} --out checkpoints/chair_s1.pt
     {{bin}}oovpipe export checkpoints/chair_s1.pt models/chair_s1.onnx
-    {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 2500 {{views}} --out checkpoints/chair_hourglass_s0.5.pt
+    {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 1800 {{views}} --out checkpoints/chair_hourglass_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
-    while [ ! -f checkpoints/.chair_s0.5.done ]; do sleep 30; done
-    {{bin}}oovpipe train keyboard --s 0.5 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/keyboard_s0.5.pt
-    {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
-    {{bin}}oovpipe train keyboard --s 1 {{tune}} --init-from checkpoints/keyboard_s0.5.pt --out checkpoints/keyboard_s1.pt
-    {{bin}}oovpipe export checkpoints/keyboard_s1.pt models/keyboard_s1.onnx
+
+# The earlier recipe (fp32, one thread, ~4 h): each model in stages, each stage from the previous
+# one's weights, the screen and keyboard from stages of an earlier chair s0.5 run (here under
+# checkpoints/legacy/). Their one-command replacements (3000 steps from the new chair s0.5) came out
+# worse this time (screen s0.5: in-view PCK@0.05 0.84 vs 0.89, tracking 35% vs 44-49% of frames;
+# keyboard s0.5: 0.76 vs 0.84, 5-13% vs 27-28%).
+train-legacy:
+    {{bin}}oovpipe train chair --s 0.5 --steps 4000 --stop-at 2250 --full-circle --threads 1 --precision fp32 --out checkpoints/legacy/chair_s0.5_stage1.pt
+    {{bin}}oovpipe train chair --s 0.5 --steps 2000 --threads 1 --precision fp32 --init-from checkpoints/legacy/chair_s0.5_stage1.pt --out checkpoints/legacy/chair_s0.5_stage2.pt
+    {{bin}}oovpipe train chair --s 0.5 --steps 1000 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/chair_s0.5_stage2.pt --out checkpoints/legacy/chair_s0.5_stage3.pt
+    {{bin}}oovpipe train chair --s 0.5 --steps 1000 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/chair_s0.5_stage3.pt --out checkpoints/legacy/chair_s0.5_stage4.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 800 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/chair_s0.5_stage2.pt --out checkpoints/legacy/screen_s0.5_stage1.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 600 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/screen_s0.5_stage1.pt --out checkpoints/legacy/screen_s0.5_stage2.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 1000 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/screen_s0.5_stage2.pt --out checkpoints/legacy/screen_s0.5_stage3.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 1500 --lr 5e-4 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/screen_s0.5_stage3.pt --out checkpoints/legacy/screen_s0.5.pt
+    {{bin}}oovpipe export checkpoints/legacy/screen_s0.5.pt models/screen_s0.5.onnx
+    {{bin}}oovpipe train screen --s 1 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/screen_s0.5_stage3.pt --out checkpoints/legacy/screen_s1.pt
+    {{bin}}oovpipe export checkpoints/legacy/screen_s1.pt models/screen_s1.onnx
+    {{bin}}oovpipe train screen --s 0.25 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/screen_s0.5.pt --out checkpoints/legacy/screen_s0.25.pt
+    {{bin}}oovpipe export checkpoints/legacy/screen_s0.25.pt models/screen_s0.25.onnx
+    {{bin}}oovpipe train keyboard --s 0.5 --steps 2000 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/chair_s0.5_stage4.pt --out checkpoints/legacy/keyboard_s0.5_stage1.pt
+    {{bin}}oovpipe train keyboard --s 0.5 --steps 800 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/keyboard_s0.5_stage1.pt --out checkpoints/legacy/keyboard_s0.5_stage2.pt
+    {{bin}}oovpipe train keyboard --s 0.5 --steps 1500 --lr 5e-4 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/keyboard_s0.5_stage2.pt --out checkpoints/legacy/keyboard_s0.5.pt
+    {{bin}}oovpipe export checkpoints/legacy/keyboard_s0.5.pt models/keyboard_s0.5.onnx
+    {{bin}}oovpipe train keyboard --s 1 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/keyboard_s0.5_stage2.pt --out checkpoints/legacy/keyboard_s1.pt
+    {{bin}}oovpipe export checkpoints/legacy/keyboard_s1.pt models/keyboard_s1.onnx
 
 # the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare
 eval-all:
