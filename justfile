@@ -27,8 +27,8 @@ recordings:
     {{bin}}oovpipe synth keyboard --out recordings/keyboard.mcap --trajectory approach --frames 300 --seed 0 --overwrite
 
 # The shipped models: one `oovpipe train` command each, then `oovpipe export`, in two queues side
-# by side on the two cores (1 torch thread each: on this 2-core Xeon two 1-thread runs train ~1.5x
-# more steps per second in all than one 2-thread run), in bf16 autocast (--precision auto picks it
+# by side on the two cores (1 torch thread each: here ~0.34 s per step each side by side, ~1.2x the
+# steps per second of one 2-thread run at 0.20 s), in bf16 autocast (--precision auto picks it
 # on this CPU). Chair s0.5 and s1 from scratch, 10000 steps over 6000 full views, 60% of them from
 # close range (57 min each, side by side); the hourglass from scratch, 1800 steps (41 min); the
 # chair s0.25 and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from). ~1 h 40 min

@@ -52,8 +52,9 @@ PRECISIONS = ("auto", "fp32", "bf16")
 
 def resolve_precision(precision: str, device: torch.device) -> str:
     """``auto``: bf16 where the hardware computes it natively (CPUs with AVX512-BF16 / AMX, CUDA
-    cards with bf16), where it is 2-3x faster than fp32 (lite ReNet on this project's 2-core Xeon:
-    0.16 vs 0.40 s per step of 16); fp32 elsewhere, where emulated bf16 would be slower."""
+    cards with bf16), where it is 2-3x faster than fp32 (lite ReNet on this project's 2-core Xeon,
+    2 threads: 0.20 vs 0.44 s per step of 16, benchmarks/train_step.py); fp32 elsewhere, where
+    emulated bf16 would be slower."""
     if precision not in PRECISIONS:
         raise UserError(f"unknown precision {precision!r}; choose one of {', '.join(PRECISIONS)}")
     if precision != "auto":
