@@ -12,7 +12,7 @@ import time
 
 import torch
 
-from oovpipe.nn.train import build_model, resolve_precision, weighted_mse
+from oovpipe.nn.train import build_model, resolve_precision, train_step
 
 
 def seconds_per_step(arch: str, threads: int, bf16: bool, channels_last: bool, steps: int) -> float:
@@ -24,20 +24,11 @@ def seconds_per_step(arch: str, threads: int, bf16: bool, channels_last: bool, s
     x = torch.rand(16, 3, 128, 128).to(memory_format=fmt)
     y = torch.rand(16, 10, 128, 128)
 
-    def step():
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            pred = model(x)
-        preds = pred if isinstance(pred, list) else [pred]
-        loss = sum(weighted_mse(p, y, 20.0) for p in preds)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-
     for _ in range(2):
-        step()
+        train_step(model, opt, x, y, bf16, 20.0)
     t = time.perf_counter()
     for _ in range(steps):
-        step()
+        train_step(model, opt, x, y, bf16, 20.0)
     return (time.perf_counter() - t) / steps
 
 

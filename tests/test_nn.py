@@ -167,8 +167,8 @@ def test_training_is_seeded_and_reproducible(tmp_path, monkeypatch):
 
 
 def test_bf16_and_fp32_training_and_a_bad_precision(tmp_path, monkeypatch):
-    """bf16 (autocast; what ``auto`` picks on CPUs with AVX512-BF16 / AMX) trains the same fp32
-    weights as fp32 does, close to them after one step, and exports to the same ONNX model."""
+    """bf16 (autocast; what ``auto`` picks on CPUs with AVX512-BF16 / AMX) keeps fp32 weights, lands
+    close to the fp32 run after one step, and its checkpoint exports to ONNX matching torch."""
     from oovpipe.nn.export import export
     from oovpipe.nn.train import TrainConfig, load_checkpoint, resolve_precision, train
 

@@ -78,6 +78,20 @@ def weighted_mse(pred: torch.Tensor, target: torch.Tensor, pos_weight: float) ->
     return ((pred - target) ** 2 * (1 + pos_weight * target)).mean()
 
 
+def train_step(net: nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor, bf16: bool,
+               pos_weight: float) -> torch.Tensor:
+    """One optimiser step: forward (in bf16 autocast if ``bf16``), the loss summed over the
+    hourglass's intermediate outputs, backward, Adam. Returns the loss."""
+    with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=bf16):
+        pred = net(x)
+    preds = pred if isinstance(pred, list) else [pred]  # hourglass: intermediate supervision
+    loss = sum(weighted_mse(p, y, pos_weight) for p in preds)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return loss
+
+
 def _dist_info() -> tuple[int, int]:
     if "WORLD_SIZE" in os.environ and int(os.environ["WORLD_SIZE"]) > 1:
         if not dist.is_initialized():
@@ -107,7 +121,7 @@ def validate(model: nn.Module, val_batch, cfg: TrainConfig, N: int, device) -> d
         maps = []
         for i in range(0, len(val_batch.images), 32):
             x = torch.from_numpy(val_batch.images[i:i + 32]).to(device, memory_format=torch.channels_last)
-            maps.append(model(x).float().cpu().numpy())
+            maps.append(model(x).cpu().numpy())
     model.train()
     maps = np.concatenate(maps)
     err, _ = peak_errors(maps, val_batch.keypoints, cfg.s, N)
@@ -172,13 +186,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
             batch_picture(batch, cfg.s, picture)
         x = torch.from_numpy(batch.images).to(device, memory_format=torch.channels_last)
         y = torch.from_numpy(batch.heatmaps).to(device)
-        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
-            pred = ddp(x)
-        preds = pred if isinstance(pred, list) else [pred]  # hourglass: intermediate supervision
-        loss = sum(weighted_mse(p, y, cfg.pos_weight) for p in preds)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+        loss = train_step(ddp, opt, x, y, precision == "bf16", cfg.pos_weight)
         sched.step()
         step += 1
         loss_avg = loss.item() if loss_avg is None else 0.98 * loss_avg + 0.02 * loss.item()
