@@ -87,6 +87,7 @@ def train(
     init_from: Annotated[Path | None, typer.Option(help="Start from this checkpoint's weights where shapes fit.")] = None,
     full_circle: Annotated[bool, typer.Option(help="Views from all azimuths, not only the object's [views] envelope.")] = False,
     close_fraction: Annotated[float, typer.Option(min=0.0, max=1.0, help="Share of views rendered from close range.")] = 0.0,
+    close_distance: Annotated[tuple[float, float], typer.Option(help="Close views: NEAR FAR distance, diameters.")] = (0.45, 1.0),
     stop_at: Annotated[int | None, typer.Option(help="End this run at step K (schedule of --steps kept; resumable).")] = None,
     precision: Annotated[str, typer.Option(help="auto (bf16 where the CPU/GPU has it natively, else fp32), fp32 or bf16.")] = "auto",
 ) -> None:
@@ -99,10 +100,14 @@ def train(
     from oovpipe.nn.train import TrainConfig
     from oovpipe.nn.train import train as run_train
 
+    if not 0 < close_distance[0] <= close_distance[1]:
+        near, far = close_distance
+        raise UserError(f"--close-distance {near:g} {far:g}: give NEAR FAR with 0 < NEAR <= FAR (object diameters)")
     cfg = TrainConfig(object=object, s=s, arch=arch.value, config=config.value, data=data, steps=steps, batch=batch,
                       lr=lr, sigma=sigma, full_views=full_views, seed=seed, threads=threads, device=device,
                       val_every=val_every, init_from=str(init_from) if init_from else None,
-                      full_circle=full_circle, close_fraction=close_fraction, precision=precision)
+                      full_circle=full_circle, close_fraction=close_fraction, precision=precision,
+                      close_distance=close_distance)
     out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
     with _progress() as bar:
         task = bar.add_task(f"train {out.name}", total=steps, info="")

@@ -77,6 +77,7 @@ def test_track_with_onnx_model(tiny_rec, tiny_model, tmp_path):
     (["track", "{rec}", "--object", "screen", "--model", "{model}"], "pick a screen model"),
     (["inspect", "{bad}"], "not an MCAP file"),
     (["track", "{rec}", "--calib", "{badcal}", "--oracle"], "calibration"),
+    (["train", "chair", "--close-distance", "0.8", "0.3"], "0 < NEAR <= FAR"),
 ])
 def test_bad_input_is_one_clear_line(args, message, tiny_rec, tiny_model, tmp_path):
     bad = tmp_path / "bad.mcap"

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from oovpipe.errors import UserError
-from oovpipe.geometry import Camera, Pose, project
+from oovpipe.geometry import Camera, Pose, project, visible_fraction
 from oovpipe.objects import load_object
 from oovpipe.synth import backgrounds
 from oovpipe.synth.render import render
@@ -127,3 +127,25 @@ def test_view_cache_key_follows_the_object_appearance(tmp_path):
     assert appearance_key(chair) != appearance_key(load_object("screen"))
     recoloured = dataclasses.replace(chair, mesh=dataclasses.replace(chair.mesh, colors=chair.mesh.colors // 2))
     assert appearance_key(recoloured) != appearance_key(chair)
+
+
+def test_close_distance_moves_the_close_ups_and_keys_the_cache(tmp_path, monkeypatch):
+    """``--close-distance`` puts the close-up cameras nearer (less of the object in view) and its
+    renders land in their own cache file, so a run with the default range never reads them."""
+    from oovpipe.nn import dataset
+    from oovpipe.synth.views import CLOSE_DISTANCE, close_viewpoint, full_view_camera
+
+    obj = load_object("chair")
+    cam = full_view_camera()
+
+    def visible(distance):
+        rng = np.random.default_rng(0)
+        return np.mean([visible_fraction(project(cam, close_viewpoint(obj, rng, distance), obj.keypoints), 320, 320)
+                        for _ in range(200)])
+
+    assert visible((0.3, 0.5)) < visible(CLOSE_DISTANCE) - 0.1
+    monkeypatch.setattr(dataset, "CACHE_DIR", tmp_path)
+    dataset.synth_full_views(obj, 2, 0, close_fraction=0.5)
+    dataset.synth_full_views(obj, 2, 0, close_fraction=0.5, close_distance=(0.3, 0.5))
+    names = sorted(p.name for p in tmp_path.glob("*.npz"))
+    assert len(names) == 2 and any("-at0.3_0.5-" in n for n in names)

@@ -22,7 +22,7 @@ from oovpipe.geometry import scale_to_canvas
 from oovpipe.heatmaps.onnx import images_to_input
 from oovpipe.objects import ObjectModel
 from oovpipe.synth.textures import texture_density, texture_stack
-from oovpipe.synth.views import FULL_SIZE, FullView, View, gaussian_heatmaps, make_view, render_full_views
+from oovpipe.synth.views import CLOSE_DISTANCE, FULL_SIZE, FullView, View, gaussian_heatmaps, make_view, render_full_views
 
 CACHE_DIR = Path("runs/cache")
 
@@ -40,17 +40,20 @@ def appearance_key(obj: ObjectModel) -> str:
     return h.hexdigest()[:8]
 
 
-def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None, close_fraction: float = 0.0) -> list[FullView]:
+def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None, close_fraction: float = 0.0,
+                     close_distance: tuple[float, float] = CLOSE_DISTANCE) -> list[FullView]:
     """Rendered full views, cached on disk under runs/cache (they are the same for every s)."""
     az = "_".join(f"{a:g}" for a in obj.view_azimuth_deg + obj.view_elevation_deg)
     close = f"-close{close_fraction:g}" if close_fraction else ""
+    if close_fraction and tuple(close_distance) != CLOSE_DISTANCE:
+        close += "-at{:g}_{:g}".format(*close_distance)
     path = CACHE_DIR / f"{obj.name}-{count}-{seed}-{FULL_SIZE}-{az}{close}-{appearance_key(obj)}.npz"
     if path.exists():
         with np.load(path) as z:  # each z[key] reads the whole array again: read each once
             rgb, alpha, kp = z["rgb"], z["alpha"], z["kp"]
             near = z["close"] if "close" in z else np.zeros(len(rgb), bool)
         return [FullView(rgb[i], alpha[i], kp[i], None, bool(near[i])) for i in range(len(rgb))]
-    views = render_full_views(obj, count, seed, progress, close_fraction)
+    views = render_full_views(obj, count, seed, progress, close_fraction, tuple(close_distance))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")  # two trainings may render at once
     np.savez(tmp, rgb=np.stack([v.rgb for v in views]), alpha=np.stack([v.alpha for v in views]),

@@ -44,6 +44,7 @@ class TrainConfig:
     init_from: str | None = None     # a checkpoint whose weights start this run (shapes that fit)
     full_circle: bool = False        # views from all azimuths, not only the object's envelope
     close_fraction: float = 0.0      # share of full views rendered from close range
+    close_distance: tuple[float, float] = (0.45, 1.0)   # their camera distance, object diameters
     precision: str = "auto"          # "fp32", "bf16" (autocast; weights stay fp32) or "auto"
 
 
@@ -153,7 +154,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     N = M = net.N
     sigma = cfg.sigma * M / 128
     if cfg.data == "synth":
-        full = synth_full_views(obj, cfg.full_views, cfg.seed, close_fraction=cfg.close_fraction)
+        full = synth_full_views(obj, cfg.full_views, cfg.seed, close_fraction=cfg.close_fraction,
+                                close_distance=tuple(cfg.close_distance))
     else:
         full = coco_full_views(obj, Path(cfg.data))
     train_idx, val_idx = split(len(full), cfg.seed)

@@ -49,24 +49,29 @@ def random_viewpoint(obj: ObjectModel, rng: np.random.Generator, camera: Camera)
     return Pose(Rz @ pose.R, Rz @ pose.t)
 
 
-def close_viewpoint(obj: ObjectModel, rng: np.random.Generator) -> Pose:
-    """A camera 0.45-1.0 object diameters from a point on the object, in the viewing envelope, with
-    every keypoint in front of it: the strong perspective of a real close-up, which zooming into a
-    distant view does not give."""
+CLOSE_DISTANCE = (0.45, 1.0)   # object diameters between a close-up camera and the point it looks at
+
+
+def close_viewpoint(obj: ObjectModel, rng: np.random.Generator, distance: tuple[float, float] = CLOSE_DISTANCE) -> Pose:
+    """A camera ``distance`` (0.45-1.0 by default) object diameters from a point on the object, in
+    the viewing envelope, with every keypoint in front of it: the strong perspective of a real
+    close-up, which zooming into a distant view does not give."""
     c, d = obj.centre, obj.diameter
     for _ in range(100):
         target = c + rng.uniform(0.3, 0.8) * (obj.keypoints[rng.integers(len(obj.keypoints))] - c)
         az = -np.pi / 2 + np.radians(rng.uniform(*obj.view_azimuth_deg))
         el = np.radians(rng.uniform(*obj.view_elevation_deg))
-        eye = target + rng.uniform(0.45, 1.0) * d * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        eye = target + rng.uniform(*distance) * d * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
         pose = Pose.look_at(eye, target + rng.normal(0, 0.05 * d, 3))
         if pose.apply(obj.keypoints)[:, 2].min() > 0.05 * d:
             return pose
     return pose
 
 
-def render_full_views(obj: ObjectModel, count: int, seed: int, progress=None, close_fraction: float = 0.0) -> list[FullView]:
-    """``count`` renders over black with their masks; ``close_fraction`` of them from close range."""
+def render_full_views(obj: ObjectModel, count: int, seed: int, progress=None, close_fraction: float = 0.0,
+                      close_distance: tuple[float, float] = CLOSE_DISTANCE) -> list[FullView]:
+    """``count`` renders over black with their masks; ``close_fraction`` of them from close range
+    (``close_distance``, see ``close_viewpoint``)."""
     rng = np.random.default_rng(seed)
     camera = full_view_camera()
     black = np.zeros((FULL_SIZE, FULL_SIZE, 3), np.uint8)
@@ -76,7 +81,7 @@ def render_full_views(obj: ObjectModel, count: int, seed: int, progress=None, cl
 
     for i in range(count):
         close = i < round(close_fraction * count)
-        pose = close_viewpoint(obj, rng) if close else random_viewpoint(obj, rng, camera)
+        pose = close_viewpoint(obj, rng, close_distance) if close else random_viewpoint(obj, rng, camera)
         face, uv, _ = rasterise(obj.mesh, camera, pose)
         rgb = shade(obj.mesh, pose, face, uv, black, rng, cfg)
         views.append(FullView(rgb, (face >= 0).astype(np.uint8) * 255, project(camera, pose, obj.keypoints), pose, close))
