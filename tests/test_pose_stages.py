@@ -34,6 +34,25 @@ def test_stage_tracks_oracle_clip(name, clip):
     assert s["all"]["tracked"] >= 0.99, s["all"]
 
 
+def test_particle_filter_is_repeatable_by_seed(clip):
+    """The same seed gives the same poses (resampling included); another seed other poses; and
+    the filter leaves numpy's global random stream as it found it."""
+    obj = load_object("chair")
+    hm = OracleHeatmapper(obj, sigma=8.0)
+
+    def run(seed):
+        rs = run_track(clip[:12], hm, make_stage("particle", particles=200, seed=seed, refine=False), obj)
+        return np.array([r.pose.t for r in rs])
+
+    np.random.seed(5)
+    before = np.random.random()
+    np.random.seed(5)
+    a = run(1)
+    assert np.random.random() == before
+    assert np.array_equal(a, run(1))
+    assert not np.array_equal(a, run(2))
+
+
 @pytest.mark.parametrize("name", sorted(TRACKERS))
 def test_stage_reports_no_pose_on_empty_heatmaps(name, clip):
     """Empty heatmaps (nothing detected) give no pose from a fresh stage, not a made-up one."""

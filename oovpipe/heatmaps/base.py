@@ -8,7 +8,7 @@ from typing import Protocol
 import numpy as np
 
 from oovpipe.frame import Frame
-from oovpipe.geometry import apply_affine, canvas_to_input, crop_affine, invert_affine, scale_to_canvas
+from oovpipe.geometry import apply_affine, canvas_to_input, crop_affine, in_image, invert_affine, scale_to_canvas
 from oovpipe.heatmaps.peaks import find_peaks
 
 
@@ -88,8 +88,7 @@ def object_crop(pts_frame: np.ndarray, width: int, height: int, N: int, fill: fl
     centring on the part in the frame during close-ups as well cost the screen 5-10 points."""
     S = min(width, height)
     p = np.asarray(pts_frame, float)
-    inside = np.isfinite(p).all(1) & (p[:, 0] >= 0) & (p[:, 0] <= width - 1) & (p[:, 1] >= 0) & (p[:, 1] <= height - 1)
-    if not inside.all():
+    if not in_image(p, width, height).all():  # the image's own bounds (pixel edges); NaN: outside
         return input_affine(width, height, N)
     lo, hi = p.min(0), p.max(0)
     side = float(np.clip(np.max(hi - lo) / fill, min_side * S, S))

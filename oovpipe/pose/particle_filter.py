@@ -121,6 +121,18 @@ class ParticleFilter:
         self.q, self.t = R.as_quat(), self.t @ dR.T + dt
         return better
 
+    def _resample(self, w: np.ndarray) -> np.ndarray:
+        """filterpy's systematic resampling draws its offset from numpy's global RNG: seed that from
+        this filter's generator for the call and put it back, so that ``--seed`` makes a run
+        repeatable (it was not: the same command gave 42-50% on the screen recording) and nothing
+        else's random stream is touched."""
+        state = np.random.get_state()
+        np.random.seed(int(self.rng.integers(2**32)))
+        try:
+            return systematic_resample(w)
+        finally:
+            np.random.set_state(state)
+
     def _init_from(self, frame: Frame, heat: Heatmaps) -> bool:
         pose, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig())
         if pose is None:
@@ -156,7 +168,7 @@ class ParticleFilter:
             dR = Rotation.from_matrix(pose.R @ self.last.R.T).as_rotvec()
             self.velocity = (pose.t - self.last.t, dR)
         self.last = pose
-        idx = systematic_resample(w)
+        idx = self._resample(w)
         self.t, self.q = self.t[idx], self.q[idx]
         self.weak = self.weak + 1 if score < self.cfg.lost_score else 0
         if self.weak >= self.cfg.lost_frames:  # lost: re-initialise from this frame's peaks next time
