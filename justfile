@@ -26,19 +26,22 @@ recordings:
     {{bin}}oovpipe synth screen --out recordings/screen.mcap --trajectory approach --frames 300 --seed 1 --overwrite
     {{bin}}oovpipe synth keyboard --out recordings/keyboard.mcap --trajectory approach --frames 300 --seed 0 --overwrite
 
-# The shipped models: one `oovpipe train` command each, then `oovpipe export`, in two queues side
-# by side on the two cores (1 torch thread each: here ~0.34 s per step each side by side, ~1.2x the
-# steps per second of one 2-thread run at 0.20 s), in bf16 autocast (--precision auto picks it
-# on this CPU). Chair s0.5 and s1 from scratch, 10000 steps over 6000 full views, 60% of them from
-# close range (57 min each, side by side); the hourglass from scratch, 1800 steps (41 min); the
-# chair s0.25 and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from). ~1 h 40 min
-# in all. The screen and keyboard models come from the earlier, staged fp32 recipe: `just train-legacy`.
+# The shipped models: one `oovpipe train` command each, then `oovpipe export`, in queues of two
+# side by side on the two cores (1 torch thread each: ~1.2x the steps per second of one 2-thread
+# run), over 6000 cached full views, 60% of them from close range. --precision auto picks bf16
+# autocast on CPUs with AVX512-BF16 / AMX (0.34-0.36 s per step each, side by side) and fp32
+# elsewhere (0.44-0.48 s on the 2-core Xeon without it). Chair s0.5 and s1 from scratch, 10000
+# steps (57 min each with bf16; at fp32's step times that is 75-80 min, past the hour); the
+# hourglass from scratch, 1800 steps (41 min with bf16); chair s0.25 and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from).
+# Screen and keyboard s0.5 from scratch, 6000 steps (47 min each in fp32, side by side); their s0.25
+# and s1 2000-2500 steps from those (16-20 min). `just train-all` runs all four queues, two at a time.
 views := "--full-views 6000 --close-fraction 0.6 --threads 1"
 tune := views + " --steps 3000 --lr 1e-3"
 
 train-all:
     rm -f checkpoints/.*.done
     just train-q1 & just train-q2 & wait
+    just train-q3 & just train-q4 & wait
 
 train-q1:
     {{bin}}oovpipe train chair --s 0.5 --steps 10000 {{views}} --out checkpoints/chair_s0.5.pt
@@ -54,31 +57,19 @@ train-q2:
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 1800 {{views}} --out checkpoints/chair_hourglass_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
 
-# The earlier recipe (fp32, one thread, ~4 h): each model in stages, each stage from the previous
-# one's weights, the screen and keyboard from stages of an earlier chair s0.5 run (here under
-# checkpoints/legacy/). Their one-command replacements (3000 steps from the new chair s0.5) came out
-# worse this time (screen s0.5: in-view PCK@0.05 0.84 vs 0.89, tracking 35% vs 44-49% of frames;
-# keyboard s0.5: 0.76 vs 0.84, 5-13% vs 27-28%).
-train-legacy:
-    {{bin}}oovpipe train chair --s 0.5 --steps 4000 --stop-at 2250 --full-circle --threads 1 --precision fp32 --out checkpoints/legacy/chair_s0.5_stage1.pt
-    {{bin}}oovpipe train chair --s 0.5 --steps 2000 --threads 1 --precision fp32 --init-from checkpoints/legacy/chair_s0.5_stage1.pt --out checkpoints/legacy/chair_s0.5_stage2.pt
-    {{bin}}oovpipe train chair --s 0.5 --steps 1000 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/chair_s0.5_stage2.pt --out checkpoints/legacy/chair_s0.5_stage3.pt
-    {{bin}}oovpipe train chair --s 0.5 --steps 1000 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/chair_s0.5_stage3.pt --out checkpoints/legacy/chair_s0.5_stage4.pt
-    {{bin}}oovpipe train screen --s 0.5 --steps 800 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/chair_s0.5_stage2.pt --out checkpoints/legacy/screen_s0.5_stage1.pt
-    {{bin}}oovpipe train screen --s 0.5 --steps 600 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/screen_s0.5_stage1.pt --out checkpoints/legacy/screen_s0.5_stage2.pt
-    {{bin}}oovpipe train screen --s 0.5 --steps 1000 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/screen_s0.5_stage2.pt --out checkpoints/legacy/screen_s0.5_stage3.pt
-    {{bin}}oovpipe train screen --s 0.5 --steps 1500 --lr 5e-4 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/screen_s0.5_stage3.pt --out checkpoints/legacy/screen_s0.5.pt
-    {{bin}}oovpipe export checkpoints/legacy/screen_s0.5.pt models/screen_s0.5.onnx
-    {{bin}}oovpipe train screen --s 1 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/screen_s0.5_stage3.pt --out checkpoints/legacy/screen_s1.pt
-    {{bin}}oovpipe export checkpoints/legacy/screen_s1.pt models/screen_s1.onnx
-    {{bin}}oovpipe train screen --s 0.25 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/screen_s0.5.pt --out checkpoints/legacy/screen_s0.25.pt
-    {{bin}}oovpipe export checkpoints/legacy/screen_s0.25.pt models/screen_s0.25.onnx
-    {{bin}}oovpipe train keyboard --s 0.5 --steps 2000 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/chair_s0.5_stage4.pt --out checkpoints/legacy/keyboard_s0.5_stage1.pt
-    {{bin}}oovpipe train keyboard --s 0.5 --steps 800 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/keyboard_s0.5_stage1.pt --out checkpoints/legacy/keyboard_s0.5_stage2.pt
-    {{bin}}oovpipe train keyboard --s 0.5 --steps 1500 --lr 5e-4 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/keyboard_s0.5_stage2.pt --out checkpoints/legacy/keyboard_s0.5.pt
-    {{bin}}oovpipe export checkpoints/legacy/keyboard_s0.5.pt models/keyboard_s0.5.onnx
-    {{bin}}oovpipe train keyboard --s 1 --steps 1500 --lr 1e-3 --close-fraction 0.5 --threads 1 --precision fp32 --init-from checkpoints/legacy/keyboard_s0.5_stage2.pt --out checkpoints/legacy/keyboard_s1.pt
-    {{bin}}oovpipe export checkpoints/legacy/keyboard_s1.pt models/keyboard_s1.onnx
+train-q3:
+    {{bin}}oovpipe train screen --s 0.5 --steps 6000 {{views}} --out checkpoints/screen_s0.5.pt
+    {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
+    {{bin}}oovpipe train screen --s 0.25 --steps 2500 --lr 1e-3 {{views}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s0.25.pt
+    {{bin}}oovpipe export checkpoints/screen_s0.25.pt models/screen_s0.25.onnx
+    {{bin}}oovpipe train screen --s 1 --steps 2000 --lr 1e-3 {{views}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s1.pt
+    {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
+
+train-q4:
+    {{bin}}oovpipe train keyboard --s 0.5 --steps 6000 {{views}} --out checkpoints/keyboard_s0.5.pt
+    {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
+    {{bin}}oovpipe train keyboard --s 1 --steps 2000 --lr 1e-3 {{views}} --init-from checkpoints/keyboard_s0.5.pt --out checkpoints/keyboard_s1.pt
+    {{bin}}oovpipe export checkpoints/keyboard_s1.pt models/keyboard_s1.onnx
 
 # the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare
 eval-all:
