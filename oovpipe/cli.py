@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import sys
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
@@ -378,7 +379,9 @@ def evaluate_heatmaps(
     ("in") and outside ("out", on the canvas) the input image, and the mean peak value of correct
     vs wrong detections. With
     --recording, on the frames a tracker sees, plus the mean peak of maps whose point is off the
-    canvas (their label is an empty map).
+    canvas (their label is an empty map), and "opt@gt": the share of frames where minimising the
+    heatmap cost from the true pose stays within 5 deg / 5% (low: the network loses those frames;
+    high but badly tracked: the tracker does).
 
     Example: [bold]oovpipe evaluate-heatmaps s0.5 --views 500[/bold]
     """
@@ -406,7 +409,7 @@ def evaluate_heatmaps(
             task = prog.add_task(f"heatmaps {recording.name}", total=len(src), info="")
             res = evaluate_recording(m, src, progress=lambda i: prog.update(task, completed=i))
         title = f"{m.path.name} on {recording.name}: s = {m.s}, {res['views']} frames, {res['ms_per_view']:.1f} ms/frame"
-        cols, heads = cols + ["off_peak"], heads + ["off peak"]
+        cols, heads = cols + ["off_peak", "gt_optimum_tracked"], heads + ["off peak", "opt@gt"]
         heads[1] = "frames"
     else:
         m = OnnxHeatmapper(resolve_model(model, object), threads=threads)
@@ -417,7 +420,8 @@ def evaluate_heatmaps(
         t.add_column(c, justify="right")
     for r in res["rows"]:
         t.add_row(r["bin"], str(r["views"]), *(f"{r[k]:.2f}" for k in cols))
-    Console().print(t)
+    # piped to a file or a log, rich would squeeze the table into 80 columns and cut the labels
+    Console(width=None if sys.stdout.isatty() else 120).print(t)
     if json_out:
         json_out.write_text(json.dumps(res, indent=1))
 

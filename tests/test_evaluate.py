@@ -65,7 +65,8 @@ def test_evaluate_heatmaps_command(tiny_model, tmp_path):
 
 def test_evaluate_heatmaps_on_a_recording(tmp_path):
     """--recording: the shipped chair model on the first 40 frames of the shipped recording, all
-    with most of the chair in view: its in-view peaks are good there; a screen model is refused."""
+    with most of the chair in view: its in-view peaks are good there, and so is the pose the heatmap
+    cost holds from the truth; a screen model is refused."""
     from conftest import ROOT
 
     from oovpipe.io.mcap_sink import RecordingWriter
@@ -85,5 +86,7 @@ def test_evaluate_heatmaps_on_a_recording(tmp_path):
     top = res["rows"][0]
     assert res["views"] == 40 and top["views"] == 40
     assert top["in_pck05"] > 0.8
+    # minimising the cost of these good maps from the true pose stays near it: frames the network holds
+    assert top["gt_optimum_tracked"] >= 0.9 and res["gt_optimum_tracked"] == top["gt_optimum_tracked"]
     r = runner.invoke(app, ["evaluate-heatmaps", str(ROOT / "models" / "screen_s0.5.onnx"), "--recording", str(short)])
     assert r.exit_code == 2 and "chair" in r.output

@@ -49,13 +49,20 @@ def _table(model: OnnxHeatmapper, maps: np.ndarray, kp_in: np.ndarray, vis: np.n
 def evaluate_recording(model: OnnxHeatmapper, src, progress=None) -> dict:
     """The same table on every frame of a recording with ground truth (an ``McapSource``); the
     visible fraction is the frame's, "in" means inside the network's input square (the frame's
-    centre crop)."""
+    centre crop). Per bin also ``gt_optimum_tracked``: the share of frames where minimising the
+    heatmap cost (the optimiser's, coarse to fine) *from the true pose* ends within the tracked
+    limits (5 deg, 5%): about the most a tracker can hold with these heatmaps. A bin low there is
+    lost by the network; a bin high there but badly tracked, by the tracker. It is optimistic
+    where the maps are weak: a flat cost holds any start, the truth included."""
     from oovpipe.errors import UserError
-    from oovpipe.geometry import visible_fraction
+    from oovpipe.geometry import pose_error, visible_fraction
+    from oovpipe.pose.optimiser import OptimiserConfig, refine
+    from oovpipe.track import TRACKED_ROT_DEG, TRACKED_TRANS_PCT
 
     path = src.path
     obj = load_object(model.object_name)
-    maps, kp, vis = [], [], []
+    maps, kp, vis, held = [], [], [], []
+    cfg = OptimiserConfig()
     t0 = time.perf_counter()
     for i, f in enumerate(src):
         if f.gt is None:
@@ -65,12 +72,15 @@ def evaluate_recording(model: OnnxHeatmapper, src, progress=None) -> dict:
         maps.append(h.maps)
         kp.append(apply_affine(h.A, g))
         vis.append(visible_fraction(g, f.camera.width, f.camera.height))
+        best, _ = refine(h, f.camera, obj, f.gt, cfg, (3.0, 1.0))
+        e = pose_error(best, f.gt, f.camera, obj.keypoints)
+        held.append(e.rot_deg < TRACKED_ROT_DEG and e.trans_pct < TRACKED_TRANS_PCT)
         if progress:
             progress(i + 1)
     if not maps:
         raise UserError(f"{path}: no frames")
     ms = 1000 * (time.perf_counter() - t0) / len(maps)
-    vis = np.array(vis)
+    vis, held = np.array(vis), np.array(held)
     rows, vals, canvas = _table(model, np.stack(maps), np.stack(kp), vis)
     off = ~canvas
     for row, (lo, hi, _) in zip(rows, BINS):
@@ -78,5 +88,7 @@ def evaluate_recording(model: OnnxHeatmapper, src, progress=None) -> dict:
         # an off-canvas point's label is an empty map: how weak the network's map is there
         row["off_points"] = int(sel.sum())
         row["off_peak"] = float(vals[sel].mean()) if sel.any() else float("nan")
+        frames = (vis >= lo) & (vis < hi)
+        row["gt_optimum_tracked"] = float(held[frames].mean()) if frames.any() else float("nan")
     return {"model": str(model.path), "s": model.s, "recording": str(path), "views": len(maps), "ms_per_view": ms,
-            "rows": rows}
+            "rows": rows, "gt_optimum_tracked": float(held.mean())}
