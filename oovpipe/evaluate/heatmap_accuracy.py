@@ -63,11 +63,13 @@ def evaluate_recording(model: OnnxHeatmapper, src, progress=None) -> dict:
     obj = load_object(model.object_name)
     maps, kp, vis, held = [], [], [], []
     cfg = OptimiserConfig()
-    t0 = time.perf_counter()
+    spent = 0.0   # in the network (and its crop), not in the cost minimisation
     for i, f in enumerate(src):
         if f.gt is None:
             raise UserError(f"{path}: frame {f.index} has no ground-truth pose; evaluate on a recording made by 'oovpipe synth'")
+        t0 = time.perf_counter()
         h = model(f)
+        spent += time.perf_counter() - t0
         g = project(f.camera, f.gt, obj.keypoints)
         maps.append(h.maps)
         kp.append(apply_affine(h.A, g))
@@ -79,7 +81,7 @@ def evaluate_recording(model: OnnxHeatmapper, src, progress=None) -> dict:
             progress(i + 1)
     if not maps:
         raise UserError(f"{path}: no frames")
-    ms = 1000 * (time.perf_counter() - t0) / len(maps)
+    ms = 1000 * spent / len(maps)
     vis, held = np.array(vis), np.array(held)
     rows, vals, canvas = _table(model, np.stack(maps), np.stack(kp), vis)
     off = ~canvas
