@@ -34,7 +34,7 @@ recordings:
 # steps (57 min each with bf16; at fp32's step times that is 75-80 min, past the hour); the
 # hourglass from scratch, 1800 steps (41 min with bf16); chair s0.25 and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from).
 # Screen and keyboard s0.5 from scratch, 6000 steps (47 min each in fp32, side by side); their s0.25
-# and s1 2000-2500 steps from those (16-20 min). `just train-all` runs all four queues, two at a time.
+# and s1 2000-2500 steps from those (15-20 min). `just train-all` runs all four queues, two at a time.
 views := "--full-views 6000 --close-fraction 0.6 --threads 1"
 tune := views + " --steps 3000 --lr 1e-3"
 
