@@ -101,9 +101,6 @@ def train(
     from oovpipe.nn.train import TrainConfig
     from oovpipe.nn.train import train as run_train
 
-    if not 0 < close_distance[0] <= close_distance[1]:
-        near, far = close_distance
-        raise UserError(f"--close-distance {near:g} {far:g}: give NEAR FAR with 0 < NEAR <= FAR (object diameters)")
     cfg = TrainConfig(object=object, s=s, arch=arch.value, config=config.value, data=data, steps=steps, batch=batch,
                       lr=lr, sigma=sigma, full_views=full_views, seed=seed, threads=threads, device=device,
                       val_every=val_every, init_from=str(init_from) if init_from else None,

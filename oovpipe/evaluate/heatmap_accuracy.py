@@ -88,11 +88,11 @@ def evaluate_recording(model: OnnxHeatmapper, src, progress=None) -> dict:
     rows, vals, canvas = _table(model, np.stack(maps), np.stack(kp), vis)
     off = ~canvas
     for row, (lo, hi, _) in zip(rows, BINS):
-        sel = ((vis >= lo) & (vis < hi))[:, None] & off
+        frames = (vis >= lo) & (vis < hi)
+        sel = frames[:, None] & off
         # an off-canvas point's label is an empty map: how weak the network's map is there
         row["off_points"] = int(sel.sum())
         row["off_peak"] = float(vals[sel].mean()) if sel.any() else float("nan")
-        frames = (vis >= lo) & (vis < hi)
         row["gt_optimum_tracked"] = float(held[frames].mean()) if frames.any() else float("nan")
     return {"model": str(model.path), "s": model.s, "recording": str(path), "views": len(maps), "ms_per_view": ms,
             "rows": rows, "gt_optimum_tracked": float(held.mean())}

@@ -21,6 +21,7 @@ from oovpipe.nn.dataset import batch_picture, coco_full_views, make_batch, split
 from oovpipe.nn.hourglass import StackedHourglass
 from oovpipe.nn.renet import ReNetHeatmaps
 from oovpipe.objects import ObjectModel, load_object
+from oovpipe.synth.views import CLOSE_DISTANCE
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,7 @@ class TrainConfig:
     init_from: str | None = None     # a checkpoint whose weights start this run (shapes that fit)
     full_circle: bool = False        # views from all azimuths, not only the object's envelope
     close_fraction: float = 0.0      # share of full views rendered from close range
-    close_distance: tuple[float, float] = (0.45, 1.0)   # their camera distance, object diameters
+    close_distance: tuple[float, float] = CLOSE_DISTANCE   # their camera distance, object diameters
     precision: str = "auto"          # "fp32", "bf16" (autocast; weights stay fp32) or "auto"
 
 
@@ -143,6 +144,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
           stop_at: int | None = None) -> dict:
     """Train and save ``out`` (a checkpoint, rewritten at every validation). Returns the history.
     ``stop_at``: end this run at that step (the schedule stays that of ``cfg.steps``; resume later)."""
+    near, far = cfg.close_distance
+    if not 0 < near <= far:
+        raise UserError(f"--close-distance {near:g} {far:g}: give NEAR FAR with 0 < NEAR <= FAR (object diameters)")
     rank, world = _dist_info()
     torch.manual_seed(cfg.seed + rank)
     torch.set_num_threads(cfg.threads)
@@ -155,7 +159,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     sigma = cfg.sigma * M / 128
     if cfg.data == "synth":
         full = synth_full_views(obj, cfg.full_views, cfg.seed, close_fraction=cfg.close_fraction,
-                                close_distance=tuple(cfg.close_distance))
+                                close_distance=cfg.close_distance)
     else:
         full = coco_full_views(obj, Path(cfg.data))
     train_idx, val_idx = split(len(full), cfg.seed)

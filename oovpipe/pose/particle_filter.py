@@ -41,7 +41,6 @@ class ParticleConfig:
                                   # the keypoints are not coplanar, see ``keypoints_span_3d``)
     off_canvas: bool = True       # an off-canvas projection reads 1 - the map's maximum, not 0
     refine_prior: float = 0.0     # weight of the motion noise as a prior on the polish (0: none)
-    refine_sigmas: tuple[float, ...] = (1.0,)   # the polish's smoothing schedule (heatmap px at M = 128)
     seed: int = 0
 
 
@@ -114,7 +113,7 @@ class ParticleFilter:
             sd = np.r_[np.full(3, np.radians(self.cfg.rot_noise_deg)), np.full(3, self.cfg.trans_noise)]
             prior = self.cfg.refine_prior / sd**2
         cfg = OptimiserConfig()
-        better, _ = refine(heat, self.camera, self.obj, pose, cfg, tuple(self.cfg.refine_sigmas), prior)
+        better, _ = refine(heat, self.camera, self.obj, pose, cfg, cfg.track_sigmas, prior)
         dR = better.R @ pose.R.T
         dt = better.t - dR @ pose.t
         R = Rotation.from_matrix(dR) * Rotation.from_quat(self.q)
