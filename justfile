@@ -30,9 +30,11 @@ recordings:
 # side by side on the two cores (1 torch thread each: ~1.2x the steps per second of one 2-thread
 # run), over 6000 cached full views, 60% of them from close range. --precision auto picks bf16
 # autocast on CPUs with AVX512-BF16 / AMX (0.34-0.36 s per step each, side by side) and fp32
-# elsewhere (0.44-0.48 s on the 2-core Xeon without it). Chair s0.5 and s1 from scratch, 10000
-# steps (57 min each with bf16; at fp32's step times that is 75-80 min, past the hour); the
-# hourglass from scratch, 1800 steps (41 min with bf16); chair s0.25 and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from).
+# elsewhere (0.47-0.51 s on the 2-core Xeon without it). Chair s0.5 from scratch, 10000 steps (57
+# min with bf16; ~80 min in fp32: a 7000-step fp32 run took 60.3 min and tracked the chair
+# recording 44-45% instead of 54-58%, so the 10000-step model stays); chair s1 from scratch, 7000
+# steps (56.4 min in fp32); the hourglass from scratch, 1800 steps (41 min with bf16); chair s0.25
+# and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from).
 # Screen and keyboard s0.5 from scratch, 6000 steps (47 min each in fp32, side by side); their s0.25
 # and s1 2000-2500 steps from those (15-20 min). `just train-all` runs all four queues, two at a time.
 views := "--full-views 6000 --close-fraction 0.6 --threads 1"
@@ -52,7 +54,7 @@ train-q1:
     {{bin}}oovpipe export checkpoints/chair_s0.33.pt models/chair_s0.33.onnx
 
 train-q2:
-    {{bin}}oovpipe train chair --s 1 --steps 10000 {{views}} --out checkpoints/chair_s1.pt
+    {{bin}}oovpipe train chair --s 1 --steps 7000 {{views}} --out checkpoints/chair_s1.pt
     {{bin}}oovpipe export checkpoints/chair_s1.pt models/chair_s1.onnx
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 1800 {{views}} --out checkpoints/chair_hourglass_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
