@@ -328,12 +328,17 @@ def track(
     seed: Annotated[int, typer.Option(help="Particle filter seed.")] = 0,
     crop: Annotated[str, typer.Option(
         help="Network input: object (a square around the object under the previous pose) or centre (the fixed centre square).")] = "object",
+    in_view_model: Annotated[str | None, typer.Option(
+        help="A second model (e.g. s1) for the frames where at least --in-view-points keypoints lie in the frame "
+             "under the previous pose; --model's on the others (close-ups).")] = None,
+    in_view_points: Annotated[int, typer.Option(min=1, help="Keypoints in the frame that switch to --in-view-model.")] = 4,
     summary_json: Annotated[Path | None, typer.Option(help="Write the summary as JSON here.")] = None,
 ) -> None:
     """Track the camera pose through a recording (or a live camera) and log every step to Rerun.
 
     Examples: [bold]oovpipe track recordings/chair.mcap[/bold];
     [bold]oovpipe track recordings/chair.mcap --model s1 --tracker optimise[/bold];
+    [bold]oovpipe track recordings/chair.mcap --in-view-model s1[/bold] (s1 while 4+ keypoints are in view, s0.5 in close-ups);
     [bold]oovpipe track --camera 0 --calib cam.yaml --object chair --record runs/live.mcap[/bold]
     """
     from oovpipe.pipeline import TrackOptions, run_track_command
@@ -352,7 +357,8 @@ def track(
                         weighting=weighting, refine=refine,
                         log_heatmaps=heatmaps, log=log, init=init, oracle=oracle, spawn=spawn, connect=connect,
                         camera=camera, video=video, calib=calib, object=object, record=record_to,
-                        image_topic=image_topic, max_frames=max_frames, threads=threads, seed=seed, crop=crop)
+                        image_topic=image_topic, max_frames=max_frames, threads=threads, seed=seed, crop=crop,
+                        in_view_model=in_view_model, in_view_points=in_view_points)
     summary = run_track_command(opts, _progress)
     if summary_json:
         import json

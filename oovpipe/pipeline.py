@@ -44,6 +44,8 @@ class TrackOptions:
     threads: int = 2
     seed: int = 0
     crop: str = "object"
+    in_view_model: str | None = None
+    in_view_points: int = 4
 
 
 def make_stage(name: str, particles: int = 1000, seed: int = 0, weighting: str = "sum", refine: bool | None = None):
@@ -97,24 +99,18 @@ def _print_summary(con: Console, s: dict, label: str) -> None:
     ms = s["ms_per_frame"]
     con.print("fps: " + ", ".join(parts) + "  (ms/frame: " + ", ".join(f"{k} {v:.2f}" for k, v in ms.items()) + ")")
     con.print(f"re-initialisations: {s['reinits']}, lost-track events: {s['lost']}")
+    if s.get("in_view_model_frames"):
+        con.print(f"in-view model on {s['in_view_model_frames']} of {s['all']['frames']} frames")
 
 
 def run_track_command(o: TrackOptions, progress_factory) -> dict:
     frames, rec_object, label, total = _source(o)
     obj = load_object(o.object or rec_object or _no_object(o))
-    if o.oracle:
-        from oovpipe.heatmaps.oracle import OracleHeatmapper
-
-        # perfect heatmaps at the label scale that --model names (s0.5 unless it says otherwise)
-        heatmapper = OracleHeatmapper(obj, s=scale_in_name(o.model) or 0.5)
-        model_label = oracle_name(heatmapper.s)
-    else:
-        from oovpipe.heatmaps.onnx import OnnxHeatmapper
-
-        path = resolve_model(o.model, obj.name)
-        heatmapper = OnnxHeatmapper(path, threads=o.threads)
-        heatmapper.check_object(obj, str(o.rec or "the input"))
-        model_label = path.stem.removeprefix(obj.name + "_")
+    heatmapper, model_label = _heatmapper(o, o.model, obj, 0.5)
+    in_view = None
+    if o.in_view_model is not None:
+        in_view, in_view_label = _heatmapper(o, o.in_view_model, obj, 1.0)
+        model_label += "+" + in_view_label
     stage = make_stage(o.tracker, o.particles, o.seed, o.weighting, o.refine)
     con = Console()
     logger, stream, rrd_path = None, None, None
@@ -147,7 +143,7 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
 
         try:
             results = run_track(frames, heatmapper, stage, obj, init=o.init, logger=logger, writer=writer,
-                                on_frame=on_frame, crop=o.crop)
+                                on_frame=on_frame, crop=o.crop, in_view=in_view, in_view_points=o.in_view_points)
         except KeyboardInterrupt:
             results = None
     if stream is not None:
@@ -164,6 +160,21 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
     if rrd_path:
         con.print(f"wrote {rrd_path}; open it with: [bold]rerun {rrd_path}[/bold]")
     return summary
+
+
+def _heatmapper(o: TrackOptions, model: str, obj, default_s: float):
+    """The network that ``model`` names (or, with --oracle, perfect heatmaps at the s it names) and its label."""
+    if o.oracle:
+        from oovpipe.heatmaps.oracle import OracleHeatmapper
+
+        heatmapper = OracleHeatmapper(obj, s=scale_in_name(model) or default_s)
+        return heatmapper, oracle_name(heatmapper.s)
+    from oovpipe.heatmaps.onnx import OnnxHeatmapper
+
+    path = resolve_model(model, obj.name)
+    heatmapper = OnnxHeatmapper(path, threads=o.threads)
+    heatmapper.check_object(obj, str(o.rec or "the input"))
+    return heatmapper, path.stem.removeprefix(obj.name + "_")
 
 
 def _recording(frames, writer):

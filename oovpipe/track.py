@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from oovpipe.frame import Frame
-from oovpipe.geometry import Pose, PoseError, pose_error, project, visible_fraction
+from oovpipe.geometry import Pose, PoseError, in_image, pose_error, project, visible_fraction
 from oovpipe.heatmaps.base import Heatmapper, object_crop
 from oovpipe.io.mcap_sink import TOPIC_ESTIMATE
 from oovpipe.objects import ObjectModel
@@ -35,6 +35,7 @@ class FrameResult:
     timings: dict              # seconds: heatmaps, pose, log
     reinit: bool
     lost: bool
+    in_view_model: bool = False  # the heatmaps came from the in-view model (``run_track``'s ``in_view``)
 
     @property
     def tracked(self) -> bool:
@@ -44,12 +45,15 @@ class FrameResult:
 
 def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage, obj: ObjectModel,
               init: str = "pnp", logger=None, writer=None, on_frame: Callable[[FrameResult], None] | None = None,
-              crop: str = "object") -> list[FrameResult]:
+              crop: str = "object", in_view: Heatmapper | None = None, in_view_points: int = 4) -> list[FrameResult]:
     """Run the pipeline over ``frames``. ``init``: ``pnp`` (from the first frame's heatmap peaks)
     or ``gt`` (ground truth of the first frame; only when asked for explicitly).
     ``crop``: the network's input square: ``object`` (around the object under the previous pose
     while it is whole in the frame, see ``object_crop``; the centre square otherwise, on the first
     frame and after a loss) or ``centre``.
+    ``in_view``: a second network (an s = 1 model) that replaces ``heatmapper`` on the frames where
+    at least ``in_view_points`` keypoints lie in the frame under the previous pose: s = 1 places
+    the points it sees more precisely, s < 1 predicts the ones it does not.
     ``logger``: a RerunLogger or None; ``writer``: a RecordingWriter for estimates, or None."""
     if crop not in CROPS:
         raise ValueError(f"crop must be one of {CROPS}")
@@ -61,12 +65,16 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
             stage.reset(frame.camera, obj, frame.gt if init == "gt" else None)
             started = True
         t0 = time.perf_counter()
-        A = None
-        if crop == "object" and last is not None and not lost:
-            if (last.apply(obj.keypoints)[:, 2] > 0).all():  # a point behind the camera: not whole in view
-                A = object_crop(project(frame.camera, last, obj.keypoints), frame.camera.width, frame.camera.height,
-                                heatmapper.N)
-        heat = heatmapper(frame, A)
+        A, net = None, heatmapper
+        if last is not None and not lost:
+            cam = frame.camera
+            ahead = last.apply(obj.keypoints)[:, 2] > 0
+            uv = project(cam, last, obj.keypoints)
+            if in_view is not None and (ahead & in_image(uv, cam.width, cam.height)).sum() >= in_view_points:
+                net = in_view
+            if crop == "object" and ahead.all():  # a point behind the camera: not whole in view
+                A = object_crop(uv, cam.width, cam.height, net.N)
+        heat = net(frame, A)
         t1 = time.perf_counter()
         est = stage(frame, heat)
         t2 = time.perf_counter()
@@ -83,7 +91,8 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
         if writer is not None and pose is not None:
             writer.pose(pose, frame.timestamp, topic=TOPIC_ESTIMATE)
         r = FrameResult(frame.index, frame.timestamp, pose, est.pose is not None, err, vis, est.score,
-                        est.extras.get("ess"), timings, bool(est.extras.get("reinit")), bool(est.extras.get("lost")))
+                        est.extras.get("ess"), timings, bool(est.extras.get("reinit")), bool(est.extras.get("lost")),
+                        net is in_view)
         results.append(r)
         last, lost = pose, r.lost
         if on_frame:
@@ -120,6 +129,7 @@ def summarise(results: list[FrameResult]) -> dict:
                    "total": n / wall if wall else None},
            "ms_per_frame": {k: 1000 * v / n for k, v in total.items()},
            "reinits": int(sum(r.reinit for r in results)), "lost": int(sum(r.lost for r in results)),
+           "in_view_model_frames": int(sum(r.in_view_model for r in results)),
            "bins": []}
     for lo, hi, label in VIS_BINS:
         rs = [r for r in results if r.visible is not None and lo <= r.visible < hi]

@@ -64,6 +64,16 @@ def test_track_oracle_at_the_scale_the_model_names(tiny_rec, tmp_path, model, s)
     assert s == 1.0 or res["all"]["tracked"] > 0.9
 
 
+def test_track_with_an_in_view_model(tiny_rec, tmp_path):
+    j = tmp_path / "s.json"
+    r = runner.invoke(app, ["track", str(tiny_rec), "--oracle", "--in-view-model", "s1", "--no-log", "--particles", "300",
+                            "--summary-json", str(j)])
+    assert r.exit_code == 0, r.output
+    res = json.loads(j.read_text())
+    assert res["model"] == "oracle_s0.5+oracle_s1"
+    assert 0 < res["in_view_model_frames"] < 12 and "in-view model on" in r.output
+
+
 def test_track_with_onnx_model(tiny_rec, tiny_model, tmp_path):
     rrd = tmp_path / "m.rrd"
     r = runner.invoke(app, ["track", str(tiny_rec), "--model", str(tiny_model), "--tracker", "pnp", "--rrd", str(rrd)])
@@ -74,6 +84,7 @@ def test_track_with_onnx_model(tiny_rec, tiny_model, tmp_path):
 @pytest.mark.parametrize("args,message", [
     (["track", "nope.mcap"], "no such file"),
     (["track", "{rec}", "--model", "s0.77"], "not found"),
+    (["track", "{rec}", "--in-view-model", "s0.77"], "not found"),
     (["track", "{rec}", "--object", "screen", "--model", "{model}"], "pick a screen model"),
     (["inspect", "{bad}"], "not an MCAP file"),
     (["track", "{rec}", "--calib", "{badcal}", "--oracle"], "calibration"),

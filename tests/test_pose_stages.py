@@ -210,3 +210,32 @@ def test_track_crops_around_the_object_while_it_is_whole():
     seen.clear()
     run_track(frames[:5], spy, make_stage("particle", particles=600), obj, crop="centre")
     assert all(np.allclose(A, centre) for A, _ in seen)
+
+
+def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):
+    """With ``in_view`` (an s = 1 network beside the s0.5 one), a frame's heatmaps come from it
+    exactly when at least ``in_view_points`` keypoints lie in the frame under the previous pose, from
+    the s0.5 one otherwise (the first frame, the close-ups); tracking on oracle maps stays exact
+    across the switch."""
+    obj = load_object("chair")
+    used = []
+
+    def spy(heatmapper):
+        def call(frame, A=None):
+            h = heatmapper(frame, A)
+            used.append(h.s)
+            return h
+        call.N, call.s = heatmapper.N, heatmapper.s
+        return call
+
+    rs = run_track(clip, spy(OracleHeatmapper(obj, s=0.5)), make_stage("particle", particles=600), obj,
+                   in_view=spy(OracleHeatmapper(obj, s=1.0)), in_view_points=4)
+    cam = clip[0].camera
+    inside = [None] + [int(((project(cam, r.pose, obj.keypoints) >= -0.5)
+                            & (project(cam, r.pose, obj.keypoints) <= [cam.width - 0.5, cam.height - 0.5])).all(1).sum())
+                       for r in rs[:-1]]
+    assert used[0] == 0.5 and not rs[0].in_view_model
+    assert all((s == 1.0) == (k >= 4) == r.in_view_model for s, k, r in zip(used[1:], inside[1:], rs[1:]))
+    assert 10 < sum(r.in_view_model for r in rs) < len(rs) - 10      # both networks had their frames
+    assert summarise(rs)["in_view_model_frames"] == sum(used[i] == 1.0 for i in range(len(rs)))
+    assert summarise(rs)["all"]["tracked"] >= 0.99
