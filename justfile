@@ -80,6 +80,8 @@ eval-all:
     for o in chair screen keyboard; do {{bin}}oovpipe evaluate-heatmaps s0.5 --recording recordings/$o.mcap --json runs/eval-rec-$o-s0.5.json || true; done
     for o in chair screen keyboard; do {{bin}}oovpipe track recordings/$o.mcap --summary-json runs/track-$o-s0.5.json || true; done
     for o in chair screen keyboard; do for m in s1 s0.25; do [ -f models/${o}_$m.onnx ] && {{bin}}oovpipe track recordings/$o.mcap --model $m --summary-json runs/track-$o-$m.json || true; done; done
+    {{bin}}oovpipe track recordings/chair.mcap --in-view-model s1 --summary-json runs/track-chair-s0.5+s1.json
+    {{bin}}oovpipe track recordings/screen.mcap --model s0.25 --in-view-model s1 --summary-json runs/track-screen-s0.25+s1.json
     for o in chair screen keyboard; do for m in s1 s0.5 s0.25; do {{bin}}oovpipe track recordings/$o.mcap --oracle --model $m --no-log --summary-json runs/track-$o-oracle-$m.json; done; done
     for t in particle optimise pnp; do {{bin}}oovpipe track recordings/chair.mcap --oracle --tracker $t --no-log --summary-json runs/track-chair-oracle-$t.json; done
     {{bin}}oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5
