@@ -33,10 +33,12 @@ recordings:
 # elsewhere (0.47-0.51 s on the 2-core Xeon without it). Chair s0.5 from scratch, 10000 steps (57
 # min with bf16; ~80 min in fp32: a 7000-step fp32 run took 60.3 min and tracked the chair
 # recording 44-45% instead of 54-58%, so the 10000-step model stays); chair s1 from scratch, 7000
-# steps (56.4 min in fp32); the hourglass from scratch, 1800 steps (41 min with bf16); chair s0.25
+# steps (56.4 min in fp32); the hourglass from scratch, 1800 steps (41 min with bf16; 52.7 min in fp32,
+# where it came out at in-view PCK@0.05 0.79 instead of 0.82, so the bf16 one stays); chair s0.25
 # and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from).
-# Screen and keyboard s0.5 from scratch, 6000 steps (47 min each in fp32, side by side); their s0.25
-# and s1 2000-2500 steps from those (15-20 min). `just train-all` runs all four queues, two at a time.
+# Screen and keyboard s0.5 from scratch, 6000 steps (47 min each in fp32, side by side; the shipped
+# screen s0.5, at close fraction 0.3, 53 min); their s0.25 and s1 2000-2500 steps from those (15-20
+# min). `just train-all` runs all four queues, two at a time.
 views := "--full-views 6000 --close-fraction 0.6 --threads 1"
 tune := views + " --steps 3000 --lr 1e-3"
 
@@ -59,13 +61,16 @@ train-q2:
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 1800 {{views}} --out checkpoints/chair_hourglass_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
 
+# screen s0.5 at close fraction 0.6 is the base of s0.25 and s1 (not shipped itself); the shipped
+# s0.5 is trained at 0.3 (more views of the whole screen: 47-50% of the recording vs 39-41%)
 train-q3:
-    {{bin}}oovpipe train screen --s 0.5 --steps 6000 {{views}} --out checkpoints/screen_s0.5.pt
-    {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
-    {{bin}}oovpipe train screen --s 0.25 --steps 2500 --lr 1e-3 {{views}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s0.25.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 6000 {{views}} --out checkpoints/screen_s0.5_c0.6.pt
+    {{bin}}oovpipe train screen --s 0.25 --steps 2500 --lr 1e-3 {{views}} --init-from checkpoints/screen_s0.5_c0.6.pt --out checkpoints/screen_s0.25.pt
     {{bin}}oovpipe export checkpoints/screen_s0.25.pt models/screen_s0.25.onnx
-    {{bin}}oovpipe train screen --s 1 --steps 2000 --lr 1e-3 {{views}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s1.pt
+    {{bin}}oovpipe train screen --s 1 --steps 2000 --lr 1e-3 {{views}} --init-from checkpoints/screen_s0.5_c0.6.pt --out checkpoints/screen_s1.pt
     {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
+    {{bin}}oovpipe train screen --s 0.5 --steps 6000 --full-views 6000 --close-fraction 0.3 --threads 1 --out checkpoints/screen_s0.5.pt
+    {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
 
 train-q4:
     {{bin}}oovpipe train keyboard --s 0.5 --steps 6000 {{views}} --out checkpoints/keyboard_s0.5.pt
