@@ -66,7 +66,7 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
             started = True
         t0 = time.perf_counter()
         A, net = None, heatmapper
-        if last is not None and not lost:
+        if last is not None and not lost and (in_view is not None or crop == "object"):
             cam = frame.camera
             ahead = last.apply(obj.keypoints)[:, 2] > 0
             uv = project(cam, last, obj.keypoints)

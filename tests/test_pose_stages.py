@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
-from oovpipe.geometry import Pose, apply_affine, invert_affine, project
+from oovpipe.geometry import Pose, apply_affine, in_image, invert_affine, project
 from oovpipe.heatmaps.base import Heatmaps, input_affine
 from oovpipe.heatmaps.oracle import OracleHeatmapper
 from oovpipe.heatmaps.peaks import find_peaks
@@ -231,9 +231,12 @@ def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):
     rs = run_track(clip, spy(OracleHeatmapper(obj, s=0.5)), make_stage("particle", particles=600), obj,
                    in_view=spy(OracleHeatmapper(obj, s=1.0)), in_view_points=4)
     cam = clip[0].camera
-    inside = [None] + [int(((project(cam, r.pose, obj.keypoints) >= -0.5)
-                            & (project(cam, r.pose, obj.keypoints) <= [cam.width - 0.5, cam.height - 0.5])).all(1).sum())
-                       for r in rs[:-1]]
+
+    def in_frame(pose):
+        return int((in_image(project(cam, pose, obj.keypoints), cam.width, cam.height)
+                    & (pose.apply(obj.keypoints)[:, 2] > 0)).sum())
+
+    inside = [None] + [in_frame(r.pose) for r in rs[:-1]]
     assert used[0] == 0.5 and not rs[0].in_view_model
     assert all((s == 1.0) == (k >= 4) == r.in_view_model for s, k, r in zip(used[1:], inside[1:], rs[1:]))
     assert 10 < sum(r.in_view_model for r in rs) < len(rs) - 10      # both networks had their frames
