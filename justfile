@@ -36,11 +36,12 @@ recordings:
 # steps (56.4 min in fp32); the hourglass from scratch, 1800 steps (41 min with bf16; 52.7 min in fp32,
 # where it came out at in-view PCK@0.05 0.79 instead of 0.82, so the bf16 one stays); chair s0.25
 # and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from).
-# Screen and keyboard s0.5 from scratch, 6000 steps (47 min each in fp32, side by side; the shipped
-# screen s0.5, at close fraction 0.3, 53 min); their s0.25 and s1 2000-2500 steps from those (15-20
-# min). `just train-all` runs all four queues, two at a time.
+# Screen s0.5 from scratch at close fraction 0.3 (11 keypoints), 6000 steps (52.3 min in fp32, side
+# by side), its s0.25 (21.0 min) and s1 (16.9 min) from it; keyboard s0.5 from scratch, 6000 steps
+# (47 min in fp32), its s1 from it (15 min). `just train-all` runs all four queues, two at a time.
 views := "--full-views 6000 --close-fraction 0.6 --threads 1"
 tune := views + " --steps 3000 --lr 1e-3"
+views3 := "--full-views 6000 --close-fraction 0.3 --threads 1"
 
 train-all:
     rm -f checkpoints/.*.done
@@ -61,16 +62,15 @@ train-q2:
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 1800 {{views}} --out checkpoints/chair_hourglass_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
 
-# screen s0.5 at close fraction 0.6 is the base of s0.25 and s1 (not shipped itself); the shipped
-# s0.5 is trained at 0.3 (more views of the whole screen: 47-50% of the recording vs 39-41%)
+# screen: close fraction 0.3 (more views of the whole screen than 0.6: its 4-corner s0.5 tracked
+# 47-50% of the recording at 0.3, 39-41% at 0.6)
 train-q3:
-    {{bin}}oovpipe train screen --s 0.5 --steps 6000 {{views}} --out checkpoints/screen_s0.5_c0.6.pt
-    {{bin}}oovpipe train screen --s 0.25 --steps 2500 --lr 1e-3 {{views}} --init-from checkpoints/screen_s0.5_c0.6.pt --out checkpoints/screen_s0.25.pt
-    {{bin}}oovpipe export checkpoints/screen_s0.25.pt models/screen_s0.25.onnx
-    {{bin}}oovpipe train screen --s 1 --steps 2000 --lr 1e-3 {{views}} --init-from checkpoints/screen_s0.5_c0.6.pt --out checkpoints/screen_s1.pt
-    {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
-    {{bin}}oovpipe train screen --s 0.5 --steps 6000 --full-views 6000 --close-fraction 0.3 --threads 1 --out checkpoints/screen_s0.5.pt
+    {{bin}}oovpipe train screen --s 0.5 --steps 6000 {{views3}} --out checkpoints/screen_s0.5.pt
     {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
+    {{bin}}oovpipe train screen --s 0.25 --steps 2500 --lr 1e-3 {{views3}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s0.25.pt
+    {{bin}}oovpipe export checkpoints/screen_s0.25.pt models/screen_s0.25.onnx
+    {{bin}}oovpipe train screen --s 1 --steps 2000 --lr 1e-3 {{views3}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s1.pt
+    {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
 
 train-q4:
     {{bin}}oovpipe train keyboard --s 0.5 --steps 6000 {{views}} --out checkpoints/keyboard_s0.5.pt
@@ -86,7 +86,7 @@ eval-all:
     for o in chair screen keyboard; do {{bin}}oovpipe track recordings/$o.mcap --summary-json runs/track-$o-s0.5.json || true; done
     for o in chair screen keyboard; do for m in s1 s0.25; do [ -f models/${o}_$m.onnx ] && {{bin}}oovpipe track recordings/$o.mcap --model $m --summary-json runs/track-$o-$m.json || true; done; done
     {{bin}}oovpipe track recordings/chair.mcap --in-view-model s1 --summary-json runs/track-chair-s0.5+s1.json
-    {{bin}}oovpipe track recordings/screen.mcap --model s0.25 --in-view-model s1 --summary-json runs/track-screen-s0.25+s1.json
+    {{bin}}oovpipe track recordings/screen.mcap --in-view-model s1 --summary-json runs/track-screen-s0.5+s1.json
     for o in chair screen keyboard; do for m in s1 s0.5 s0.25; do {{bin}}oovpipe track recordings/$o.mcap --oracle --model $m --no-log --summary-json runs/track-$o-oracle-$m.json; done; done
     for t in particle optimise pnp; do {{bin}}oovpipe track recordings/chair.mcap --oracle --tracker $t --no-log --summary-json runs/track-chair-oracle-$t.json; done
     {{bin}}oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5

@@ -10,6 +10,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from conftest import ROOT  # noqa: E402
+
 from oovpipe.errors import UserError  # noqa: E402
 from oovpipe.nn.configs import CONFIGS  # noqa: E402
 from oovpipe.nn.hourglass import StackedHourglass  # noqa: E402
@@ -91,6 +93,22 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path, monkeypatch):
     fresh = build_model("renet", "tiny", 4).state_dict()["encoder.0.0.weight"]
     moved = (kbw["encoder.0.0.weight"] - chw["encoder.0.0.weight"]).abs().max()
     assert moved < 1e-2 < (fresh - chw["encoder.0.0.weight"]).abs().max()  # started from the chair's weights
+    # ... and to an object with a point added: the output rows of the points both name carry over
+    text = (ROOT / "oovpipe" / "objects" / "data" / "chair.toml").read_text()
+    text = text.replace('"back_tl", "back_tr"]', '"back_tl", "seat_f", "back_tr"]')
+    text = text.replace("[-0.23, 0.23, 0.92], [0.23, 0.23, 0.92]]", "[-0.23, 0.23, 0.92], [0.0, -0.23, 0.46], [0.23, 0.23, 0.92]]")
+    (tmp_path / "chair11.toml").write_text(text)
+    marked = dict(first)
+    marked["model"] = {**chw, "head.weight": torch.arange(1.0, 11.0).reshape(10, 1, 1, 1).expand_as(chw["head.weight"]).clone()}
+    torch.save(marked, tmp_path / "marked.pt")   # row j of the chair's output layer holds j + 1
+    c11 = tmp_path / "c11.pt"
+    train(TrainConfig(**{**cfg.__dict__, "object": str(tmp_path / "chair11.toml"), "steps": 1, "val_every": 1,
+                         "init_from": str(tmp_path / "marked.pt")}), c11, resume=False)
+    head = load_checkpoint(c11)["model"]["head.weight"]
+    assert head.shape[0] == 11
+    rows = head.flatten(1).mean(1)
+    want = torch.tensor([1.0, 2, 3, 4, 5, 6, 7, 8, 9, 0, 10])       # seat_f (row 9) is new, back_tr moved to row 10
+    assert (rows - want)[[0, 1, 2, 3, 4, 5, 6, 7, 8, 10]].abs().max() < 1e-2 and rows[9].abs() < 1
     onnx_path = tmp_path / "m.onnx"
     info = export(ck, onnx_path)
     assert info["max_abs_diff"] < 1e-4
@@ -187,3 +205,4 @@ def test_bf16_and_fp32_training_and_a_bad_precision(tmp_path, monkeypatch):
     assert resolve_precision("auto", torch.device("cpu")) in ("fp32", "bf16")
     with pytest.raises(UserError, match="unknown precision 'fp16'"):
         resolve_precision("fp16", torch.device("cpu"))
+

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from oovpipe.errors import UserError
 from oovpipe.geometry import Camera, Pose, project, visible_fraction
@@ -8,7 +9,7 @@ from oovpipe.synth import backgrounds
 from oovpipe.synth.render import render
 
 
-@pytest.mark.parametrize("name,count", [("chair", 10), ("screen", 4), ("keyboard", 4)])
+@pytest.mark.parametrize("name,count", [("chair", 10), ("screen", 11), ("keyboard", 4)])
 def test_builtins(name, count):
     obj = load_object(name)
     assert len(obj.keypoints) == len(obj.keypoint_names) == count
@@ -149,3 +150,18 @@ def test_close_distance_moves_the_close_ups_and_keys_the_cache(tmp_path, monkeyp
     dataset.synth_full_views(obj, 2, 0, close_fraction=0.5, close_distance=(0.3, 0.5))
     names = sorted(p.name for p in tmp_path.glob("*.npz"))
     assert len(names) == 2 and any("-at0.3_0.5-" in n for n in names)
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "models").glob("*.onnx")), ids=lambda p: p.stem)
+def test_every_shipped_model_matches_its_object(path):
+    """Each models/<object>_<name>.onnx is for the object its file name gives, with that object's
+    keypoints now, and its outputs are one map per keypoint: a changed object definition must come
+    with retrained models."""
+    from oovpipe.heatmaps.onnx import OnnxHeatmapper
+    from oovpipe.objects import load_object
+
+    m = OnnxHeatmapper(path, threads=1)
+    obj = load_object(path.stem.split("_")[0])
+    m.check_object(obj, where=f"{path.name}'s object")
+    x = np.zeros((1, 3, m.N, m.N), np.float32)
+    assert m.run(x).shape[1] == len(obj.keypoints)

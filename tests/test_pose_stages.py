@@ -145,7 +145,8 @@ def test_off_canvas_reads_what_a_weak_map_says():
 
 def test_polish_only_for_keypoints_that_span_3d():
     """The Newton polish is on by default for the chair (10 points in 3D), off for the screen and
-    keyboard (4 coplanar corners: the planar pose ambiguity); --refine/--no-refine override it."""
+    keyboard (points on the display or the keys, the screen's two on its stand close to that
+    plane: the planar pose ambiguity); --refine/--no-refine override it."""
     from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter, keypoints_span_3d
 
     assert keypoints_span_3d(load_object("chair"))
@@ -183,7 +184,7 @@ def test_object_crop_frames_the_object():
 
 def test_track_crops_around_the_object_while_it_is_whole():
     """While the whole screen is in the frame but wider than the centre square, the network's input
-    is the square around it (under the previous pose), which holds all four corners; tracking with
+    is the square around it (under the previous pose), which holds all its keypoints; tracking with
     it stays exact, and --crop centre keeps the fixed square."""
     obj = load_object("screen")
     frames = list(McapSource(ROOT / "recordings" / "screen.mcap", max_frames=110))[70:110]

@@ -54,7 +54,7 @@ def evaluate_recording(model: OnnxHeatmapper, src, progress=None) -> dict:
     limits (5 deg, 5%): about the most a tracker can hold with these heatmaps. A bin low there is
     lost by the network; a bin high there but badly tracked, by the tracker. It is optimistic
     where the maps are weak: a flat cost holds any start, the truth included; and for coplanar
-    keypoints (a screen's corners) the cost's minimum slides along the target's tilt, which is why
+    keypoints (a keyboard's corners) the cost's minimum slides along the target's tilt, which is why
     the particle filter does not polish there: for those it is no bound."""
     from oovpipe.errors import UserError
     from oovpipe.geometry import pose_error, visible_fraction

@@ -169,7 +169,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     # channels-last: ~15% faster convolutions on CPU (oneDNN); the state dict is the same
     model = build_model(cfg.arch, cfg.config, len(obj.keypoints)).to(device, memory_format=torch.channels_last)
     if cfg.init_from:
-        _init_weights(model, Path(cfg.init_from))
+        _init_weights(model, Path(cfg.init_from), obj.keypoint_names)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.steps, pct_start=0.15)
     step, history, elapsed = 0, [], 0.0
@@ -211,12 +211,25 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     return {"history": history, "elapsed_s": time.time() - t0}
 
 
-def _init_weights(model: nn.Module, ckpt_path: Path) -> None:
-    """Start from another run's weights where the shapes fit (e.g. all but the output layer when the
-    object has another number of points): on a CPU budget this saves most of the training."""
-    src = load_checkpoint(ckpt_path)["model"]
+def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()) -> None:
+    """Start from another run's weights where the shapes fit: on a CPU budget this saves most of
+    the training. The output layers, one row per keypoint, are copied row by row for the keypoints
+    both objects name (so a point added to an object starts from random weights, the others from
+    what they had learnt); their rows for other points stay random."""
+    ckpt = load_checkpoint(ckpt_path)
+    src = ckpt["model"]
     own = model.state_dict()
     fit = {k: v for k, v in src.items() if k in own and own[k].shape == v.shape}
+    old_names = list(ckpt.get("keypoint_names") or [])
+    rows = [(names.index(n), old_names.index(n)) for n in names if n in old_names]
+    for k, v in src.items():
+        if k in fit or k not in own or not rows or v.shape[0] != len(old_names) or own[k].shape[0] != len(names) \
+                or own[k].shape[1:] != v.shape[1:]:
+            continue
+        w = own[k].clone()
+        for i, j in rows:
+            w[i] = v[j]
+        fit[k] = w
     if not fit:
         raise UserError(f"{ckpt_path}: no weights fit this network; give a checkpoint of the same arch and config")
     own.update(fit)

@@ -46,10 +46,12 @@ class ParticleConfig:
 
 def keypoints_span_3d(obj: ObjectModel, ratio: float = 0.1) -> bool:
     """Whether the keypoints are far from coplanar (smallest over largest singular value of the
-    centred points above ``ratio``). For four coplanar points (a screen's corners) the heatmap cost
-    has a flat valley along the target's tilt, the planar pose ambiguity: polishing the filter's
-    estimate there follows the heatmaps' noise, and the filter's own mean is better (measured:
-    screen 46% of frames tracked without the polish, 27% with it; chair 29% without, 41% with)."""
+    centred points above ``ratio``). For four coplanar points (a keyboard's corners) the heatmap
+    cost has a flat valley along the target's tilt, the planar pose ambiguity: polishing the
+    filter's estimate there follows the heatmaps' noise, and the filter's own mean is better
+    (measured on the screen when it had only its four corners: 46% of frames tracked without the
+    polish, 27% with it; chair 29% without, 41% with). The screen's two points on its stand lie
+    close to its display's plane (ratio 0.06), so it counts as coplanar too."""
     k = obj.keypoints - obj.keypoints.mean(0)
     sv = np.linalg.svd(k, compute_uv=False)
     return bool(len(k) >= 6 and sv[-1] > ratio * sv[0])
