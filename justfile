@@ -16,7 +16,7 @@ test:
 lint:
     {{bin}}ruff check oovpipe tests benchmarks
 
-# track the shipped chair recording and write chair-particle-s0.5.rrd
+# track the shipped chair recording and write runs/chair-particle-s0.5+s1.rrd
 demo:
     {{bin}}oovpipe track recordings/chair.mcap
 
@@ -83,10 +83,9 @@ eval-all:
     for m in s0.5 s1 s0.33 s0.25 hourglass_s0.5; do [ -f models/chair_$m.onnx ] && {{bin}}oovpipe evaluate-heatmaps $m --views 500 --json runs/eval-chair_$m.json || true; done
     for o in screen keyboard; do for m in s0.5 s1 s0.25; do [ -f models/${o}_$m.onnx ] && {{bin}}oovpipe evaluate-heatmaps $m --object $o --views 500 --json runs/eval-${o}_$m.json || true; done; done
     for o in chair screen keyboard; do {{bin}}oovpipe evaluate-heatmaps s0.5 --recording recordings/$o.mcap --json runs/eval-rec-$o-s0.5.json || true; done
-    for o in chair screen keyboard; do {{bin}}oovpipe track recordings/$o.mcap --summary-json runs/track-$o-s0.5.json || true; done
+    for o in chair screen keyboard; do {{bin}}oovpipe track recordings/$o.mcap --summary-json runs/track-$o-default.json || true; done
     for o in chair screen keyboard; do for m in s1 s0.25; do [ -f models/${o}_$m.onnx ] && {{bin}}oovpipe track recordings/$o.mcap --model $m --summary-json runs/track-$o-$m.json || true; done; done
-    {{bin}}oovpipe track recordings/chair.mcap --in-view-model s1 --summary-json runs/track-chair-s0.5+s1.json
-    {{bin}}oovpipe track recordings/screen.mcap --in-view-model s1 --summary-json runs/track-screen-s0.5+s1.json
+    for o in chair screen keyboard; do {{bin}}oovpipe track recordings/$o.mcap --in-view-model none --summary-json runs/track-$o-s0.5-alone.json; done
     for o in chair screen keyboard; do for m in s1 s0.5 s0.25; do {{bin}}oovpipe track recordings/$o.mcap --oracle --model $m --no-log --summary-json runs/track-$o-oracle-$m.json; done; done
     for t in particle optimise pnp; do {{bin}}oovpipe track recordings/chair.mcap --oracle --tracker $t --no-log --summary-json runs/track-chair-oracle-$t.json; done
     {{bin}}oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5

@@ -328,9 +328,10 @@ def track(
     seed: Annotated[int, typer.Option(help="Particle filter seed.")] = 0,
     crop: Annotated[str, typer.Option(
         help="Network input: object (a square around the object under the previous pose) or centre (the fixed centre square).")] = "object",
-    in_view_model: Annotated[str | None, typer.Option(
+    in_view_model: Annotated[str, typer.Option(
         help="A second model (e.g. s1) for the frames where at least --in-view-points keypoints lie in the frame "
-             "under the previous pose; --model's on the others (close-ups).")] = None,
+             "under the previous pose; --model's on the others (close-ups). auto: the object's s1 model when "
+             "--model names a shipped one with s < 1 (not with --oracle); none: --model's alone.")] = "auto",
     in_view_points: Annotated[int, typer.Option(min=1, help="Keypoints in the frame that switch to --in-view-model.")] = 4,
     summary_json: Annotated[Path | None, typer.Option(help="Write the summary as JSON here.")] = None,
 ) -> None:
@@ -338,7 +339,7 @@ def track(
 
     Examples: [bold]oovpipe track recordings/chair.mcap[/bold];
     [bold]oovpipe track recordings/chair.mcap --model s1 --tracker optimise[/bold];
-    [bold]oovpipe track recordings/chair.mcap --in-view-model s1[/bold] (s1 while 4+ keypoints are in view, s0.5 in close-ups);
+    [bold]oovpipe track recordings/chair.mcap --in-view-model none[/bold] (s0.5 alone; by default s1 runs while 4+ keypoints are in view);
     [bold]oovpipe track --camera 0 --calib cam.yaml --object chair --record runs/live.mcap[/bold]
     """
     from oovpipe.pipeline import TrackOptions, run_track_command

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from oovpipe.errors import UserError
-from oovpipe.models import oracle_name, resolve_model, scale_in_name
+from oovpipe.models import MODELS_DIR, oracle_name, resolve_model, scale_in_name
 from oovpipe.objects import load_object
 from oovpipe.pose.registry import TRACKERS
 from oovpipe.track import run_track, summarise
@@ -44,7 +45,7 @@ class TrackOptions:
     threads: int = 2
     seed: int = 0
     crop: str = "object"
-    in_view_model: str | None = None
+    in_view_model: str | None = "auto"   # a model name, "none", or "auto" (see ``in_view_model_name``)
     in_view_points: int = 4
 
 
@@ -108,8 +109,9 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
     obj = load_object(o.object or rec_object or _no_object(o))
     heatmapper, model_label = _heatmapper(o, o.model, obj, 0.5)
     in_view = None
-    if o.in_view_model is not None:
-        in_view, in_view_label = _heatmapper(o, o.in_view_model, obj, 1.0)
+    in_view_name = in_view_model_name(o, obj.name)
+    if in_view_name is not None:
+        in_view, in_view_label = _heatmapper(o, in_view_name, obj, 1.0)
         model_label += "+" + in_view_label
     stage = make_stage(o.tracker, o.particles, o.seed, o.weighting, o.refine)
     con = Console()
@@ -160,6 +162,23 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
     if rrd_path:
         con.print(f"wrote {rrd_path}; open it with: [bold]rerun {rrd_path}[/bold]")
     return summary
+
+
+def in_view_model_name(o: TrackOptions, object_name: str, models_dir: Path = MODELS_DIR) -> str | None:
+    """The second network's name, or None. ``auto`` (the default) takes the object's shipped s1
+    model while ``--model`` names a shipped ReNet model with s < 1 (``s0.5``, ``s0.25``): on the
+    shipped recordings that tracks the chair 70-72% of the frames instead of 54-58% and the
+    screen 97-100% instead of 81-86% (the keyboard 20-21% instead of 22-24%). Not with a model
+    file, an hourglass, s1 itself or --oracle, whose heatmaps stay those of the one s it names."""
+    name = o.in_view_model
+    if name is None or name == "none":
+        return None
+    if name != "auto":
+        return name
+    s = scale_in_name(o.model)
+    if o.oracle or not re.fullmatch(r"s\d+(\.\d+)?", o.model) or s is None or s >= 1:
+        return None
+    return "s1" if (models_dir / f"{object_name}_s1.onnx").exists() else None
 
 
 def _heatmapper(o: TrackOptions, model: str, obj, default_s: float):

@@ -243,3 +243,24 @@ def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):
     assert 10 < sum(r.in_view_model for r in rs) < len(rs) - 10      # both networks had their frames
     assert summarise(rs)["in_view_model_frames"] == sum(used[i] == 1.0 for i in range(len(rs)))
     assert summarise(rs)["all"]["tracked"] >= 0.99
+
+
+def test_in_view_model_auto_takes_the_shipped_s1_for_shipped_models_below_s1(tmp_path):
+    """--in-view-model auto (the default): the object's shipped s1 model beside a shipped s0.5 or
+    s0.25 model; nothing beside s1 itself, a model file, an hourglass, --oracle, or where no s1
+    model is shipped; none and a name mean what they say."""
+    from oovpipe.pipeline import TrackOptions, in_view_model_name
+
+    models = tmp_path / "models"
+    models.mkdir()
+    (models / "chair_s1.onnx").write_bytes(b"")
+
+    def name(**kw):
+        return in_view_model_name(TrackOptions(**kw), "chair", models)
+
+    assert name() == "s1" and name(model="s0.25") == "s1"
+    assert name(model="s1") is None and name(model="hourglass_s0.5") is None and name(oracle=True) is None
+    assert name(model=str(models / "chair_s1.onnx")) is None and name(model="runs/mine_s0.5.onnx") is None
+    assert in_view_model_name(TrackOptions(), "keyboard", models) is None     # no keyboard_s1 there
+    assert name(in_view_model="none") is None and name(in_view_model="s0.33") == "s0.33"
+    assert in_view_model_name(TrackOptions(), "chair") == "s1"                # the shipped models/
