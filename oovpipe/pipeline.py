@@ -45,7 +45,7 @@ class TrackOptions:
     threads: int = 2
     seed: int = 0
     crop: str = "object"
-    in_view_model: str | None = "auto"   # a model name, "none", or "auto" (see ``in_view_model_name``)
+    in_view_model: str = "auto"   # a model name, "none", or "auto" (see ``in_view_model_name``)
     in_view_points: int = 4
 
 
@@ -170,13 +170,9 @@ def in_view_model_name(o: TrackOptions, object_name: str, models_dir: Path = MOD
     shipped recordings that tracks the chair 70-72% of the frames instead of 54-58% and the
     screen 97-100% instead of 81-86%, the keyboard 27% instead of 22-24%. Not with a model
     file, an hourglass, s1 itself or --oracle, whose heatmaps stay those of the one s it names."""
-    name = o.in_view_model
-    if name is None or name == "none":
-        return None
-    if name != "auto":
-        return name
-    s = scale_in_name(o.model)
-    if o.oracle or not re.fullmatch(r"s\d+(\.\d+)?", o.model) or s is None or s >= 1:
+    if o.in_view_model != "auto":
+        return None if o.in_view_model == "none" else o.in_view_model
+    if o.oracle or not re.fullmatch(r"s\d+(\.\d+)?", o.model) or scale_in_name(o.model) >= 1:
         return None
     return "s1" if (models_dir / f"{object_name}_s1.onnx").exists() else None
 

@@ -221,15 +221,16 @@ def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()
     own = model.state_dict()
     fit = {k: v for k, v in src.items() if k in own and own[k].shape == v.shape}
     old_names = list(ckpt.get("keypoint_names") or [])
-    rows = [(names.index(n), old_names.index(n)) for n in names if n in old_names]
+    shared = [n for n in names if n in old_names]
+    new_rows = [names.index(n) for n in shared]
+    old_rows = [old_names.index(n) for n in shared]
     for k, v in src.items():
-        if k in fit or k not in own or not rows or v.shape[0] != len(old_names) or own[k].shape[0] != len(names) \
-                or own[k].shape[1:] != v.shape[1:]:
-            continue
-        w = own[k].clone()
-        for i, j in rows:
-            w[i] = v[j]
-        fit[k] = w
+        w = own.get(k)
+        if shared and k not in fit and w is not None and (w.shape[0], v.shape[0]) == (len(names), len(old_names)) \
+                and w.shape[1:] == v.shape[1:]:
+            w = w.clone()
+            w[new_rows] = v[old_rows]
+            fit[k] = w
     if not fit:
         raise UserError(f"{ckpt_path}: no weights fit this network; give a checkpoint of the same arch and config")
     own.update(fit)
