@@ -120,6 +120,34 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path, monkeypatch):
     assert np.abs(o.run(x) - t.run(x)).max() < 1e-4
 
 
+
+def test_init_from_carries_the_hourglass_keypoint_columns_by_name(tmp_path):
+    """The hourglass takes its heatmaps back in (merge_h: one input column per keypoint): those
+    columns, like the heads' output rows, move with their keypoint's name to a new object."""
+    from oovpipe.nn.train import _init_weights, build_model
+
+    names10 = tuple(f"p{j}" for j in range(10))
+    names11 = names10[:9] + ("new",) + names10[9:]
+    old = build_model("hourglass", "tiny", 10).state_dict()
+    marks = torch.arange(1.0, 11.0)
+    for k, v in old.items():
+        if k.startswith("merge_h.") and k.endswith(".weight"):    # (c, 10, 1, 1): column j holds j + 1
+            old[k] = marks.reshape(1, 10, 1, 1).expand_as(v).clone()
+        if k.startswith("heads.") and k.endswith(".weight"):      # (10, c, 1, 1): row j holds j + 1
+            old[k] = marks.reshape(10, 1, 1, 1).expand_as(v).clone()
+    torch.save({"model": old, "keypoint_names": list(names10)}, tmp_path / "hg10.pt")
+    new = build_model("hourglass", "tiny", 11)
+    _init_weights(new, tmp_path / "hg10.pt", names11)
+    got = new.state_dict()
+    want = torch.tensor([1.0, 2, 3, 4, 5, 6, 7, 8, 9, 0, 10])        # "new" at 9, p9 moved to 10
+    kept = [0, 1, 2, 3, 4, 5, 6, 7, 8, 10]
+    for k in got:
+        if k.endswith(".weight") and k.startswith(("merge_h.", "heads.")):
+            axis = 1 if k.startswith("merge_h.") else 0
+            per_point = got[k].transpose(0, axis).flatten(1).mean(1)
+            assert per_point.shape == (11,), k
+            assert (per_point - want)[kept].abs().max() < 1e-6 and per_point[9].abs() < 1, k
+
 def test_model_for_another_object_is_a_clear_error(tiny_model):
     from oovpipe.heatmaps.onnx import OnnxHeatmapper
     from oovpipe.objects import load_object

@@ -213,24 +213,30 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
 
 def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()) -> None:
     """Start from another run's weights where the shapes fit: on a CPU budget this saves most of
-    the training. The output layers, one row per keypoint, are copied row by row for the keypoints
-    both objects name (so a point added to an object starts from random weights, the others from
-    what they had learnt); their rows for other points stay random."""
+    the training. A layer with one slice per keypoint (the output layers' rows, the hourglass's
+    `merge_h` columns, which take the heatmaps back in) is copied slice by slice for the keypoints
+    both objects name, so a point added to an object starts from random weights, the others from
+    what they had learnt."""
     ckpt = load_checkpoint(ckpt_path)
     src = ckpt["model"]
     own = model.state_dict()
     fit = {k: v for k, v in src.items() if k in own and own[k].shape == v.shape}
     old_names = list(ckpt.get("keypoint_names") or [])
     shared = [n for n in names if n in old_names]
-    new_rows = [names.index(n) for n in shared]
-    old_rows = [old_names.index(n) for n in shared]
+    new_idx = [names.index(n) for n in shared]
+    old_idx = [old_names.index(n) for n in shared]
     for k, v in src.items():
         w = own.get(k)
-        if shared and k not in fit and w is not None and (w.shape[0], v.shape[0]) == (len(names), len(old_names)) \
-                and w.shape[1:] == v.shape[1:]:
-            w = w.clone()
-            w[new_rows] = v[old_rows]
-            fit[k] = w
+        if not shared or k in fit or w is None or w.dim() != v.dim():
+            continue
+        for axis in range(min(w.dim(), 2)):         # 0: a keypoint per output row, 1: per input column
+            others = [d for d in range(w.dim()) if d != axis]
+            if (w.shape[axis], v.shape[axis]) == (len(names), len(old_names)) and \
+                    [w.shape[d] for d in others] == [v.shape[d] for d in others]:
+                w = w.clone()
+                w.index_copy_(axis, torch.tensor(new_idx), v.index_select(axis, torch.tensor(old_idx)))
+                fit[k] = w
+                break
     if not fit:
         raise UserError(f"{ckpt_path}: no weights fit this network; give a checkpoint of the same arch and config")
     own.update(fit)
