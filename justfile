@@ -37,8 +37,9 @@ recordings:
 # where it came out at in-view PCK@0.05 0.79 instead of 0.82, so the bf16 one stays); chair s0.25
 # and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from).
 # Screen s0.5 from scratch at close fraction 0.3 (11 keypoints), 6000 steps (52.3 min in fp32, side
-# by side), its s0.25 (21.0 min) and s1 (16.9 min) from it; keyboard s0.5 from scratch, 6000 steps
-# (47 min in fp32), its s1 from it (15 min). `just train-all` runs all four queues, two at a time.
+# by side), its s0.25 (21.0 min) and s1 (16.9 min) from it; keyboard (9 points) s0.5 from scratch,
+# 6000 steps (46.4 min in fp32), its s1 (16.3 min) from the s1 of its 4 corners (47 + 15 min). `just
+# train-all` runs all four queues, two at a time.
 views := "--full-views 6000 --close-fraction 0.6 --threads 1"
 tune := views + " --steps 3000 --lr 1e-3"
 views3 := "--full-views 6000 --close-fraction 0.3 --threads 1"
@@ -72,10 +73,16 @@ train-q3:
     {{bin}}oovpipe train screen --s 1 --steps 2000 --lr 1e-3 {{views3}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s1.pt
     {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
 
+# keyboard (9 points): s0.5 from scratch; s1 fine-tuned from the s1 model of its 4 corners
+# (recipes/keyboard_corners.toml), which tracks the keyboard recordings better than an s1 fine-tuned
+# from the 9-point s0.5 (held-out recording by default 81-82% against 75%, the shipped one 34-47%
+# against 14-19%)
 train-q4:
     {{bin}}oovpipe train keyboard --s 0.5 --steps 6000 {{views}} --out checkpoints/keyboard_s0.5.pt
     {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
-    {{bin}}oovpipe train keyboard --s 1 --steps 2000 --lr 1e-3 {{views}} --init-from checkpoints/keyboard_s0.5.pt --out checkpoints/keyboard_s1.pt
+    {{bin}}oovpipe train recipes/keyboard_corners.toml --s 0.5 --steps 6000 {{views}} --out checkpoints/keyboard_corners_s0.5.pt
+    {{bin}}oovpipe train recipes/keyboard_corners.toml --s 1 --steps 2000 --lr 1e-3 {{views}} --init-from checkpoints/keyboard_corners_s0.5.pt --out checkpoints/keyboard_corners_s1.pt
+    {{bin}}oovpipe train keyboard --s 1 --steps 2000 --lr 1e-3 {{views}} --init-from checkpoints/keyboard_corners_s1.pt --out checkpoints/keyboard_s1.pt
     {{bin}}oovpipe export checkpoints/keyboard_s1.pt models/keyboard_s1.onnx
 
 # the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare

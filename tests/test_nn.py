@@ -71,6 +71,7 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path, monkeypatch):
     from oovpipe.heatmaps.torch import TorchHeatmapper
     from oovpipe.nn.export import export
     from oovpipe.nn.train import TrainConfig, build_model, load_checkpoint, train
+    from oovpipe.objects import load_object
 
     monkeypatch.chdir(tmp_path)
     cfg = TrainConfig(config="tiny", steps=4, batch=2, full_views=10, val_views=4, val_every=2, threads=1)
@@ -89,8 +90,9 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path, monkeypatch):
     train(TrainConfig(**{**cfg.__dict__, "object": "keyboard", "steps": 1, "val_every": 1, "init_from": str(ck)}), kb,
           resume=False)
     kbw, chw = load_checkpoint(kb)["model"], first["model"]
-    assert kbw["head.weight"].shape[0] == 4 and chw["head.weight"].shape[0] == 10
-    fresh = build_model("renet", "tiny", 4).state_dict()["encoder.0.0.weight"]
+    n_kb = len(load_object("keyboard").keypoints)
+    assert kbw["head.weight"].shape[0] == n_kb != 10 and chw["head.weight"].shape[0] == 10
+    fresh = build_model("renet", "tiny", n_kb).state_dict()["encoder.0.0.weight"]
     moved = (kbw["encoder.0.0.weight"] - chw["encoder.0.0.weight"]).abs().max()
     assert moved < 1e-2 < (fresh - chw["encoder.0.0.weight"]).abs().max()  # started from the chair's weights
     # ... and to an object with a point added: the output rows of the points both name carry over
@@ -169,16 +171,20 @@ def test_coco_training_data(tmp_path, monkeypatch):
     img = np.full((200, 300, 3), 90, np.uint8)
     cv2.rectangle(img, (60, 70), (240, 130), (220, 220, 220), -1)
     cv2.imwrite(str(tmp_path / "kb.png"), img)
+    # the labels: the keyboard's points seen from above, its top (x -0.22..0.22, y -0.07..0.07) on the rectangle
+    xy = obj.keypoints[:, :2]
+    px = np.stack([150 + xy[:, 0] / 0.22 * 90, 100 - xy[:, 1] / 0.07 * 30], 1)
+    labels = [v for u, w in px.round().astype(int).tolist() for v in (u, w, 2)]
     coco = {"images": [{"id": 1, "file_name": "kb.png", "width": 300, "height": 200}],
             "categories": [{"id": 1, "name": "keyboard", "keypoints": list(obj.keypoint_names)}],
-            "annotations": [{"id": 1, "image_id": 1, "category_id": 1,
-                             "keypoints": [60, 130, 2, 240, 130, 2, 240, 70, 2, 60, 70, 2]}]}
+            "annotations": [{"id": 1, "image_id": 1, "category_id": 1, "keypoints": labels}]}
     (tmp_path / "coco.json").write_text(json.dumps(coco))
     views = coco_full_views(obj, tmp_path / "coco.json")
     assert len(views) == 1
     b = make_batch(views, np.array([0, 0]), np.random.default_rng(0), 0.5, 64, 64, 2.0)
-    assert b.images.shape == (2, 3, 64, 64) and b.heatmaps.shape == (2, 4, 64, 64)
-    coco["categories"][0]["keypoints"] = ["a", "b", "c", "d"]
+    n = len(obj.keypoints)
+    assert b.images.shape == (2, 3, 64, 64) and b.heatmaps.shape == (2, n, 64, 64)
+    coco["categories"][0]["keypoints"] = [f"p{j}" for j in range(n)]
     (tmp_path / "bad.json").write_text(json.dumps(coco))
     with pytest.raises(UserError, match="do not match"):
         coco_full_views(obj, tmp_path / "bad.json")

@@ -9,7 +9,7 @@ from oovpipe.synth import backgrounds
 from oovpipe.synth.render import render
 
 
-@pytest.mark.parametrize("name,count", [("chair", 10), ("screen", 11), ("keyboard", 4)])
+@pytest.mark.parametrize("name,count", [("chair", 10), ("screen", 11), ("keyboard", 9)])
 def test_builtins(name, count):
     obj = load_object(name)
     assert len(obj.keypoints) == len(obj.keypoint_names) == count
