@@ -30,9 +30,9 @@ recordings:
 # side by side on the two cores (1 torch thread each: ~1.2x the steps per second of one 2-thread
 # run), over 6000 cached full views, 60% of them from close range. --precision auto picks bf16
 # autocast on CPUs with AVX512-BF16 / AMX (0.34-0.36 s per step each, side by side) and fp32
-# elsewhere (0.47-0.51 s on the 2-core Xeon without it). Chair s0.5 from scratch, 10000 steps (57
-# min with bf16; ~80 min in fp32: a 7000-step fp32 run took 60.3 min and tracked the chair
-# recording 44-45% instead of 54-58%, so the 10000-step model stays); chair s1 from scratch, 7000
+# elsewhere (0.47-0.51 s on the 2-core Xeon without it). Chair s0.5 from scratch, 10000 steps, alone
+# on 2 threads (train-chair-s05; side by side on 1 thread each it took 57 min with bf16, ~80 in fp32);
+# chair s1 from scratch, 7000
 # steps (56.4 min in fp32); the hourglass from scratch, 1800 steps (41 min with bf16; 52.7 min in fp32,
 # where it came out at in-view PCK@0.05 0.79 instead of 0.82, so the bf16 one stays); chair s0.25
 # and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from).
@@ -46,12 +46,18 @@ views3 := "--full-views 6000 --close-fraction 0.3 --threads 1"
 
 train-all:
     rm -f checkpoints/.*.done
+    just train-chair-s05
     just train-q1 & just train-q2 & wait
     just train-q3 & just train-q4 & wait
 
-train-q1:
-    {{bin}}oovpipe train chair --s 0.5 --steps 10000 {{views}} --out checkpoints/chair_s0.5.pt
+# chair s0.5 alone on both cores (2 torch threads): 10000 steps, 53.1 min in fp32 on the 2-core Xeon
+# without bf16 (~47 min of it uncontended: 0.27 s per step; the shipped file is this recipe's bf16 run;
+# the fp32 one tracked the chair recording 50% alone and 63-74% by default against 54-58% / 70-72%)
+train-chair-s05:
+    {{bin}}oovpipe train chair --s 0.5 --steps 10000 --full-views 6000 --close-fraction 0.6 --threads 2 --out checkpoints/chair_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx && touch checkpoints/.chair_s0.5.done
+
+train-q1:
     {{bin}}oovpipe train chair --s 0.25 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.25.pt
     {{bin}}oovpipe export checkpoints/chair_s0.25.pt models/chair_s0.25.onnx
     {{bin}}oovpipe train chair --s 0.33 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.33.pt
