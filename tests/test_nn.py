@@ -122,7 +122,6 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path, monkeypatch):
     assert np.abs(o.run(x) - t.run(x)).max() < 1e-4
 
 
-
 def test_init_from_carries_the_hourglass_keypoint_columns_by_name(tmp_path):
     """The hourglass takes its heatmaps back in (merge_h: one input column per keypoint): those
     columns, like the heads' output rows, move with their keypoint's name to a new object."""
@@ -149,6 +148,7 @@ def test_init_from_carries_the_hourglass_keypoint_columns_by_name(tmp_path):
             per_point = got[k].transpose(0, axis).flatten(1).mean(1)
             assert per_point.shape == (11,), k
             assert (per_point - want)[kept].abs().max() < 1e-6 and per_point[9].abs() < 1, k
+
 
 def test_model_for_another_object_is_a_clear_error(tiny_model):
     from oovpipe.heatmaps.onnx import OnnxHeatmapper

@@ -223,8 +223,8 @@ def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()
     fit = {k: v for k, v in src.items() if k in own and own[k].shape == v.shape}
     old_names = list(ckpt.get("keypoint_names") or [])
     shared = [n for n in names if n in old_names]
-    new_idx = [names.index(n) for n in shared]
-    old_idx = [old_names.index(n) for n in shared]
+    new_idx = torch.tensor([names.index(n) for n in shared], dtype=torch.long)
+    old_idx = torch.tensor([old_names.index(n) for n in shared], dtype=torch.long)
     for k, v in src.items():
         w = own.get(k)
         if not shared or k in fit or w is None or w.dim() != v.dim():
@@ -234,7 +234,7 @@ def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()
             if (w.shape[axis], v.shape[axis]) == (len(names), len(old_names)) and \
                     [w.shape[d] for d in others] == [v.shape[d] for d in others]:
                 w = w.clone()
-                w.index_copy_(axis, torch.tensor(new_idx), v.index_select(axis, torch.tensor(old_idx)))
+                w.index_copy_(axis, new_idx, v.index_select(axis, old_idx))
                 fit[k] = w
                 break
     if not fit:
