@@ -19,7 +19,7 @@ from oovpipe.track import run_track, summarise
 
 ap = argparse.ArgumentParser()
 ap.add_argument("model", nargs="?", default="models/chair_s0.5.onnx")
-ap.add_argument("--frames", type=int, default=150)
+ap.add_argument("--frames", type=int, default=300, help="the whole recording: its close-ups start near frame 160")
 ap.add_argument("--in-view-model", default="models/chair_s1.onnx",
                 help="the second network of track's default (--in-view-model auto) for the 'particle + in-view' rows")
 a = ap.parse_args()
@@ -31,11 +31,11 @@ in_view = OnnxHeatmapper(a.in_view_model, threads=2) if Path(a.in_view_model).ex
 out = {"model": a.model if Path(a.model).exists() else "oracle (model not found)", "frames": len(frames), "runs": []}
 # warm-up (ONNX Runtime's first runs, the page cache), so that the first timed row is not penalised
 run_track(McapSource("recordings/chair.mcap", max_frames=60), hm, make_stage("particle"), obj)
-rows = [("particle", None, "object", None), ("particle", None, "centre", None), ("particle", False, "object", None),
-        ("optimise", None, "object", None), ("pnp", None, "object", None)]
-if in_view is not None:   # track's default: s1 while 4+ keypoints are in the frame
-    rows.insert(1, ("particle", None, "object", in_view))
-for tracker, refine, crop, second in rows:
+rows = [("particle", None, "object", None, 0.0), ("particle", None, "centre", None, 0.0),
+        ("particle", False, "object", None, 0.0), ("optimise", None, "object", None, 0.0), ("pnp", None, "object", None, 0.0)]
+if in_view is not None:   # track's default: s1 while 4+ keypoints are in the frame, beside s0.5 in the close-ups
+    rows[1:1] = [("particle", None, "object", in_view, 2.0), ("particle", None, "object", in_view, 0.0)]
+for tracker, refine, crop, second, support in rows:
     for log in (False, True):
         if (refine is False or crop == "centre") and log:
             continue
@@ -46,11 +46,12 @@ for tracker, refine, crop, second in rows:
             t, c = time.perf_counter(), time.process_time()
             # end to end: MCAP reading and JPEG decoding are inside the timing
             rs = run_track(McapSource("recordings/chair.mcap", max_frames=a.frames), hm, make_stage(tracker, refine=refine), obj,
-                           logger=logger, crop=crop, in_view=second)
+                           logger=logger, crop=crop, in_view=second, support_weight=support)
             wall, cpu = time.perf_counter() - t, time.process_time() - c
         s = summarise(rs)
         name = tracker + (" --no-refine" if refine is False else "") + (" --crop centre" if crop == "centre" else "")
-        name += " + in-view s1 (the default)" if second is not None else ""
+        if second is not None:
+            name += " + in-view s1" + (" (the default)" if support else " --close-up-weight 0")
         out["runs"].append({"tracker": name, "logging": log, "fps_end_to_end": len(frames) / wall,
                             "fps_per_cpu_s": len(frames) / cpu,
                             "ms_per_frame": s["ms_per_frame"], "tracked": s["all"].get("tracked")})

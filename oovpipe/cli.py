@@ -333,13 +333,18 @@ def track(
              "under the previous pose; --model's on the others (close-ups). auto: the object's s1 model when "
              "--model names a shipped one with s < 1 (not with --oracle); none: --model's alone.")] = "auto",
     in_view_points: Annotated[int, typer.Option(min=1, help="Keypoints in the frame that switch to --in-view-model.")] = 4,
+    close_up_weight: Annotated[float, typer.Option(
+        min=0.0, help="Particle tracker, close-ups (fewer than --in-view-points keypoints in the frame): both models "
+                      "run, and --in-view-model's heatmap values count this many times beside --model's in the "
+                      "particle weights; 0: --model's alone there.")] = 2.0,
     summary_json: Annotated[Path | None, typer.Option(help="Write the summary as JSON here.")] = None,
 ) -> None:
     """Track the camera pose through a recording (or a live camera) and log every step to Rerun.
 
     Examples: [bold]oovpipe track recordings/chair.mcap[/bold];
     [bold]oovpipe track recordings/chair.mcap --model s1 --tracker optimise[/bold];
-    [bold]oovpipe track recordings/chair.mcap --in-view-model none[/bold] (s0.5 alone; by default s1 runs while 4+ keypoints are in view);
+    [bold]oovpipe track recordings/chair.mcap --in-view-model none[/bold] (s0.5 alone;
+    by default s1 runs while 4+ keypoints are in view, and beside s0.5 in the close-ups);
     [bold]oovpipe track --camera 0 --calib cam.yaml --object chair --record runs/live.mcap[/bold]
     """
     from oovpipe.pipeline import TrackOptions, run_track_command
@@ -359,7 +364,7 @@ def track(
                         log_heatmaps=heatmaps, log=log, init=init, oracle=oracle, spawn=spawn, connect=connect,
                         camera=camera, video=video, calib=calib, object=object, record=record_to,
                         image_topic=image_topic, max_frames=max_frames, threads=threads, seed=seed, crop=crop,
-                        in_view_model=in_view_model, in_view_points=in_view_points)
+                        in_view_model=in_view_model, in_view_points=in_view_points, close_up_weight=close_up_weight)
     summary = run_track_command(opts, _progress)
     if summary_json:
         import json

@@ -47,6 +47,7 @@ class TrackOptions:
     crop: str = "object"
     in_view_model: str = "auto"   # a model name, "none", or "auto" (see ``in_view_model_name``)
     in_view_points: int = 4
+    close_up_weight: float = 2.0  # particle: the in-view model's share in the close-ups (``run_track``'s support_weight)
 
 
 def make_stage(name: str, particles: int = 1000, seed: int = 0, weighting: str = "sum", refine: bool | None = None):
@@ -101,7 +102,8 @@ def _print_summary(con: Console, s: dict, label: str) -> None:
     con.print("fps: " + ", ".join(parts) + "  (ms/frame: " + ", ".join(f"{k} {v:.2f}" for k, v in ms.items()) + ")")
     con.print(f"re-initialisations: {s['reinits']}, lost-track events: {s['lost']}")
     if s.get("in_view_model_frames"):
-        con.print(f"in-view model on {s['in_view_model_frames']} of {s['all']['frames']} frames")
+        con.print(f"in-view model on {s['in_view_model_frames']} of {s['all']['frames']} frames"
+                  + (f", beside --model's on {s['support_frames']}" if s.get("support_frames") else ""))
 
 
 def run_track_command(o: TrackOptions, progress_factory) -> dict:
@@ -145,7 +147,8 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
 
         try:
             results = run_track(frames, heatmapper, stage, obj, init=o.init, logger=logger, writer=writer,
-                                on_frame=on_frame, crop=o.crop, in_view=in_view, in_view_points=o.in_view_points)
+                                on_frame=on_frame, crop=o.crop, in_view=in_view, in_view_points=o.in_view_points,
+                                support_weight=o.close_up_weight if o.tracker == "particle" else 0.0)
         except KeyboardInterrupt:
             results = None
     if stream is not None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -36,6 +36,7 @@ class FrameResult:
     reinit: bool
     lost: bool
     in_view_model: bool = False  # the heatmaps came from the in-view model (``run_track``'s ``in_view``)
+    support: bool = False        # the in-view model's maps supported --model's (``support_weight``)
 
     @property
     def tracked(self) -> bool:
@@ -45,7 +46,8 @@ class FrameResult:
 
 def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage, obj: ObjectModel,
               init: str = "pnp", logger=None, writer=None, on_frame: Callable[[FrameResult], None] | None = None,
-              crop: str = "object", in_view: Heatmapper | None = None, in_view_points: int = 4) -> list[FrameResult]:
+              crop: str = "object", in_view: Heatmapper | None = None, in_view_points: int = 4,
+              support_weight: float = 0.0) -> list[FrameResult]:
     """Run the pipeline over ``frames``. ``init``: ``pnp`` (from the first frame's heatmap peaks)
     or ``gt`` (ground truth of the first frame; only when asked for explicitly).
     ``crop``: the network's input square: ``object`` (around the object under the previous pose
@@ -53,7 +55,13 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
     frame and after a loss) or ``centre``.
     ``in_view``: a second network (an s = 1 model) that replaces ``heatmapper`` on the frames where
     at least ``in_view_points`` keypoints lie in the frame under the previous pose: s = 1 places
-    the points it sees more precisely, s < 1 predicts the ones it does not.
+    the points it sees more precisely, s < 1 predicts the ones it does not. ``support_weight`` > 0:
+    on the other frames (the close-ups, where fewer points lie in the frame) after the first, both
+    run, and the in-view network's maps ride along as the heatmaps' ``support``, counting that many
+    times in the evidence (the particle filter's weights; the other stages read ``heatmapper``'s
+    maps alone, so give them 0). On the chair recording (particle, 3 seeds) 1: 83.7-85.0% of the
+    frames tracked, 2: 85.3-86.0%, 4: 86.7-88.0%, against 70.3-72.0% without; the held-out
+    keyboard recording 84.7-85.0 / 88.0-91.0 / 64.7-74.7% against 81.0-81.7%.
     ``logger``: a RerunLogger or None; ``writer``: a RecordingWriter for estimates, or None."""
     if crop not in CROPS:
         raise ValueError(f"crop must be one of {CROPS}")
@@ -65,16 +73,21 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
             stage.reset(frame.camera, obj, frame.gt if init == "gt" else None)
             started = True
         t0 = time.perf_counter()
-        A, net = None, heatmapper
+        A, net, support = None, heatmapper, None
         if last is not None and not lost and (in_view is not None or crop == "object"):
             cam = frame.camera
             ahead = last.apply(obj.keypoints)[:, 2] > 0
             uv = project(cam, last, obj.keypoints)
             if in_view is not None and (ahead & in_image(uv, cam.width, cam.height)).sum() >= in_view_points:
                 net = in_view
+            elif in_view is not None and support_weight > 0:
+                support = in_view
             if crop == "object" and ahead.all():  # a point behind the camera: not whole in view
                 A = object_crop(uv, cam.width, cam.height, net.N)
         heat = net(frame, A)
+        if support is not None:
+            A_support = A if A is None or support.N == net.N else object_crop(uv, cam.width, cam.height, support.N)
+            heat = replace(heat, support=support(frame, A_support), support_weight=support_weight)
         t1 = time.perf_counter()
         est = stage(frame, heat)
         t2 = time.perf_counter()
@@ -92,7 +105,7 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
             writer.pose(pose, frame.timestamp, topic=TOPIC_ESTIMATE)
         r = FrameResult(frame.index, frame.timestamp, pose, est.pose is not None, err, vis, est.score,
                         est.extras.get("ess"), timings, bool(est.extras.get("reinit")), bool(est.extras.get("lost")),
-                        net is in_view)
+                        net is in_view, support is not None)
         results.append(r)
         last, lost = pose, r.lost
         if on_frame:
@@ -130,6 +143,7 @@ def summarise(results: list[FrameResult]) -> dict:
            "ms_per_frame": {k: 1000 * v / n for k, v in total.items()},
            "reinits": int(sum(r.reinit for r in results)), "lost": int(sum(r.lost for r in results)),
            "in_view_model_frames": int(sum(r.in_view_model for r in results)),
+           "support_frames": int(sum(r.support for r in results)),
            "bins": []}
     for lo, hi, label in VIS_BINS:
         rs = [r for r in results if r.visible is not None and lo <= r.visible < hi]

@@ -72,6 +72,14 @@ def test_track_with_an_in_view_model(tiny_rec, tmp_path):
     res = json.loads(j.read_text())
     assert res["model"] == "oracle_s0.5+oracle_s1"
     assert 0 < res["in_view_model_frames"] < 12 and "in-view model on" in r.output
+    # the frames with fewer than --in-view-points in view run both (the tiny approach has 6-10 in view)
+    for weight, support in (("2", True), ("0", False)):
+        r = runner.invoke(app, ["track", str(tiny_rec), "--oracle", "--in-view-model", "s1", "--no-log", "--particles",
+                                "300", "--in-view-points", "9", "--close-up-weight", weight, "--summary-json", str(j)])
+        assert r.exit_code == 0, r.output
+        res = json.loads(j.read_text())
+        assert (0 < res["support_frames"] <= 11 - res["in_view_model_frames"]) == support
+        assert ("beside --model's on" in r.output) == support
 
 
 def test_track_with_onnx_model(tiny_rec, tiny_model, tmp_path):

@@ -143,6 +143,32 @@ def test_off_canvas_reads_what_a_weak_map_says():
     assert np.allclose(h.sample(far), 0.0)
 
 
+def test_support_maps_count_beside_the_maps_in_the_particle_weights(clip):
+    """``evidence`` puts a support's values, times its weight, beside the maps' own; the particle
+    filter weighs by it: with flat s0.5 maps (0.5 on and off the canvas: no information) and the
+    truth's s = 1 maps as support, the particle at the truth weighs most, and without the support
+    every particle weighs the same."""
+    from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
+
+    obj, f = load_object("chair"), clip[-1]
+    truth = OracleHeatmapper(obj, s=1.0)(f)
+    empty = Heatmaps(np.full_like(truth.maps, 0.5), 0.5, truth.N, truth.A)
+    uv = project(f.camera, f.gt, obj.keypoints)[None]
+    both = Heatmaps(empty.maps, 0.5, empty.N, empty.A, support=truth, support_weight=2.0)
+    e = both.evidence(uv)
+    n = len(obj.keypoints)
+    assert e.shape == (1, 2 * n)
+    assert np.allclose(e[:, :n], empty.evidence(uv)) and np.allclose(e[:, n:], 2.0 * truth.evidence(uv))
+    assert np.allclose(e[0, n:][in_image(uv[0], f.camera.width, f.camera.height)], 2.0, atol=0.05)
+
+    pf = ParticleFilter(ParticleConfig(particles=200, seed=0))
+    pf.reset(f.camera, obj, f.gt)
+    pf.t[0], pf.q[0] = f.gt.t, f.gt.quat()
+    w = pf._weights(both)
+    assert w.argmax() == 0 and w[0] > 2 * np.median(w)
+    assert np.allclose(pf._weights(empty), pf._weights(empty)[0])
+
+
 def test_polish_only_for_keypoints_that_span_3d():
     """The Newton polish is on by default for the chair (10 points in 3D), off for the screen and
     keyboard (points on the display or the keys, the screen's two on its stand close to that
@@ -242,6 +268,17 @@ def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):
     assert all((s == 1.0) == (k >= 4) == r.in_view_model for s, k, r in zip(used[1:], inside[1:], rs[1:]))
     assert 10 < sum(r.in_view_model for r in rs) < len(rs) - 10      # both networks had their frames
     assert summarise(rs)["in_view_model_frames"] == sum(used[i] == 1.0 for i in range(len(rs)))
+    assert summarise(rs)["all"]["tracked"] >= 0.99
+    assert not any(r.support for r in rs) and summarise(rs)["support_frames"] == 0
+
+    # with a support weight, the close-ups (and only they, after the first frame) run both networks
+    used.clear()
+    rs = run_track(clip, spy(OracleHeatmapper(obj, s=0.5)), make_stage("particle", particles=600), obj,
+                   in_view=spy(OracleHeatmapper(obj, s=1.0)), in_view_points=4, support_weight=2.0)
+    inside = [None] + [in_frame(r.pose) for r in rs[:-1]]
+    assert not rs[0].support and all(r.support == (k < 4) != r.in_view_model for k, r in zip(inside[1:], rs[1:]))
+    assert 10 < sum(r.support for r in rs) == summarise(rs)["support_frames"]
+    assert len(used) == len(rs) + sum(r.support for r in rs)           # one extra s = 1 call per close-up
     assert summarise(rs)["all"]["tracked"] >= 0.99
 
 

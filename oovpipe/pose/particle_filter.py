@@ -96,7 +96,7 @@ class ParticleFilter:
     def _weights(self, heat: Heatmaps) -> np.ndarray:
         Rm = Rotation.from_quat(self.q).as_matrix()
         uv, depth = project_batch(self.camera.K, Rm, self.t, self.obj.keypoints, return_depth=True)  # [P x n x 2]
-        h = heat.sample(uv, off=heat.off_canvas() if self.cfg.off_canvas else None)   # [P x n]
+        h = heat.evidence(uv, self.cfg.off_canvas)   # [P x n], or [P x 2n] with a support
         behind = (depth <= 0).any(1)
         if self.cfg.weighting == "sum":
             w = h.sum(1) ** self.cfg.power
