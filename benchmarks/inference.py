@@ -10,6 +10,7 @@ from pathlib import Path
 
 import torch
 
+from oovpipe.heatmaps.onnx import session_options
 from oovpipe.nn.configs import CONFIGS
 from oovpipe.nn.train import build_model
 
@@ -46,9 +47,7 @@ def main(configs=("lite", "paper")):
                     warnings.simplefilter("ignore")
                     torch.onnx.export(m, (x,), str(p), input_names=["image"], output_names=["heatmaps"],
                                       opset_version=17, dynamo=False)
-                so = ort.SessionOptions()
-                so.intra_op_num_threads = THREADS
-                s = ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"])
+                s = ort.InferenceSession(str(p), session_options(THREADS), providers=["CPUExecutionProvider"])
                 xn = x.numpy()
                 t_ort = timeit(lambda: s.run(None, {"image": xn}), n)
             params = sum(p.numel() for p in m.parameters())

@@ -11,6 +11,9 @@ from oovpipe.frame import Frame
 from oovpipe.geometry import apply_affine, canvas_to_input, crop_affine, in_image, invert_affine, scale_to_canvas
 from oovpipe.heatmaps.peaks import find_peaks
 
+_CORNER_DX = np.array([0, 1, 0, 1])[:, None, None]   # a point's four bilinear neighbours
+_CORNER_DY = np.array([0, 0, 1, 1])[:, None, None]
+
 
 @dataclass(frozen=True)
 class Heatmaps:
@@ -44,22 +47,19 @@ class Heatmaps:
         ``maps``: other images on the same grid [n x M x M] (e.g. cost images) instead of the heatmaps."""
         maps = self.maps if maps is None else maps
         n, M = maps.shape[0], maps.shape[-1]
-        h = self.to_heatmap(pts_frame)
+        h = self.to_heatmap(pts_frame).reshape(-1, n, 2)
         x, y = h[..., 0], h[..., 1]
-        x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+        x0, y0 = np.floor(x), np.floor(y)
         fx, fy = x - x0, y - y0
-        flat = maps.reshape(-1)
-        base = (np.arange(n) * M * M)[None, :]
-        out = np.zeros(x.shape, np.float64)
-        for dy, wy in ((0, 1 - fy), (1, fy)):
-            for dx, wx in ((0, 1 - fx), (1, fx)):
-                xi, yi = x0 + dx, y0 + dy
-                ok = (xi >= 0) & (xi < M) & (yi >= 0) & (yi < M)
-                idx = base + np.clip(yi, 0, M - 1) * M + np.clip(xi, 0, M - 1)
-                out += flat[idx] * np.where(ok, wx * wy, 0.0)
-                if off is not None:
-                    out += np.where(ok, 0.0, wx * wy) * off
-        return out
+        xi = x0.astype(np.int64) + _CORNER_DX          # the four neighbours at once: [4 x P x n]
+        yi = y0.astype(np.int64) + _CORNER_DY
+        ok = (xi >= 0) & (xi < M) & (yi >= 0) & (yi < M)
+        w = np.stack([1 - fx, fx])[_CORNER_DX[:, 0, 0]] * np.stack([1 - fy, fy])[_CORNER_DY[:, 0, 0]]
+        idx = np.arange(n) * (M * M) + np.clip(yi, 0, M - 1) * M + np.clip(xi, 0, M - 1)
+        out = (maps.reshape(-1)[idx] * np.where(ok, w, 0.0)).sum(0)
+        if off is not None:
+            out += np.where(ok, 0.0, w).sum(0) * off
+        return out.reshape(np.shape(pts_frame)[:-1])
 
     def evidence(self, pts_frame: np.ndarray, off_canvas: bool = True) -> np.ndarray:
         """What the maps say about the points ``pts_frame`` [P x n x 2]: [P x n] values (an

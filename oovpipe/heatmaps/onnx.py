@@ -29,6 +29,21 @@ def to_input(image: np.ndarray, A: np.ndarray, N: int) -> np.ndarray:
     return images_to_input(x[None])[0]
 
 
+def session_options(threads: int):
+    """ONNX Runtime options for one network: ``threads`` intra-op threads (0: its default) and no
+    spin-waiting between runs: a second session's spinning threads (the in-view model's, or this
+    one's while numpy works) took the cores from the running one (chair frames, 2 threads: one
+    network 4.6 -> 4.1 ms per frame, two in turn 16.4 -> 8.4 ms)."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    opts.log_severity_level = 3
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    return opts
+
+
 class OnnxHeatmapper:
     """:param path: an .onnx file written by ``oovpipe export``.
     :param threads: ONNX Runtime intra-op threads (0: its default).
@@ -38,10 +53,7 @@ class OnnxHeatmapper:
         import onnxruntime as ort
 
         self.path = Path(path)
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
-        opts.log_severity_level = 3
+        opts = session_options(threads)
         if providers is None:
             available = ort.get_available_providers()
             providers = [p for p in ("CUDAExecutionProvider",) if p in available] + ["CPUExecutionProvider"]

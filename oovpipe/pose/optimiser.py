@@ -28,6 +28,7 @@ class OptimiserConfig:
     blur_sigmas: tuple[float, ...] = (8.0, 3.0, 0.0)   # heatmap px at M = 128: coarse to fine, first frame
     track_sigmas: tuple[float, ...] = (1.0,)           # from the previous frame's pose
     iterations: int = 15
+    tol: float = 1e-5               # stop when a step lowers Phi by less than this fraction of it
     eps: float = 1e-2               # added to the normalised maps (peak ~1e-2 at sigma 4): bounds each point's cost
     lost_score: float = 0.05
     lost_frames: int = 5
@@ -162,7 +163,7 @@ def refine(heat: Heatmaps, camera: Camera, obj: ObjectModel, init: Pose, cfg: Op
             c1 = f.cost(cand) + 0.5 * p @ (x + step) ** 2
             if c1 < cost:
                 pose, lam, x = cand, max(lam * 0.3, 1e-6), x + step
-                done = cost - c1 < 1e-6 * abs(cost) or np.abs(step).max() < 1e-7
+                done = cost - c1 < cfg.tol * abs(cost) or np.abs(step).max() < 1e-7
                 cost, g, H = f.derivatives(pose)
                 cost, g, H = cost + 0.5 * p @ x**2, g + p * x, H + np.diag(p)
                 if done:
