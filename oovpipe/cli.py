@@ -332,7 +332,9 @@ def track(
         help="A second model (e.g. s1) for the frames where at least --in-view-points keypoints lie in the frame "
              "under the previous pose; --model's on the others (close-ups). auto: the object's s1 model when "
              "--model names a shipped one with s < 1 (not with --oracle); none: --model's alone.")] = "auto",
-    in_view_points: Annotated[int, typer.Option(min=1, help="Keypoints in the frame that switch to --in-view-model.")] = 4,
+    in_view_points: Annotated[int | None, typer.Option(
+        min=1, help="Keypoints in the frame that switch to --in-view-model alone (default: the object's, "
+                    "[tracking] in_view_points in its TOML; 4, the keyboard 6).")] = None,
     close_up_weight: Annotated[float, typer.Option(
         min=0.0, help="Particle tracker, close-ups (fewer than --in-view-points keypoints in the frame): both models "
                       "run, and --in-view-model's heatmap values count this many times beside --model's in the "

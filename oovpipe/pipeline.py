@@ -46,7 +46,7 @@ class TrackOptions:
     seed: int = 0
     crop: str = "object"
     in_view_model: str = "auto"   # a model name, "none", or "auto" (see ``in_view_model_name``)
-    in_view_points: int = 4
+    in_view_points: int | None = None   # None: the object's (``ObjectModel.in_view_points``)
     close_up_weight: float = 2.0  # particle: the in-view model's share in the close-ups (``run_track``'s support_weight)
 
 
@@ -147,7 +147,8 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
 
         try:
             results = run_track(frames, heatmapper, stage, obj, init=o.init, logger=logger, writer=writer,
-                                on_frame=on_frame, crop=o.crop, in_view=in_view, in_view_points=o.in_view_points,
+                                on_frame=on_frame, crop=o.crop, in_view=in_view,
+                                in_view_points=o.in_view_points or obj.in_view_points,
                                 support_weight=o.close_up_weight if o.tracker == "particle" else 0.0)
         except KeyboardInterrupt:
             results = None

@@ -82,6 +82,25 @@ def test_track_with_an_in_view_model(tiny_rec, tmp_path):
         assert ("beside --model's on" in r.output) == support
 
 
+def test_track_takes_the_objects_in_view_points(tiny_rec, tmp_path):
+    """Without --in-view-points, the object's [tracking] in_view_points decides where s1 runs
+    alone: at 9 (of the chair's 10) the tiny approach's later frames run both networks."""
+    from importlib import resources
+
+    chair = resources.files("oovpipe.objects").joinpath("data/chair.toml").read_text()
+    j = tmp_path / "s.json"
+    counts = {}
+    for points in (None, 9):
+        toml = tmp_path / f"chair-{points}.toml"
+        toml.write_text(chair.replace("[keypoints]", f"[tracking]\nin_view_points = {points}\n\n[keypoints]", 1)
+                        if points else chair)
+        r = runner.invoke(app, ["track", str(tiny_rec), "--object", str(toml), "--oracle", "--in-view-model", "s1",
+                                "--no-log", "--particles", "300", "--summary-json", str(j)])
+        assert r.exit_code == 0, r.output
+        counts[points] = json.loads(j.read_text())
+    assert counts[9]["support_frames"] > 0 and counts[9]["in_view_model_frames"] < counts[None]["in_view_model_frames"]
+
+
 def test_track_with_onnx_model(tiny_rec, tiny_model, tmp_path):
     rrd = tmp_path / "m.rrd"
     r = runner.invoke(app, ["track", str(tiny_rec), "--model", str(tiny_model), "--tracker", "pnp", "--rrd", str(rrd)])

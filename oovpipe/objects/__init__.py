@@ -55,6 +55,9 @@ class ObjectModel:
     # training and test views are drawn from this envelope
     view_azimuth_deg: tuple[float, float] = (-180.0, 180.0)
     view_elevation_deg: tuple[float, float] = (3.0, 57.0)
+    # ``track``'s default --in-view-points: from this many keypoints in the frame the s1 network
+    # runs alone; below it s0.5 with s1's support ([tracking] in_view_points in the TOML)
+    in_view_points: int = 4
 
     @property
     def diameter(self) -> float:
@@ -151,7 +154,11 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
         raise UserError(f"{where}: fields 'views.azimuth_deg' and 'views.elevation_deg' must be [min, max] in degrees") from None
     if len(az) != 2 or len(el) != 2 or az[0] >= az[1] or el[0] >= el[1]:
         raise UserError(f"{where}: fields 'views.azimuth_deg' and 'views.elevation_deg' must be [min, max] with min < max")
-    return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el)
+    in_view = data.get("tracking", {}).get("in_view_points", 4)
+    if not isinstance(in_view, int) or isinstance(in_view, bool) or not 1 <= in_view <= len(pts):
+        raise UserError(f"{where}: field 'tracking.in_view_points' must be a whole number from 1 to {len(pts)} "
+                        "(its keypoints)")
+    return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el, in_view)
 
 
 BUILTINS = ("chair", "screen", "keyboard")
