@@ -46,9 +46,13 @@ def tiny_model(tmp_path_factory) -> Path:
     return d / "models" / "chair_s0.5.onnx"
 
 
-def rerun_verify(path: Path) -> subprocess.CompletedProcess:
+def rerun_run(*args: str) -> subprocess.CompletedProcess:
     exe = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
-    return subprocess.run([exe, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+    return subprocess.run([exe, *args], capture_output=True, text=True, timeout=120)
+
+
+def rerun_verify(path: Path) -> subprocess.CompletedProcess:
+    return rerun_run("rrd", "verify", str(path))
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:

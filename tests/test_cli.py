@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import rerun_verify
+from conftest import rerun_run, rerun_verify
 from typer.testing import CliRunner
 
 from oovpipe.cli import app
@@ -73,13 +73,18 @@ def test_track_with_an_in_view_model(tiny_rec, tmp_path):
     assert res["model"] == "oracle_s0.5+oracle_s1"
     assert 0 < res["in_view_model_frames"] < 12 and "in-view model on" in r.output
     # the frames with fewer than --in-view-points in view run both (the tiny approach has 6-10 in view)
+    rrd = tmp_path / "t.rrd"
     for weight, support in (("2", True), ("0", False)):
-        r = runner.invoke(app, ["track", str(tiny_rec), "--oracle", "--in-view-model", "s1", "--no-log", "--particles",
-                                "300", "--in-view-points", "9", "--close-up-weight", weight, "--summary-json", str(j)])
+        r = runner.invoke(app, ["track", str(tiny_rec), "--oracle", "--in-view-model", "s1", "--rrd", str(rrd),
+                                "--particles", "300", "--in-view-points", "9", "--close-up-weight", weight,
+                                "--summary-json", str(j)])
         assert r.exit_code == 0, r.output
         res = json.loads(j.read_text())
         assert (0 < res["support_frames"] <= 11 - res["in_view_model_frames"]) == support
         assert ("beside --model's on" in r.output) == support
+    printed = rerun_run("rrd", "print", str(rrd))                   # the Rerun file says which networks ran
+    assert printed.returncode == 0 and "/metrics/run/networks" in printed.stdout + printed.stderr
+    assert "/metrics/run/heatmap_s" in printed.stdout + printed.stderr
 
 
 def test_track_takes_the_objects_in_view_points(tiny_rec, tmp_path):

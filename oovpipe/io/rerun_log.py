@@ -126,6 +126,9 @@ class RerunLogger:
             rec.log("world/camera/image/gt",
                     rr.LineStrips2D(project_edges(cam, frame.gt, self.obj, self.edges), colors=GT_COLOR, radii=1.0))
         if heat is not None:
+            # the s of the network whose maps the canvas shows, and how many networks ran (2: s1's support)
+            rec.log("metrics/run/heatmap_s", rr.Scalars(heat.s))
+            rec.log("metrics/run/networks", rr.Scalars(1 + (heat.support is not None)))
             peaks, conf = heat.peaks()
             rec.log("world/camera/image/keypoints",
                     rr.Points2D(peaks, radii=4, labels=self.names,
