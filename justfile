@@ -38,9 +38,10 @@ recordings:
 # and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from).
 # Screen s0.5 from scratch at close fraction 0.3 (11 keypoints), 6000 steps (52.3 min in fp32, side
 # by side), its s0.25 (21.0 min) and s1 (16.9 min) from it; keyboard (9 points) s0.5 from scratch,
-# 6000 steps (46.4 min in fp32), its s1 (6000 steps alone on 2 threads: 28.5 min in fp32) from the s1
-# of its 4 corners (47 + 15 min). `just train-all` runs all four queues, two at a time, with the
-# chair s0.5 before them and the keyboard s1 after them, each alone.
+# 6000 steps (46.4 min in fp32), then 6000 more alone on 2 threads (30.1 min), its s1 (6000 steps
+# alone on 2 threads: 28.5 min in fp32) from the s1 of its 4 corners (47 + 15 min). `just train-all`
+# runs all four queues, two at a time, with the chair s0.5 before them and the keyboard's last
+# stages after them, each alone.
 views := "--full-views 6000 --close-fraction 0.6 --threads 1"
 tune := views + " --steps 3000 --lr 1e-3"
 views3 := "--full-views 6000 --close-fraction 0.3 --threads 1"
@@ -50,7 +51,7 @@ train-all:
     just train-chair-s05
     just train-q1 & just train-q2 & wait
     just train-q3 & just train-q4 & wait
-    just train-keyboard-s1
+    just train-keyboard
 
 # chair s0.5 alone on both cores (2 torch threads): 10000 steps, 53.1 min in fp32 on the 2-core Xeon
 # without bf16 (~47 min of it uncontended: 0.27 s per step; the shipped file is this recipe's bf16 run;
@@ -81,20 +82,23 @@ train-q3:
     {{bin}}oovpipe train screen --s 1 --steps 2000 --lr 1e-3 {{views3}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s1.pt
     {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
 
-# keyboard (9 points): s0.5 from scratch, and the first two stages of its s1 (train-keyboard-s1):
-# the s1 model of its 4 corners (recipes/keyboard_corners.toml), from which the keyboard's s1 tracks
+# keyboard (9 points): s0.5's first 6000 steps from scratch, and the first two stages of its s1
+# (both finished by train-keyboard), the s1 model of its 4 corners (recipes/keyboard_corners.toml),
+# from which the keyboard's s1 tracks
 # the keyboard recordings better than an s1 fine-tuned from the 9-point s0.5 (held-out recording by
 # default 81-82% against 75%, the shipped one 34-47% against 14-19%, 2000 steps each)
 train-q4:
-    {{bin}}oovpipe train keyboard --s 0.5 --steps 6000 {{views}} --out checkpoints/keyboard_s0.5.pt
-    {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
+    {{bin}}oovpipe train keyboard --s 0.5 --steps 6000 {{views}} --out checkpoints/keyboard_s0.5_6k.pt
     {{bin}}oovpipe train recipes/keyboard_corners.toml --s 0.5 --steps 6000 {{views}} --out checkpoints/keyboard_corners_s0.5.pt
     {{bin}}oovpipe train recipes/keyboard_corners.toml --s 1 --steps 2000 --lr 1e-3 {{views}} --init-from checkpoints/keyboard_corners_s0.5.pt --out checkpoints/keyboard_corners_s1.pt
 
-# keyboard s1 alone on both cores, after train-q4: 6000 steps from its corners' s1, 28.5 min in fp32
-# (0.27 s per step); test in-view PCK@0.05 0.97 at vis >= 0.8 (the 2000-step one at 1 thread: 0.90),
-# keyboard recording tracked 79-86% by default (3 seeds) against 69-76%
-train-keyboard-s1:
+# the keyboard's last stages, each alone on both cores after train-q4 (fp32, 0.27 s per step):
+# s0.5 another 6000 steps from its first 6000 (30.1 min; test in-view PCK@0.05 0.84 -> 0.92 at vis >=
+# 0.8, out-of-view PCK@0.1 0.49 -> 0.59 at 0.3-0.5; the recording tracked alone 23-27% -> 67-75%),
+# s1 6000 steps from its corners' s1 (28.5 min; 0.90 -> 0.97 against the 2000-step one at 1 thread)
+train-keyboard:
+    {{bin}}oovpipe train keyboard --s 0.5 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/keyboard_s0.5_6k.pt --out checkpoints/keyboard_s0.5.pt
+    {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
     {{bin}}oovpipe train keyboard --s 1 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/keyboard_corners_s1.pt --out checkpoints/keyboard_s1.pt
     {{bin}}oovpipe export checkpoints/keyboard_s1.pt models/keyboard_s1.onnx
 
