@@ -172,7 +172,7 @@ def in_view_model_name(o: TrackOptions, object_name: str, models_dir: Path = MOD
     """The second network's name, or None. ``auto`` (the default) takes the object's shipped s1
     model while ``--model`` names a shipped ReNet model with s < 1 (``s0.5``, ``s0.25``): on the
     shipped recordings that (with s1's support in the close-ups, ``--close-up-weight``) tracks the
-    chair 86-87% of the frames instead of 53-54%, the screen 97-100% instead of 81-86%, the
+    chair 94-95% of the frames instead of 51-52%, the screen 97-100% instead of 81-86%, the
     keyboard 83-89% instead of 67-75%. Not with a model file, an hourglass, s1 itself or
     --oracle, whose heatmaps stay those of the one s it names."""
     if o.in_view_model != "auto":

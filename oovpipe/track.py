@@ -59,8 +59,8 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
     on the other frames (the close-ups, where fewer points lie in the frame) after the first, both
     run, and the in-view network's maps ride along as the heatmaps' ``support``, counting that many
     times in the evidence (the particle filter's weights; the other stages read ``heatmapper``'s
-    maps alone, so give them 0). On the chair recording (particle, 3 seeds, switch at 4 points)
-    1: 83.7-85.0% of the frames tracked, 2: 85.3-86.0%, 4: 86.7-88.0%, against 70.3-72.0% without;
+    maps alone, so give them 0). On the chair recording (particle, 3 seeds, switch at 4 points,
+    the 10000-step chair s0.5) 1: 83.7-85.0% of the frames tracked, 2: 85.3-86.0%, 4: 86.7-88.0%, against 70.3-72.0% without;
     the held-out keyboard recording 84.7-85.0 / 88.0-91.0 / 64.7-74.7% against 81.0-81.7%.
     ``logger``: a RerunLogger or None; ``writer``: a RecordingWriter for estimates, or None."""
     if crop not in CROPS:
