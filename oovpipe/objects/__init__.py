@@ -154,7 +154,8 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
         raise UserError(f"{where}: fields 'views.azimuth_deg' and 'views.elevation_deg' must be [min, max] in degrees") from None
     if len(az) != 2 or len(el) != 2 or az[0] >= az[1] or el[0] >= el[1]:
         raise UserError(f"{where}: fields 'views.azimuth_deg' and 'views.elevation_deg' must be [min, max] with min < max")
-    in_view = data.get("tracking", {}).get("in_view_points", 4)
+    tracking = data.get("tracking", {})
+    in_view = tracking.get("in_view_points", 4) if isinstance(tracking, dict) else None
     if not isinstance(in_view, int) or isinstance(in_view, bool) or not 1 <= in_view <= len(pts):
         raise UserError(f"{where}: field 'tracking.in_view_points' must be a whole number from 1 to {len(pts)} "
                         "(its keypoints)")
