@@ -149,7 +149,7 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
             results = run_track(frames, heatmapper, stage, obj, init=o.init, logger=logger, writer=writer,
                                 on_frame=on_frame, crop=o.crop, in_view=in_view,
                                 in_view_points=o.in_view_points or obj.in_view_points,
-                                support_weight=o.close_up_weight if o.tracker == "particle" else 0.0)
+                                support_weight=o.close_up_weight)
         except KeyboardInterrupt:
             results = None
     if stream is not None:

@@ -58,10 +58,11 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
     the points it sees more precisely, s < 1 predicts the ones it does not. ``support_weight`` > 0:
     on the other frames (the close-ups, where fewer points lie in the frame) after the first, both
     run, and the in-view network's maps ride along as the heatmaps' ``support``, counting that many
-    times in the evidence (the particle filter's weights; the other stages read ``heatmapper``'s
-    maps alone, so give them 0). On the chair recording (particle, 3 seeds, switch at 4 points,
-    the 10000-step chair s0.5) 1: 83.7-85.0% of the frames tracked, 2: 85.3-86.0%, 4: 86.7-88.0%, against 70.3-72.0% without;
-    the held-out keyboard recording 84.7-85.0 / 88.0-91.0 / 64.7-74.7% against 81.0-81.7%.
+    times in the evidence (the particle filter's weights; for a stage whose ``reads_support`` is
+    False the second network does not run). On the chair recording (particle, 3 seeds, switch at
+    4 points, the 10000-step chair s0.5) 1: 83.7-85.0% of the frames tracked, 2: 85.3-86.0%, 4:
+    86.7-88.0%, against 70.3-72.0% without; the held-out keyboard recording 84.7-85.0 / 88.0-91.0 /
+    64.7-74.7% against 81.0-81.7%.
     ``logger``: a RerunLogger or None; ``writer``: a RecordingWriter for estimates, or None."""
     if crop not in CROPS:
         raise ValueError(f"crop must be one of {CROPS}")
@@ -80,7 +81,7 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
             uv = project(cam, last, obj.keypoints)
             if in_view is not None and (ahead & in_image(uv, cam.width, cam.height)).sum() >= in_view_points:
                 net = in_view
-            elif in_view is not None and support_weight > 0:
+            elif in_view is not None and support_weight > 0 and stage.reads_support:
                 support = in_view
             if crop == "object" and ahead.all():  # a point behind the camera: not whole in view
                 A = object_crop(uv, cam.width, cam.height, net.N)

@@ -280,6 +280,11 @@ def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):
     assert 10 < sum(r.support for r in rs) == summarise(rs)["support_frames"]
     assert len(used) == len(rs) + sum(r.support for r in rs)           # one extra s = 1 call per close-up
     assert summarise(rs)["all"]["tracked"] >= 0.99
+    # a stage that does not read the support gets none, and the second network does not run for it
+    used.clear()
+    rs = run_track(clip, spy(OracleHeatmapper(obj, s=0.5)), make_stage("pnp"), obj,
+                   in_view=spy(OracleHeatmapper(obj, s=1.0)), in_view_points=4, support_weight=2.0)
+    assert not any(r.support for r in rs) and len(used) == len(rs)
 
 
 def test_in_view_model_auto_takes_the_shipped_s1_for_shipped_models_below_s1(tmp_path):

@@ -22,6 +22,9 @@ class Estimate:
 
 
 class PoseStage(Protocol):
+    reads_support: bool   # whether it weighs ``Heatmaps.support`` (through ``evidence``); run_track
+                          # runs the second network in the close-ups only for a stage that does
+
     def reset(self, camera: Camera, obj: ObjectModel, init: Pose | None) -> None: ...
 
     def __call__(self, frame: Frame, heat: Heatmaps) -> Estimate: ...

@@ -176,6 +176,8 @@ def refine(heat: Heatmaps, camera: Camera, obj: ObjectModel, init: Pose, cfg: Op
 
 
 class Optimiser:
+    reads_support = False
+
     def __init__(self, cfg: OptimiserConfig = OptimiserConfig()):
         self.cfg = cfg
 

@@ -58,6 +58,8 @@ def keypoints_span_3d(obj: ObjectModel, ratio: float = 0.1) -> bool:
 
 
 class ParticleFilter:
+    reads_support = True
+
     def __init__(self, cfg: ParticleConfig = ParticleConfig()):
         if cfg.weighting not in WEIGHTINGS:
             raise ValueError(f"weighting must be one of {WEIGHTINGS}")

@@ -52,6 +52,8 @@ def pose_from_heatmaps(heat: Heatmaps, camera: Camera, obj: ObjectModel, cfg: Pn
 
 
 class PnPFromPeaks:
+    reads_support = False
+
     def __init__(self, cfg: PnPConfig = PnPConfig()):
         self.cfg = cfg
 
