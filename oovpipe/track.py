@@ -51,8 +51,8 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
     """Run the pipeline over ``frames``. ``init``: ``pnp`` (from the first frame's heatmap peaks)
     or ``gt`` (ground truth of the first frame; only when asked for explicitly).
     ``crop``: the network's input square: ``object`` (around the object under the previous pose
-    while it is whole in the frame, see ``object_crop``; the centre square otherwise, on the first
-    frame and after a loss) or ``centre``.
+    while it is whole in the frame, and for the in-view network around its part in the frame, see
+    ``object_crop``; the centre square otherwise, on the first frame and after a loss) or ``centre``.
     ``in_view``: a second network (an s = 1 model) that replaces ``heatmapper`` on the frames where
     at least ``in_view_points`` keypoints lie in the frame under the previous pose: s = 1 places
     the points it sees more precisely, s < 1 predicts the ones it does not. ``support_weight`` > 0:
@@ -83,8 +83,9 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
                 net = in_view
             elif in_view is not None and support_weight > 0 and stage.reads_support:
                 support = in_view
-            if crop == "object" and ahead.all():  # a point behind the camera: not whole in view
-                A = object_crop(uv, cam.width, cam.height, net.N)
+            if crop == "object":  # a point behind the camera: not in view
+                uv = np.where(ahead[:, None], uv, np.nan)
+                A = object_crop(uv, cam.width, cam.height, net.N, part=net is in_view)
         heat = net(frame, A)
         if support is not None:
             A_support = A if A is None or support.N == net.N else object_crop(uv, cam.width, cam.height, support.N)

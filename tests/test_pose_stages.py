@@ -205,7 +205,16 @@ def test_object_crop_frames_the_object():
     assert A[0, 0] == pytest.approx(centre[0, 0])
     assert apply_affine(A, wide)[:, 0].min() >= 0 > apply_affine(centre, wide)[:, 0].min()
     # part of the object out of the frame: the centre square, as in training's close-ups
-    assert np.allclose(object_crop(wide - [100, 0], W, H, N), centre)
+    crossing = wide - [100, 0]
+    assert np.allclose(object_crop(crossing, W, H, N), centre)
+    # ... and for the in-view network (``part``) the square around the points still in the frame,
+    # which holds them where the centre square cut them off; no point in the frame: the centre square
+    crossing = np.array([[600.0, 200.0], [700.0, 210.0], [700.0, 300.0], [600.0, 290.0]])  # 2 in the frame
+    A = object_crop(crossing, W, H, N, part=True)
+    q = apply_affine(A, crossing[[0, 3]])
+    assert (q >= 0).all() and (q <= N - 1).all()
+    assert (apply_affine(centre, crossing[[0, 3]])[:, 0] > N - 1).all()
+    assert np.allclose(object_crop(np.full((4, 2), np.nan), W, H, N, part=True), centre)
 
 
 def test_track_crops_around_the_object_while_it_is_whole():
@@ -237,6 +246,47 @@ def test_track_crops_around_the_object_while_it_is_whole():
     seen.clear()
     run_track(frames[:5], spy, make_stage("particle", particles=600), obj, crop="centre")
     assert all(np.allclose(A, centre) for A, _ in seen)
+
+
+def test_in_view_model_looks_at_the_part_of_the_object_in_the_frame():
+    """As the keyboard crosses the frame's edge, the in-view s = 1 network's input is the square
+    centred on its keypoints still in the frame (under the previous pose), kept inside the frame,
+    not the frame's centre square; the s0.5 network keeps the centre square (as its training's
+    close-ups do), and tracking on oracle maps goes on through it."""
+    obj = load_object("keyboard")
+    frames = list(McapSource(ROOT / "recordings" / "keyboard.mcap", max_frames=130))[85:130]
+    seen = []
+
+    def spy(heatmapper):
+        def call(frame, A=None):
+            h = heatmapper(frame, A)
+            seen.append((frame.index - 85, h.s, h.A))
+            return h
+        call.N, call.s = heatmapper.N, heatmapper.s
+        return call
+
+    rs = run_track(frames, spy(OracleHeatmapper(obj, s=0.5)), make_stage("particle", particles=600), obj,
+                   in_view=spy(OracleHeatmapper(obj, s=1.0)), in_view_points=6)
+    cam = frames[0].camera
+    centre = input_affine(cam.width, cam.height, 128)
+    crossing = 0
+    for i, s, A in seen:
+        if s == 0.5 or i == 0:
+            assert np.allclose(A, centre)
+            continue
+        uv = project(cam, rs[i - 1].pose, obj.keypoints)
+        inside = in_image(uv, cam.width, cam.height)
+        if inside.all():
+            continue
+        part = (uv[inside].min(0) + uv[inside].max(0)) / 2
+        corners = apply_affine(invert_affine(A), np.array([[0.0, 0.0], [127.0, 127.0]]))
+        mid = corners.mean(0)
+        nearer = np.linalg.norm([(cam.width - 1) / 2, (cam.height - 1) / 2] - part) - np.linalg.norm(mid - part)
+        assert nearer > -1e-6
+        crossing += nearer > 20
+        assert (corners >= -0.5 - 1e-6).all() and (corners <= [cam.width - 0.5 + 1e-6, cam.height - 0.5 + 1e-6]).all()
+    assert crossing > 20
+    assert summarise(rs)["all"]["tracked"] >= 0.9
 
 
 def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):

@@ -31,7 +31,8 @@ class ParticleConfig:
     trans_noise: float = 0.02
     rot_noise_deg: float = 2.0
     weighting: str = "sum"
-    power: float = 8.0            # weights are raised to this power (1: the paper's plain sum)
+    power: float = 12.0           # weights are raised to this power (1: the paper's plain sum; see
+                                  # ``ParticleFilter``)
     motion: str = "random_walk"
     init_trans: float = 0.05      # spread around the initial pose
     init_rot_deg: float = 5.0
@@ -58,6 +59,16 @@ def keypoints_span_3d(obj: ObjectModel, ratio: float = 0.1) -> bool:
 
 
 class ParticleFilter:
+    """The paper's tracker. The weight of a particle is its summed heatmap evidence to the power
+    ``power``: the sharper the weights, the nearer the weighted mean comes to the best particles,
+    and the fewer survive resampling. The keyboard's translation error while it crosses the frame's
+    edge (5-8%) came from too soft weights: with perfect heatmaps and s1 there, the mean was off by
+    3.6% (median) and the best pose by nothing. Default tracking (s0.5 + s1, 6 seeds; keyboard /
+    held-out keyboard / chair): power 8 92.7, 89.7, 93.7 / 93.3, 88.0, 95.7 / 93.3, 93.3, 94.0%
+    (3 seeds); 12: 93.3-95.0 / 90.7-93.7 / 94.3-96.3%; 16: 93.3-97.0 / 83.0-90.0 / 95.0-97.0%;
+    32: 96.0-97.7 / 67.3-74.0 / 81.7-97.7% (3 seeds). The screens and held-out chairs track
+    98.7-100% from 12 on."""
+
     reads_support = True
 
     def __init__(self, cfg: ParticleConfig = ParticleConfig()):
