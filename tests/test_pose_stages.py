@@ -184,6 +184,16 @@ def test_polish_only_for_keypoints_that_span_3d():
         assert pf.refine is want
 
 
+def spy_on(heatmapper, seen: list, what):
+    """``heatmapper``, recording ``what(frame, heatmaps)`` of each call in ``seen``."""
+    def call(frame, A=None):
+        h = heatmapper(frame, A)
+        seen.append(what(frame, h))
+        return h
+    call.N, call.s = heatmapper.N, heatmapper.s
+    return call
+
+
 def test_object_crop_frames_the_object():
     from oovpipe.heatmaps.base import object_crop
 
@@ -224,14 +234,7 @@ def test_track_crops_around_the_object_while_it_is_whole():
     obj = load_object("screen")
     frames = list(McapSource(ROOT / "recordings" / "screen.mcap", max_frames=110))[70:110]
     seen = []
-    oracle = OracleHeatmapper(obj)
-
-    def spy(frame, A=None):
-        h = oracle(frame, A)
-        seen.append((h.A, project(frame.camera, frame.gt, obj.keypoints)))
-        return h
-
-    spy.N, spy.s = oracle.N, oracle.s
+    spy = spy_on(OracleHeatmapper(obj), seen, lambda frame, h: (h.A, project(frame.camera, frame.gt, obj.keypoints)))
     rs = run_track(frames, spy, make_stage("particle", particles=600), obj)
     centre = input_affine(640, 480, 128)
     assert np.allclose(seen[0][0], centre)                     # the first frame: no pose yet
@@ -258,12 +261,7 @@ def test_in_view_model_looks_at_the_part_of_the_object_in_the_frame():
     seen = []
 
     def spy(heatmapper):
-        def call(frame, A=None):
-            h = heatmapper(frame, A)
-            seen.append((frame.index - 85, h.s, h.A))
-            return h
-        call.N, call.s = heatmapper.N, heatmapper.s
-        return call
+        return spy_on(heatmapper, seen, lambda frame, h: (frame.index - 85, h.s, h.A))
 
     rs = run_track(frames, spy(OracleHeatmapper(obj, s=0.5)), make_stage("particle", particles=600), obj,
                    in_view=spy(OracleHeatmapper(obj, s=1.0)), in_view_points=6)
@@ -298,12 +296,7 @@ def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):
     used = []
 
     def spy(heatmapper):
-        def call(frame, A=None):
-            h = heatmapper(frame, A)
-            used.append(h.s)
-            return h
-        call.N, call.s = heatmapper.N, heatmapper.s
-        return call
+        return spy_on(heatmapper, used, lambda frame, h: h.s)
 
     rs = run_track(clip, spy(OracleHeatmapper(obj, s=0.5)), make_stage("particle", particles=600), obj,
                    in_view=spy(OracleHeatmapper(obj, s=1.0)), in_view_points=4)
