@@ -31,7 +31,7 @@ recordings:
 # run), over 6000 cached full views, 60% of them from close range. --precision auto picks bf16
 # autocast on CPUs with AVX512-BF16 / AMX (0.34-0.36 s per step each, side by side) and fp32
 # elsewhere (0.47-0.51 s on the 2-core Xeon without it). Chair s0.5 from scratch, 10000 steps, alone
-# on 2 threads, then 6000 more (train-chair-s05: 53 + 30 min in fp32);
+# on 2 threads, then 6000 more twice (train-chair-s05: 53 + 30 + 56 min in fp32);
 # chair s1 from scratch, 7000
 # steps (56.4 min in fp32); the hourglass from scratch, 1800 steps (41 min with bf16; 52.7 min in fp32,
 # where it came out at in-view PCK@0.05 0.79 instead of 0.82, so the bf16 one stays); chair s0.25
@@ -53,15 +53,18 @@ train-all:
     just train-q3 & just train-q4 & wait
     just train-keyboard
 
-# chair s0.5 alone on both cores (2 torch threads), in two runs of the same recipe: 10000 steps from
-# scratch (53.1 min in fp32 on the 2-core Xeon without bf16, ~47 of it uncontended: 0.27 s per step),
-# then 6000 more at lr 1e-3 (30.5 min): test in-view PCK@0.05 0.93 -> 0.95 at vis >= 0.8, out-of-view
-# PCK@0.1 0.54 -> 0.62 at 0.3-0.5, the chair recording tracked 94.3-94.7% by default (3 seeds)
-# against 85.7-87.0% with the shipped 10000-step bf16 run before it. The shipped chair s0.25 / s0.33
-# were fine-tuned from that bf16 run (train-q1 now starts them from this one).
+# chair s0.5 in three runs of the same recipe: 10000 steps from scratch alone on both cores (53.1 min
+# in fp32 on the 2-core Xeon without bf16, ~47 of it uncontended: 0.27 s per step), then 6000 more at
+# lr 1e-3 (30.5 min): test in-view PCK@0.05 0.93 -> 0.95 at vis >= 0.8, out-of-view PCK@0.1 0.54 ->
+# 0.62 at 0.3-0.5, the chair recording tracked 94.3-94.7% by default (3 seeds) against 85.7-87.0%
+# with the shipped 10000-step bf16 run before it; then 6000 more on 1 thread beside the keyboard s1's
+# third run (55.9 min): the chair recording 94.3-96.3% -> 96.3-97.0% by default (6 seeds, this
+# session's code). The shipped chair s0.25 / s0.33 were fine-tuned from that bf16 run (train-q1 now
+# starts them from this one).
 train-chair-s05:
     {{bin}}oovpipe train chair --s 0.5 --steps 10000 --full-views 6000 --close-fraction 0.6 --threads 2 --out checkpoints/chair_s0.5_10k.pt
-    {{bin}}oovpipe train chair --s 0.5 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/chair_s0.5_10k.pt --out checkpoints/chair_s0.5.pt
+    {{bin}}oovpipe train chair --s 0.5 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/chair_s0.5_10k.pt --out checkpoints/chair_s0.5_16k.pt
+    {{bin}}oovpipe train chair --s 0.5 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 1 --init-from checkpoints/chair_s0.5_16k.pt --out checkpoints/chair_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx && touch checkpoints/.chair_s0.5.done
 
 train-q1:
