@@ -39,7 +39,8 @@ recordings:
 # Screen s0.5 from scratch at close fraction 0.3 (11 keypoints), 6000 steps (52.3 min in fp32, side
 # by side), its s0.25 (21.0 min) and s1 (16.9 min) from it; keyboard (9 points) s0.5 from scratch,
 # 6000 steps (46.4 min in fp32), then 6000 more alone on 2 threads (30.1 min), its s1 (6000 steps
-# alone on 2 threads: 28.5 min in fp32) from the s1 of its 4 corners (47 + 15 min). `just train-all`
+# alone on 2 threads: 28.5 min in fp32, then 5000 more: 40.7 min on 1 thread) from the s1 of its 4
+# corners (47 + 15 min). `just train-all`
 # runs all four queues, two at a time, with the chair s0.5 before them and the keyboard's last
 # stages after them, each alone.
 views := "--full-views 6000 --close-fraction 0.6 --threads 1"
@@ -102,11 +103,14 @@ train-q4:
 # the keyboard's last stages, each alone on both cores after train-q4 (fp32, 0.27 s per step):
 # s0.5 another 6000 steps from its first 6000 (30.1 min; test in-view PCK@0.05 0.84 -> 0.92 at vis >=
 # 0.8, out-of-view PCK@0.1 0.49 -> 0.59 at 0.3-0.5; the recording tracked alone 23-27% -> 67-75%),
-# s1 6000 steps from its corners' s1 (28.5 min; 0.90 -> 0.97 against the 2000-step one at 1 thread)
+# s1 6000 steps from its corners' s1 (28.5 min; 0.90 -> 0.97 against the 2000-step one at 1 thread),
+# then 5000 more on 1 thread beside the chair s0.5's third run (40.7 min): the keyboard recording
+# by default 93.3-95.0% -> 95.7-98.7% (6 seeds), the held-out one 91.3-93.7% -> 89.7-95.3%
 train-keyboard:
     {{bin}}oovpipe train keyboard --s 0.5 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/keyboard_s0.5_6k.pt --out checkpoints/keyboard_s0.5.pt
     {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
-    {{bin}}oovpipe train keyboard --s 1 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/keyboard_corners_s1.pt --out checkpoints/keyboard_s1.pt
+    {{bin}}oovpipe train keyboard --s 1 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/keyboard_corners_s1.pt --out checkpoints/keyboard_s1_6k.pt
+    {{bin}}oovpipe train keyboard --s 1 --steps 5000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 1 --init-from checkpoints/keyboard_s1_6k.pt --out checkpoints/keyboard_s1.pt
     {{bin}}oovpipe export checkpoints/keyboard_s1.pt models/keyboard_s1.onnx
 
 # the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare
