@@ -63,11 +63,12 @@ class ParticleFilter:
     ``power``: the sharper the weights, the nearer the weighted mean comes to the best particles,
     and the fewer survive resampling. The keyboard's translation error while it crosses the frame's
     edge (5-8%) came from too soft weights: with perfect heatmaps and s1 there, the mean was off by
-    3.6% (median) and the best pose by nothing. Default tracking (s0.5 + s1, 6 seeds; keyboard /
-    held-out keyboard / chair): power 8 92.7, 89.7, 93.7 / 93.3, 88.0, 95.7 / 93.3, 93.3, 94.0%
-    (3 seeds); 12: 93.3-95.0 / 90.7-93.7 / 94.3-96.3%; 16: 93.3-97.0 / 83.0-90.0 / 95.0-97.0%;
-    32: 96.0-97.7 / 67.3-74.0 / 81.7-97.7% (3 seeds). The screens and held-out chairs track
-    98.7-100% from 12 on."""
+    3.6% (median), at 12 by 2.3%, Newton-polished by 0.1%. Default tracking (s0.5 + s1, the
+    models shipped before the chair s0.5's and keyboard s1's third runs; keyboard / held-out
+    keyboard / chair): power 8 89.7-93.7 / 88.0-95.7 / 93.3-94.0% (3 seeds); 12: 93.3-95.0 /
+    90.7-93.7 / 94.3-96.3% (6 seeds); 16: 93.3-97.0 / 83.0-90.0 / 95.0-97.0% (6 seeds); 32:
+    96.0-97.7 / 67.3-74.0 / 81.7-97.7% (3 seeds). The screens and held-out chairs: 98.7-100% at 12
+    and 16."""
 
     reads_support = True
 
