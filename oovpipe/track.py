@@ -77,14 +77,13 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
         A, net, support = None, heatmapper, None
         if last is not None and not lost and (in_view is not None or crop == "object"):
             cam = frame.camera
-            ahead = last.apply(obj.keypoints)[:, 2] > 0
-            uv = project(cam, last, obj.keypoints)
-            if in_view is not None and (ahead & in_image(uv, cam.width, cam.height)).sum() >= in_view_points:
+            ahead = last.apply(obj.keypoints)[:, 2] > 0   # a point behind the camera: not in view (NaN)
+            uv = np.where(ahead[:, None], project(cam, last, obj.keypoints), np.nan)
+            if in_view is not None and in_image(uv, cam.width, cam.height).sum() >= in_view_points:
                 net = in_view
             elif in_view is not None and support_weight > 0 and stage.reads_support:
                 support = in_view
-            if crop == "object":  # a point behind the camera: not in view
-                uv = np.where(ahead[:, None], uv, np.nan)
+            if crop == "object":
                 A = object_crop(uv, cam.width, cam.height, net.N, part=net is in_view)
         heat = net(frame, A)
         if support is not None:
