@@ -139,3 +139,15 @@ bench:
     {{bin}}python benchmarks/inference.py
     {{bin}}python benchmarks/track.py
     {{bin}}python benchmarks/train_step.py
+
+# chessboard (9 points, a planar printed target): s0.5 and s1 from scratch side by side on the 2
+# cores, on synthetic renders only, with a real camera's look on every sample (--camera-look)
+chess := "--full-views 6000 --close-fraction 0.5 --threads 1 --camera-look --val-every 500"
+
+train-chessboard:
+    {{bin}}oovpipe train chessboard --s 0.5 --steps 7000 {{chess}} --out checkpoints/chessboard_s0.5.pt --picture runs/chessboard-batch.png
+    {{bin}}oovpipe export checkpoints/chessboard_s0.5.pt models/chessboard_s0.5.onnx
+
+train-chessboard-s1:
+    {{bin}}oovpipe train chessboard --s 1 --steps 6000 {{chess}} --out checkpoints/chessboard_s1.pt
+    {{bin}}oovpipe export checkpoints/chessboard_s1.pt models/chessboard_s1.onnx

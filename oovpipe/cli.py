@@ -68,7 +68,7 @@ def _progress():
 
 @app.command()
 def train(
-    object: Annotated[str, typer.Argument(help="Built-in object (chair, screen, keyboard) or a TOML file.")],
+    object: Annotated[str, typer.Argument(help="Built-in object (chair, screen, keyboard, chessboard) or a TOML file.")],
     s: Annotated[float, typer.Option("--s", help="Label scale s of eq. 2 (1, 0.5, 0.33, 0.25).")] = 0.5,
     arch: Annotated[Arch, typer.Option(help="Network architecture.")] = Arch.renet,
     config: Annotated[NetSize, typer.Option(help="Network size: lite (N=128, width 1/4) or paper (N=256).")] = NetSize.lite,
@@ -91,6 +91,8 @@ def train(
     close_distance: Annotated[tuple[float, float], typer.Option(help="Close views: NEAR FAR distance, diameters.")] = (0.45, 1.0),
     stop_at: Annotated[int | None, typer.Option(help="End this run at step K (schedule of --steps kept; resumable).")] = None,
     precision: Annotated[str, typer.Option(help="auto (bf16 where the CPU/GPU has it natively, else fp32), fp32 or bf16.")] = "auto",
+    camera_look: Annotated[bool, typer.Option(help="Make each sample look taken by a real camera (gray sensor, exposure, "
+                                                   "vignetting, noise, blur, JPEG, glare, a hand over the edge).")] = False,
 ) -> None:
     """Train a heatmap network on synthetic views (or COCO-labelled photos).
 
@@ -105,7 +107,7 @@ def train(
                       lr=lr, sigma=sigma, full_views=full_views, seed=seed, threads=threads, device=device,
                       val_every=val_every, init_from=str(init_from) if init_from else None,
                       full_circle=full_circle, close_fraction=close_fraction, precision=precision,
-                      close_distance=close_distance)
+                      close_distance=close_distance, camera_look=camera_look)
     out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
     with _progress() as bar:
         task = bar.add_task(f"train {out.name}", total=steps, info="")

@@ -21,6 +21,7 @@ from oovpipe.errors import UserError
 from oovpipe.geometry import scale_to_canvas
 from oovpipe.heatmaps.onnx import images_to_input
 from oovpipe.objects import ObjectModel
+from oovpipe.synth.camera_look import LookConfig
 from oovpipe.synth.textures import texture_density, texture_stack
 from oovpipe.synth.views import CLOSE_DISTANCE, FULL_SIZE, FullView, View, gaussian_heatmaps, make_view, render_full_views
 
@@ -36,6 +37,9 @@ def appearance_key(obj: ObjectModel) -> str:
         h.update(np.ascontiguousarray(a).tobytes())
     used = np.unique(m.texture)
     h.update(np.ascontiguousarray(texture_stack()[used]).tobytes())
+    h.update(m.picture.tobytes())
+    for pyramid in m.pictures:
+        h.update(np.ascontiguousarray(pyramid[0]).tobytes())
     h.update(texture_density()[used].tobytes())
     return h.hexdigest()[:8]
 
@@ -114,8 +118,8 @@ def labels(view: View, s: float, N: int, M: int, sigma: float) -> np.ndarray:
 
 
 def make_batch(full_views: list[FullView], indices: np.ndarray, rng: np.random.Generator, s: float, N: int,
-               M: int, sigma: float, pool: str = "train", jitter: bool = True) -> Batch:
-    views = [make_view(full_views, int(i), N, rng, pool, target_vis=rng.uniform(0.25, 1.0), jitter=jitter)
+               M: int, sigma: float, pool: str = "train", jitter: bool = True, look: LookConfig | None = None) -> Batch:
+    views = [make_view(full_views, int(i), N, rng, pool, target_vis=rng.uniform(0.25, 1.0), jitter=jitter, look=look)
              for i in indices]
     return Batch(images_to_input(np.stack([v.image for v in views])),
                  np.stack([labels(v, s, N, M, sigma) for v in views]),

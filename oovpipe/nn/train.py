@@ -21,6 +21,7 @@ from oovpipe.nn.dataset import batch_picture, coco_full_views, make_batch, split
 from oovpipe.nn.hourglass import StackedHourglass
 from oovpipe.nn.renet import ReNetHeatmaps
 from oovpipe.objects import ObjectModel, load_object
+from oovpipe.synth.camera_look import LookConfig
 from oovpipe.synth.views import CLOSE_DISTANCE
 
 
@@ -47,6 +48,7 @@ class TrainConfig:
     close_fraction: float = 0.0      # share of full views rendered from close range
     close_distance: tuple[float, float] = CLOSE_DISTANCE   # their camera distance, object diameters
     precision: str = "auto"          # "fp32", "bf16" (autocast; weights stay fp32) or "auto"
+    camera_look: bool = False        # a real camera's look on every sample (synth.camera_look)
 
 
 PRECISIONS = ("auto", "fp32", "bf16")
@@ -163,6 +165,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     else:
         full = coco_full_views(obj, Path(cfg.data))
     train_idx, val_idx = split(len(full), cfg.seed)
+    look = LookConfig() if cfg.camera_look else None
     val_batch = make_batch(full, np.resize(val_idx, cfg.val_views), np.random.default_rng(cfg.seed + 1), cfg.s,
                            N, M, sigma, pool="train", jitter=False)
     precision = resolve_precision(cfg.precision, device)
@@ -187,7 +190,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     t0 = time.time() - elapsed
     loss_avg = None
     while step < min(cfg.steps, stop_at or cfg.steps):
-        batch = make_batch(full, rng.choice(train_idx, cfg.batch), rng, cfg.s, N, M, sigma)
+        batch = make_batch(full, rng.choice(train_idx, cfg.batch), rng, cfg.s, N, M, sigma, look=look)
         if picture is not None and step == 0 and rank == 0:
             batch_picture(batch, cfg.s, picture)
         x = torch.from_numpy(batch.images).to(device, memory_format=torch.channels_last)

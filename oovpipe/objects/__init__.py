@@ -2,7 +2,10 @@
 
 Built-ins are TOML files in ``oovpipe/objects/data``. A user object is a TOML file with
 ``name``, ``[keypoints] names/points`` and either ``[[parts]]`` boxes or ``mesh = "file.obj"``
-(OBJ/PLY/GLB, metres, relative to the TOML file).
+(OBJ/PLY/GLB, metres, relative to the TOML file). A part's ``texture`` is a procedural material
+(``wood``, ...), a picture file (PNG/JPEG, relative to the TOML file) or a generated pattern
+(``chessboard:10x7``) on the faces ``texture_faces`` (default all) over ``texture_extent`` [w, h]
+metres centred on each face (default the whole face); a mesh's UV texture (OBJ+MTL, GLB) is read too.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from oovpipe.errors import UserError
@@ -19,16 +23,27 @@ from oovpipe.errors import UserError
 TEXTURES = ("none", "wood", "fabric", "plastic", "screen", "keys")
 
 
+BOX_FACES = ("-x", "+x", "-y", "+y", "-z", "+z")
+
+
 @dataclass(frozen=True)
 class Mesh:
     """Triangle mesh. ``vertices``: [V x 3] m; ``faces``: [F x 3] int; ``colors``: [F x 3] uint8;
-    ``texture``: [F] index into ``TEXTURES``; ``uv``: [F x 3 x 2] texture coords in metres."""
+    ``texture``: [F] index into ``TEXTURES``; ``uv``: [F x 3 x 2] texture coords, metres for a
+    procedural texture and 0..1 (v up) on a picture; ``picture``: [F] index into ``pictures``
+    (-1: none); ``pictures``: one mip pyramid (tuple of [H x W x 3] float32 in 0..1) each."""
 
     vertices: np.ndarray
     faces: np.ndarray
     colors: np.ndarray
     texture: np.ndarray
     uv: np.ndarray
+    picture: np.ndarray | None = None
+    pictures: tuple = ()
+
+    def __post_init__(self):
+        if self.picture is None:
+            object.__setattr__(self, "picture", np.full(len(self.faces), -1, np.int64))
 
     def edges(self) -> np.ndarray:
         """Unique edges that are not diagonals of a flat quad: [E x 2] vertex indices, for drawing."""
@@ -70,34 +85,83 @@ class ObjectModel:
         return (v.max(0) + v.min(0)) / 2
 
 
-def box_mesh(center, size, color, texture: str) -> Mesh:
+def mip_pyramid(rgb: np.ndarray) -> tuple[np.ndarray, ...]:
+    """[H x W x 3] uint8 -> levels of float32 in 0..1, each half the last (area averaged), down to 1 px."""
+    levels = [rgb.astype(np.float32) / 255]
+    while min(levels[-1].shape[:2]) > 1:
+        h, w = levels[-1].shape[:2]
+        levels.append(cv2.resize(levels[-1], (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_AREA))
+    return tuple(levels)
+
+
+def chessboard_picture(cols: int, rows: int, px: int = 32) -> np.ndarray:
+    """A printed chessboard of ``cols`` x ``rows`` squares, the top-left one black: [H x W x 3] uint8."""
+    i, j = np.meshgrid(np.arange(cols * px) // px, np.arange(rows * px) // px)
+    g = np.where((i + j) % 2 == 0, 20, 255).astype(np.uint8)
+    return np.repeat(g[..., None], 3, axis=2)
+
+
+def load_picture(spec: str, where: str, base_dir: Path | None) -> np.ndarray:
+    """A part's picture texture: a generated ``chessboard:COLSxROWS`` or an image file: [H x W x 3] uint8 RGB."""
+    if spec.startswith("chessboard:"):
+        try:
+            cols, rows = (int(x) for x in spec.split(":", 1)[1].lower().split("x"))
+        except ValueError:
+            raise UserError(f"{where}: texture {spec!r} must read chessboard:COLSxROWS, e.g. chessboard:10x7") from None
+        if not (1 <= cols <= 64 and 1 <= rows <= 64):
+            raise UserError(f"{where}: texture {spec!r} needs 1 to 64 squares a side")
+        return chessboard_picture(cols, rows)
+    path = (base_dir or Path.cwd()) / spec
+    if not path.is_file():
+        raise UserError(f"{where}: texture file {path} not found; give a PNG or JPEG beside the TOML file "
+                        f"or one of {', '.join(TEXTURES)}")
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise UserError(f"{where}: texture file {path} is not a readable image; give a PNG or JPEG")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def box_mesh(center, size, color, texture: str, picture: np.ndarray | None = None,
+             picture_faces=BOX_FACES, picture_extent=None) -> Mesh:
+    """A box; with ``picture``, that image covers ``picture_extent`` [w, h] m (default: all) centred
+    on each of ``picture_faces`` (u along the face's first edge; on ``+z`` u is +x and v is +y)."""
     c, h = np.asarray(center, float), np.asarray(size, float) / 2
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float) * h + c
     # quads as corner indices (bit 2: x, bit 1: y, bit 0: z), counter-clockwise seen from outside
     quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    faces, uvs = [], []
-    for q in quads:
+    faces, uvs, pic = [], [], []
+    for name, q in zip(BOX_FACES, quads):
         p = corners[list(q)]
         u_axis, v_axis = p[1] - p[0], p[3] - p[0]
         lu, lv = np.linalg.norm(u_axis), np.linalg.norm(v_axis)
         quv = np.array([[0, 0], [lu, 0], [lu, lv], [0, lv]])
+        on = picture is not None and name in picture_faces
+        if on:
+            w, hh = (lu, lv) if picture_extent is None else picture_extent
+            quv = (quv - [(lu - w) / 2, (lv - hh) / 2]) / [max(w, 1e-12), max(hh, 1e-12)]
         for tri in ((0, 1, 2), (0, 2, 3)):
             faces.append([q[i] for i in tri])
             uvs.append(quv[list(tri)])
+            pic.append(0 if on else -1)
     F = len(faces)
-    if texture not in TEXTURES:
+    if picture is None and texture not in TEXTURES:
         raise UserError(f"unknown texture {texture!r}; choose one of {', '.join(TEXTURES)}")
+    tex = TEXTURES.index(texture) if texture in TEXTURES else 0
     return Mesh(corners, np.array(faces), np.tile(np.asarray(color, np.uint8), (F, 1)),
-                np.full(F, TEXTURES.index(texture)), np.array(uvs, float))
+                np.full(F, tex), np.array(uvs, float), np.array(pic, np.int64),
+                () if picture is None else (mip_pyramid(picture),))
 
 
 def merge_meshes(meshes: list[Mesh]) -> Mesh:
     offs = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    pic_offs = np.cumsum([0] + [len(m.pictures) for m in meshes[:-1]])
     return Mesh(np.concatenate([m.vertices for m in meshes]),
                 np.concatenate([m.faces + o for m, o in zip(meshes, offs)]),
                 np.concatenate([m.colors for m in meshes]),
                 np.concatenate([m.texture for m in meshes]),
-                np.concatenate([m.uv for m in meshes]))
+                np.concatenate([m.uv for m in meshes]),
+                np.concatenate([np.where(m.picture >= 0, m.picture + o, -1) for m, o in zip(meshes, pic_offs)]),
+                tuple(p for m in meshes for p in m.pictures))
 
 
 def _load_mesh_file(path: Path, color) -> Mesh:
@@ -110,7 +174,24 @@ def _load_mesh_file(path: Path, color) -> Mesh:
     if len(f) == 0:
         raise UserError(f"{path}: mesh has no faces")
     F = len(f)
-    return Mesh(v, f, np.tile(np.asarray(color, np.uint8), (F, 1)), np.zeros(F, np.int64), np.zeros((F, 3, 2)))
+    colors = np.tile(np.asarray(color, np.uint8), (F, 1))
+    image, uv = _uv_texture(loaded)
+    if image is None:
+        return Mesh(v, f, colors, np.zeros(F, np.int64), np.zeros((F, 3, 2)))
+    colors[:] = 255  # the picture gives the colour
+    return Mesh(v, f, colors, np.zeros(F, np.int64), uv[f], np.zeros(F, np.int64), (mip_pyramid(image),))
+
+
+def _uv_texture(loaded) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The base-colour image ([H x W x 3] uint8) and per-vertex UVs of a trimesh mesh, or (None, None)."""
+    visual = getattr(loaded, "visual", None)
+    uv = getattr(visual, "uv", None)
+    material = getattr(visual, "material", None)
+    image = getattr(material, "baseColorTexture", None) or getattr(material, "image", None)
+    if uv is None or image is None or len(uv) != len(loaded.vertices):
+        return None, None
+    rgb = np.asarray(image.convert("RGB"), np.uint8)
+    return rgb, np.asarray(uv, float)
 
 
 def _field(d: dict, key: str, where: str):
@@ -140,9 +221,24 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
         meshes = []
         for i, p in enumerate(parts):
             pw = f"{where} [[parts]] #{i + 1}"
+            texture = p.get("texture", "none")
+            if not isinstance(texture, str):
+                raise UserError(f"{pw}: 'texture' must be a string: {', '.join(TEXTURES)}, an image file or chessboard:COLSxROWS")
+            picture = None if texture in TEXTURES else load_picture(texture, pw, base_dir)
+            faces = p.get("texture_faces", list(BOX_FACES))
+            if (not isinstance(faces, list) or not faces
+                    or not all(isinstance(x, str) and x in BOX_FACES for x in faces)):
+                raise UserError(f"{pw}: 'texture_faces' must be a list of {', '.join(BOX_FACES)}")
+            extent = p.get("texture_extent")
+            try:
+                extent = None if extent is None else tuple(float(x) for x in extent)
+                if extent is not None and (len(extent) != 2 or min(extent) <= 0 or not np.isfinite(extent).all()):
+                    raise ValueError
+            except (TypeError, ValueError):
+                raise UserError(f"{pw}: 'texture_extent' must be [width, height] in metres, both > 0") from None
             try:
                 meshes.append(box_mesh(_field(p, "center", pw), _field(p, "size", pw),
-                                       p.get("color", [160, 160, 160]), p.get("texture", "none")))
+                                       p.get("color", [160, 160, 160]), texture, picture, tuple(faces), extent))
             except (ValueError, TypeError):
                 raise UserError(f"{pw}: 'center', 'size' and 'color' must be 3 numbers each") from None
         mesh = merge_meshes(meshes)
@@ -155,21 +251,22 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
     if len(az) != 2 or len(el) != 2 or az[0] >= az[1] or el[0] >= el[1]:
         raise UserError(f"{where}: fields 'views.azimuth_deg' and 'views.elevation_deg' must be [min, max] with min < max")
     tracking = data.get("tracking", {})
-    in_view = tracking.get("in_view_points", 4) if isinstance(tracking, dict) else None
+    in_view = tracking.get("in_view_points", min(4, len(pts))) if isinstance(tracking, dict) else None
     if not isinstance(in_view, int) or isinstance(in_view, bool) or not 1 <= in_view <= len(pts):
         raise UserError(f"{where}: field 'tracking.in_view_points' must be a whole number from 1 to {len(pts)} "
                         "(its keypoints)")
     return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el, in_view)
 
 
-BUILTINS = ("chair", "screen", "keyboard")
+BUILTINS = ("chair", "screen", "keyboard", "chessboard")
 
 
 def load_object(name_or_path: str | Path) -> ObjectModel:
     """A built-in name (``chair``, ``screen``, ``keyboard``) or a path to a TOML file."""
     if str(name_or_path) in BUILTINS:
-        text = resources.files("oovpipe.objects").joinpath(f"data/{name_or_path}.toml").read_text()
-        return parse_object(tomllib.loads(text), f"built-in object {name_or_path}")
+        data = resources.files("oovpipe.objects").joinpath("data")
+        text = data.joinpath(f"{name_or_path}.toml").read_text()
+        return parse_object(tomllib.loads(text), f"built-in object {name_or_path}", Path(str(data)))
     path = Path(name_or_path)
     if not path.exists():
         raise UserError(f"{path}: no such object file; give a built-in ({', '.join(BUILTINS)}) or a TOML file")

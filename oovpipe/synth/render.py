@@ -129,6 +129,13 @@ def shade(mesh: Mesh, pose: Pose, face: np.ndarray, uv: np.ndarray, background: 
         f = face[mask]
         texel = (uv[mask] * texture_density()[mesh.texture[f], None]).astype(np.int64) % TEX_SIZE
         tex = texture_stack()[mesh.texture[f], texel[:, 1], texel[:, 0]]
+        if mesh.pictures:
+            pic = mesh.picture[f]
+            if (pic >= 0).any():
+                footprint = uv_footprint(face, uv)[mask]
+                for k in np.unique(pic[pic >= 0]):
+                    sel = pic == k
+                    tex[sel] = sample_mip(mesh.pictures[k], uv[mask][sel], footprint[sel])
         img[mask] = face_rgb[f] * tex
     if rng.random() < cfg.blur_prob:
         img = cv2.GaussianBlur(img, (0, 0), rng.uniform(*cfg.blur_sigma))
@@ -136,6 +143,54 @@ def shade(mesh: Mesh, pose: Pose, face: np.ndarray, uv: np.ndarray, background: 
     if std > 0:
         img += rng.standard_normal(img.shape, dtype=np.float32) * std
     return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def uv_footprint(face: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Per pixel, how far the UVs move to the next pixel (the longer of the x and y steps, taken
+    within the same face, forward or backward): [H x W] float32, for choosing a mip level."""
+    def step(axis: int) -> np.ndarray:
+        d = np.diff(uv, axis=axis)
+        same = np.diff(face, axis=axis) == 0
+        d = np.where(same[..., None], d, np.nan)
+        pad = [(0, 0)] * 3
+        fwd, bwd = pad.copy(), pad.copy()
+        fwd[axis], bwd[axis] = (0, 1), (1, 0)
+        a, b = np.pad(d, fwd, constant_values=np.nan), np.pad(d, bwd, constant_values=np.nan)
+        d = np.where(np.isnan(a), b, a)
+        return np.nan_to_num(np.linalg.norm(d, axis=2), nan=0.0)
+    return np.maximum(step(0), step(1)).astype(np.float32)
+
+
+def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples of [H x W x 3] at pixel coordinates (clamped at the border): [n x 3]."""
+    h, w = img.shape[:2]
+    x, y = np.clip(x, 0, w - 1), np.clip(y, 0, h - 1)
+    x0, y0 = np.minimum(x.astype(np.int64), w - 2 if w > 1 else 0), np.minimum(y.astype(np.int64), h - 2 if h > 1 else 0)
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    return ((img[y0, x0] * (1 - fx) + img[y0, x1] * fx) * (1 - fy)
+            + (img[y1, x0] * (1 - fx) + img[y1, x1] * fx) * fy)
+
+
+def sample_mip(pyramid: tuple[np.ndarray, ...], uv: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """Trilinear samples of a picture's mip ``pyramid`` at ``uv`` (0..1, v up; outside: 1, untextured)
+    with a pixel's UV ``footprint``, so that a distant pattern averages instead of aliasing: [n x 3]."""
+    h, w = pyramid[0].shape[:2]
+    level = np.clip(np.log2(np.maximum(footprint * max(h, w), 1e-6)), 0, len(pyramid) - 1)
+    lo = np.floor(level).astype(np.int64)
+    frac = (level - lo)[:, None]
+    out = np.empty((len(uv), 3), np.float32)
+    for L in np.unique(lo):
+        sel = lo == L
+        u, v = uv[sel, 0], 1 - uv[sel, 1]
+        a = pyramid[L]
+        sa = _bilinear(a, u * a.shape[1] - 0.5, v * a.shape[0] - 0.5)
+        b = pyramid[min(L + 1, len(pyramid) - 1)]
+        sb = _bilinear(b, u * b.shape[1] - 0.5, v * b.shape[0] - 0.5)
+        out[sel] = sa * (1 - frac[sel]) + sb * frac[sel]
+    outside = (uv[:, 0] < 0) | (uv[:, 0] > 1) | (uv[:, 1] < 0) | (uv[:, 1] > 1)
+    out[outside] = 1.0
+    return out
 
 
 def render(obj: ObjectModel, camera: Camera, pose: Pose, rng: np.random.Generator,

@@ -16,6 +16,7 @@ import numpy as np
 from oovpipe.geometry import Camera, Pose, apply_affine, in_image, visible_fraction
 from oovpipe.objects import ObjectModel
 from oovpipe.synth import backgrounds
+from oovpipe.synth.camera_look import LookConfig, apply_look
 from oovpipe.synth.render import RenderConfig, rasterise, shade
 
 FULL_SIZE = 320      # full views are rendered at FULL_SIZE x FULL_SIZE
@@ -136,8 +137,9 @@ def sample_affine(full: FullView, N: int, rng: np.random.Generator, target_vis: 
 
 
 def compose(full: FullView, A: np.ndarray, N: int, rng: np.random.Generator, pool: str,
-            jitter: bool = True) -> np.ndarray:
-    """Warp the full view by ``A`` and paste it over a background from ``pool``: [N x N x 3] uint8."""
+            jitter: bool = True, look: LookConfig | None = None) -> np.ndarray:
+    """Warp the full view by ``A`` and paste it over a background from ``pool``: [N x N x 3] uint8;
+    with ``look`` (and ``jitter``), then what a real camera does to it (``camera_look``)."""
     rgb = cv2.warpAffine(full.rgb, A, (N, N), flags=cv2.INTER_LINEAR)
     alpha = cv2.warpAffine(full.alpha, A, (N, N), flags=cv2.INTER_LINEAR).astype(np.float32)[..., None] / 255
     bg = backgrounds.sample(rng, pool, N, N).astype(np.float32)
@@ -145,6 +147,8 @@ def compose(full: FullView, A: np.ndarray, N: int, rng: np.random.Generator, poo
     if jitter:
         img = img * rng.uniform(0.7, 1.3, 3) + rng.uniform(-20, 20)
     img = alpha * img + (1 - alpha) * bg
+    if jitter and look is not None:
+        return np.clip(apply_look(img, alpha[..., 0], rng, look), 0, 255).astype(np.uint8)
     if jitter and rng.random() < 0.4:
         img = cv2.GaussianBlur(img, (0, 0), rng.uniform(0.3, 1.0))
     if jitter:
@@ -153,11 +157,12 @@ def compose(full: FullView, A: np.ndarray, N: int, rng: np.random.Generator, poo
 
 
 def make_view(full_views: list[FullView], index: int, N: int, rng: np.random.Generator, pool: str,
-              target_vis: float | None = None, jitter: bool = True, tries: int = 30, tol: float = 0.05) -> View:
+              target_vis: float | None = None, jitter: bool = True, tries: int = 30, tol: float = 0.05,
+              look: LookConfig | None = None) -> View:
     full = full_views[index]
     A, vis = sample_affine(full, N, rng, target_vis, tries, tol)
     kp = apply_affine(A, full.keypoints)
-    return View(compose(full, A, N, rng, pool, jitter), kp, in_image(kp, N, N), vis, A, index)
+    return View(compose(full, A, N, rng, pool, jitter, look), kp, in_image(kp, N, N), vis, A, index)
 
 
 def gaussian_heatmaps(points_hm: np.ndarray, M: int, sigma: float) -> np.ndarray:
