@@ -20,7 +20,7 @@ from oovpipe.heatmaps.onnx import OnnxHeatmapper
 from oovpipe.models import oracle_name, resolve_model
 from oovpipe.objects import ObjectModel, load_object
 from oovpipe.pose.optimiser import OptimiserConfig, refine
-from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
+from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps, solve_pnp
 from oovpipe.synth.views import FULL_HFOV, gaussian_heatmaps
 
 STAGES = ("optimise", "pnp", "particle")
@@ -98,7 +98,8 @@ def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: i
 
 
 def _epnp_gt(tv: ViewSet, obj: ObjectModel, N: int) -> dict:
-    """EPnP on the true 2D points inside the crop: the best an in-view-only pipeline could do."""
+    """EPnP on the true 2D points inside the crop: the best an in-view-only pipeline could do
+    (IPPE where those points are coplanar: EPnP is degenerate on a plane, ``solve_pnp``)."""
     cam = tv.camera
     V = len(tv.images)
     R, t, ok = np.zeros((V, 3, 3)), np.zeros((V, 3)), np.zeros(V, bool)
@@ -108,9 +109,8 @@ def _epnp_gt(tv: ViewSet, obj: ObjectModel, N: int) -> dict:
         inside = in_image(apply_affine(tv.A[i], p), N, N)
         if inside.sum() < 4:
             continue
-        found, rvec, tvec = cv2.solvePnP(obj.keypoints[inside], p[inside], cam.K, None, flags=cv2.SOLVEPNP_EPNP)
-        if found and np.isfinite(tvec).all():
-            pose = Pose.from_rotvec(rvec.ravel(), tvec.ravel())
+        pose = solve_pnp(obj.keypoints[inside], p[inside], cam.K, flags=cv2.SOLVEPNP_EPNP)
+        if pose is not None:
             R[i], t[i], ok[i] = pose.R, pose.t, True
     return {"R": R, "t": t, "ok": ok, "prior": np.zeros(V, bool), "ms_net": 0.0,
             "ms_stage": 1000 * (time.perf_counter() - t0) / V}
