@@ -179,6 +179,7 @@ def inspect(rec: Annotated[Path, typer.Argument(help="MCAP recording.")]) -> Non
     from rich.table import Table
 
     from oovpipe.io.mcap_source import McapSource
+    from oovpipe.io.undistort import describe
 
     src = McapSource(rec)
     t = Table(title=str(rec))
@@ -189,9 +190,10 @@ def inspect(rec: Annotated[Path, typer.Argument(help="MCAP recording.")]) -> Non
         t.add_row(info.topic, info.schema, info.encoding, str(info.count), f"{dur:.2f}")
     con = Console()
     con.print(t)
-    cam = src.camera
+    cam = src.calibration
     con.print(f"calibration: {cam.width}x{cam.height}, fx {cam.K[0, 0]:.1f} fy {cam.K[1, 1]:.1f} "
-              f"cx {cam.K[0, 2]:.1f} cy {cam.K[1, 2]:.1f}, distortion {'none' if cam.distortion is None else list(cam.distortion)}")
+              f"cx {cam.K[0, 2]:.1f} cy {cam.K[1, 2]:.1f}, distortion {describe(cam)}"
+              + ("; frames are undistorted when read" if cam.distortion is not None else ""), soft_wrap=True)
     con.print(f"object: {src.object_name or 'not recorded (pass --object)'}; image topic {src.image_info.topic}; "
               f"ground truth: {'yes' if src.has_ground_truth else 'no'}")
     for k, v in src.metadata.items():
@@ -264,14 +266,16 @@ def record(
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
 ) -> None:
     """Record a camera, a video file or an image folder to MCAP (images + calibration).
-    Ctrl-C stops and still leaves a valid, finished file.
+    The raw images are kept with the calibration's distortion coefficients (plumb_bob or
+    rational_polynomial); readers undistort them. Ctrl-C stops and still leaves a valid, finished file.
 
     Example: [bold]oovpipe record --camera 0 --calib cam.yaml --out runs/desk.mcap --object screen[/bold]
     """
     from oovpipe.io.calibration import load_calibration
-    from oovpipe.io.mcap_sink import RecordingWriter
+    from oovpipe.io.mcap_sink import RecordingWriter, check_recordable
 
     cam = load_calibration(calib)
+    check_recordable(cam, str(calib))
     frames = _live_frames(camera, video, images, cam, max_frames)
     meta = {"generator": "oovpipe record", "source": str(camera if camera is not None else video or images)}
     if object:
@@ -296,9 +300,10 @@ def _live_frames(camera, video, images, cam, max_frames):
     given = [x is not None for x in (camera, video, images)]
     if sum(given) != 1:
         raise typer.BadParameter("give exactly one of --camera, --video, --images")
+    # raw frames: a recording keeps what the camera saw, with the coefficients beside it
     if images is not None:
-        return folder_frames(images, cam, max_frames=max_frames)
-    return video_frames(camera if camera is not None else str(video), cam, max_frames)
+        return folder_frames(images, cam, max_frames=max_frames, undistort=False)
+    return video_frames(camera if camera is not None else str(video), cam, max_frames, undistort=False)
 
 
 @app.command()

@@ -16,7 +16,9 @@ from scipy.spatial.transform import Rotation
 
 @dataclass(frozen=True)
 class Camera:
-    """Pinhole camera. ``K``: [3 x 3]; ``distortion``: OpenCV coefficients or None."""
+    """Pinhole camera. ``K``: [3 x 3]; ``distortion``: OpenCV coefficients (4, 5, 8, 12 or 14) or
+    None. Only a raw calibration carries coefficients; the frames a source yields are undistorted
+    to the same K with ``distortion`` None (``oovpipe.io.undistort``)."""
 
     K: np.ndarray
     width: int
@@ -99,7 +101,8 @@ class Pose:
 
 
 def project(camera: Camera, pose: Pose, pts_obj: np.ndarray) -> np.ndarray:
-    """Pinhole projection (distortion ignored: our images are undistorted). [n x 3] -> [n x 2]."""
+    """Pinhole projection, [n x 3] -> [n x 2]: ``camera.distortion`` is not applied, because the
+    sources undistort every frame and hand on a pinhole camera (``oovpipe.io.undistort``)."""
     pc = pose.apply(pts_obj)
     z = np.maximum(pc[:, 2:3], 1e-6)
     uv = pc[:, :2] / z

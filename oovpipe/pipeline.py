@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from oovpipe.errors import UserError
+from oovpipe.io.undistort import undistort_frames
 from oovpipe.models import MODELS_DIR, oracle_name, resolve_model, scale_in_name
 from oovpipe.objects import load_object
 from oovpipe.pose.registry import TRACKERS
@@ -61,7 +62,9 @@ def make_stage(name: str, particles: int = 1000, seed: int = 0, weighting: str =
 
 
 def _source(o: TrackOptions):
-    """(frames, object name or None, label, total or None)."""
+    """(frames, object name or None, label, total or None). A recording's frames come
+    undistorted; live frames raw (so that --record keeps them so), ``run_track_command``
+    undistorts them after the recording tap."""
     from oovpipe.io.calibration import load_calibration
 
     cam = load_calibration(o.calib) if o.calib else None
@@ -74,9 +77,13 @@ def _source(o: TrackOptions):
         raise UserError("live input needs --calib CAL.yaml (OpenCV or ROS camera_info YAML)")
     from oovpipe.io.capture import video_frames
 
+    if o.record is not None:
+        from oovpipe.io.mcap_sink import check_recordable
+
+        check_recordable(cam, str(o.calib))
     source = o.camera if o.camera is not None else str(o.video)
     label = f"camera{o.camera}" if o.camera is not None else Path(o.video).stem
-    return video_frames(source, cam, o.max_frames), None, label, o.max_frames
+    return video_frames(source, cam, o.max_frames, undistort=False), None, label, o.max_frames
 
 
 def _print_summary(con: Console, s: dict, label: str) -> None:
@@ -138,6 +145,7 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
                                                                "model": model_label, "tracker": o.tracker}))
         if o.record is not None:
             frames = _recording(frames, writer)
+        frames = undistort_frames(frames)   # once, in the source: every stage sees a pinhole camera
         bar = stack.enter_context(progress_factory())
         task = bar.add_task(f"track {label}", total=total, info="")
 

@@ -1,4 +1,10 @@
-"""Camera calibration files: OpenCV FileStorage YAML and ROS camera_info YAML."""
+"""Camera calibration files: OpenCV FileStorage YAML and ROS camera_info YAML.
+
+Every way a file can be wrong ends in one ``UserError`` that names the file: YAML that does not
+parse, a matrix of the wrong size, a focal length that is not positive, an image size that is not,
+distortion coefficients that cannot be read, are not 4, 5, 8, 12 or 14 (OpenCV's models) or not
+finite, and a fisheye model this pinhole pipeline does not undistort.
+"""
 
 from __future__ import annotations
 
@@ -9,49 +15,131 @@ import numpy as np
 
 from oovpipe.errors import UserError
 from oovpipe.geometry import Camera
+from oovpipe.io.undistort import check_distortion
+
+_WHAT = "give OpenCV FileStorage YAML (camera_matrix, distortion_coefficients, image_width, image_height) or ROS camera_info YAML"
 
 
 def load_calibration(path: str | Path) -> Camera:
     """Read ``path`` as OpenCV YAML (``camera_matrix``/``K``, ``distortion_coefficients``/``D``,
-    ``image_width``, ``image_height``) or ROS camera_info YAML."""
+    ``image_width``, ``image_height``) or ROS camera_info YAML (also ``distortion_model``)."""
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: calibration file not found")
     text = path.read_text(errors="replace")
-    if text.lstrip().startswith("%YAML"):
+    if text.lstrip().startswith("%YAML") or "!!opencv-matrix" in text:
         return _opencv(path)
     try:
         from ruamel.yaml import YAML
 
         data = YAML(typ="safe").load(text)
     except Exception as e:
-        raise UserError(f"{path}: unreadable calibration ({type(e).__name__}); give OpenCV or ROS camera_info YAML") from None
+        raise UserError(f"{path}: unreadable calibration ({type(e).__name__}); {_WHAT}") from None
     if not isinstance(data, dict):
-        raise UserError(f"{path}: unreadable calibration; give OpenCV or ROS camera_info YAML")
+        raise UserError(f"{path}: the calibration is not a YAML mapping of named fields; {_WHAT}")
+
+    def matrix(*keys):
+        for k in keys:
+            if k in data:
+                v = data[k]
+                return v["data"] if isinstance(v, dict) and "data" in v else v
+        return None
+
     try:
-        K = data.get("camera_matrix", data.get("K"))
-        K = np.asarray(K["data"] if isinstance(K, dict) else K, float).reshape(3, 3)
-        D = data.get("distortion_coefficients", data.get("D"))
-        D = None if D is None else np.asarray(D["data"] if isinstance(D, dict) else D, float).ravel()
-        w, h = int(data["image_width"]), int(data["image_height"])
-    except (KeyError, TypeError, ValueError):
-        raise UserError(f"{path}: calibration needs camera_matrix (3x3), image_width and image_height") from None
+        K = np.asarray(matrix("camera_matrix", "K", "k"), float)
+    except (TypeError, ValueError):
+        raise UserError(f"{path}: camera_matrix is not a 3x3 matrix of numbers") from None
+    return _camera(path, K, matrix("distortion_coefficients", "D", "d"),
+                   data.get("image_width", data.get("width")), data.get("image_height", data.get("height")),
+                   data.get("distortion_model"))
+
+
+def _camera(path: Path, K, D, width, height, model=None) -> Camera:
+    """The checked ``Camera`` (each check one ``UserError`` naming ``path``)."""
+    if K is None or np.size(K) != 9:
+        raise UserError(f"{path}: calibration needs camera_matrix, a 3x3 matrix (got "
+                        f"{'none' if K is None or np.size(K) == 0 else f'{np.size(K)} numbers'})")
+    K = np.asarray(K, float).reshape(3, 3)
     if not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
-        raise UserError(f"{path}: camera_matrix has non-finite or non-positive focal lengths")
-    return Camera(K, w, h, D if D is not None and np.any(D) else None)
+        raise UserError(f"{path}: camera_matrix has non-finite or non-positive focal lengths (fx {K[0, 0]:g}, "
+                        f"fy {K[1, 1]:g}); fix the calibration")
+    if not np.allclose(K[2], [0, 0, 1]):
+        raise UserError(f"{path}: camera_matrix's last row is {K[2].tolist()}, not [0, 0, 1]; fix the calibration")
+    try:
+        w, h = _whole(width), _whole(height)
+    except (TypeError, ValueError):
+        raise UserError(f"{path}: image_width and image_height must be whole numbers of pixels "
+                        f"(got {width!r} x {height!r})") from None
+    if w <= 0 or h <= 0:
+        raise UserError(f"{path}: image size {w}x{h} is not positive; image_width and image_height give the "
+                        "size of the calibrated images in pixels")
+    try:
+        D = check_distortion(D, str(model) if model else None)
+    except ValueError as e:
+        raise UserError(f"{path}: {e}") from None
+    return Camera(K, w, h, D)
+
+
+def _whole(v) -> int:
+    if v is None or isinstance(v, bool):
+        raise TypeError
+    f = float(v)
+    if not np.isfinite(f) or f != int(f):
+        raise ValueError
+    return int(f)
+
+
+def _node_values(node) -> np.ndarray | None:
+    """A FileStorage node as a flat float array: an ``!!opencv-matrix``, a plain sequence of
+    numbers or one number; None when absent. Raises ``ValueError`` for anything else."""
+    if node.isNone():
+        return None
+    if node.isMap():
+        m = node.mat()
+        if m is None:
+            raise ValueError
+        return np.asarray(m, float).ravel()
+    if node.isSeq():
+        items = [node.at(i) for i in range(node.size())]
+        if not all(it.isReal() or it.isInt() for it in items):
+            raise ValueError
+        return np.array([it.real() for it in items], float)
+    if node.isReal() or node.isInt():
+        return np.array([node.real()], float)
+    raise ValueError
+
+
+_FIELDS = {  # what _opencv reads: (names, what it must be)
+    "K": (("camera_matrix", "K"), "a 3x3 !!opencv-matrix or a list of 9 numbers"),
+    "D": (("distortion_coefficients", "D"), "an !!opencv-matrix or a list of numbers"),
+    "w": (("image_width",), "a whole number"),
+    "h": (("image_height",), "a whole number"),
+}
 
 
 def _opencv(path: Path) -> Camera:
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     try:
-        K = fs.getNode("camera_matrix").mat()
-        D = fs.getNode("distortion_coefficients").mat()
-        w, h = int(fs.getNode("image_width").real()), int(fs.getNode("image_height").real())
+        # a YAML syntax error comes out of OpenCV 5.1's Python binding as SystemError (with a
+        # traceback of its own), a node of the wrong kind as cv2.error
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except (cv2.error, SystemError):
+        raise UserError(f"{path}: not valid OpenCV FileStorage YAML (a syntax error); {_WHAT}") from None
+    if not fs.isOpened():
+        raise UserError(f"{path}: OpenCV cannot open it as FileStorage YAML; {_WHAT}")
+    values = {}
+    try:
+        for key, (names, what) in _FIELDS.items():
+            node = next((n for n in map(fs.getNode, names) if not n.isNone()), fs.getNode(names[0]))
+            try:
+                values[key] = _node_values(node)
+            except (ValueError, cv2.error):
+                raise UserError(f"{path}: {names[0]} cannot be read (it must be {what})") from None
+        node = fs.getNode("distortion_model")
+        model = node.string() if node.isString() else None
     finally:
         fs.release()
-    if K is None or K.shape != (3, 3) or w <= 0 or h <= 0:
-        raise UserError(f"{path}: OpenCV calibration needs camera_matrix (3x3), image_width and image_height")
-    return Camera(K.astype(float), w, h, None if D is None or not np.any(D) else D.ravel().astype(float))
+    size = [None if v is None or v.size != 1 else v[0] for v in (values["w"], values["h"])]
+    return _camera(path, values["K"], values["D"], *size, model)
 
 
 def save_calibration(camera: Camera, path: str | Path) -> None:

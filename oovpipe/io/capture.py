@@ -1,4 +1,9 @@
-"""Frames from a camera index, a video file or an image folder (with a calibration file)."""
+"""Frames from a camera index, a video file or an image folder (with a calibration file).
+
+Each yields the frames undistorted with a pinhole camera (``oovpipe.io.undistort``), as every
+stage expects; ``undistort=False`` gives the raw images with the calibration, which is what
+``record`` writes (a recording keeps the raw frames and the coefficients).
+"""
 
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ import numpy as np
 from oovpipe.errors import UserError
 from oovpipe.frame import Frame
 from oovpipe.geometry import Camera
+from oovpipe.io.undistort import undistort_frames
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
@@ -20,12 +26,18 @@ def _fit(rgb: np.ndarray, camera: Camera, where: str) -> np.ndarray:
     h, w = rgb.shape[:2]
     if (w, h) != (camera.width, camera.height):
         raise UserError(f"{where}: image is {w}x{h} but the calibration is {camera.width}x{camera.height}; "
-                        "pass the calibration of this camera")
+                        "pass the calibration of this camera at this image size")
     return rgb
 
 
-def video_frames(source: int | str, camera: Camera, max_frames: int | None = None) -> Iterator[Frame]:
+def video_frames(source: int | str, camera: Camera, max_frames: int | None = None,
+                 undistort: bool = True) -> Iterator[Frame]:
     """A camera index or a video file; timestamps from the wall clock (camera) or the file's rate."""
+    frames = _video_frames(source, camera, max_frames)
+    return undistort_frames(frames) if undistort else frames
+
+
+def _video_frames(source: int | str, camera: Camera, max_frames: int | None) -> Iterator[Frame]:
     cap = cv2.VideoCapture(source)
     if not cap.isOpened():
         raise UserError(f"{source}: cannot open camera or video; check the index or the file")
@@ -45,13 +57,30 @@ def video_frames(source: int | str, camera: Camera, max_frames: int | None = Non
         cap.release()
 
 
-def folder_frames(folder: Path, camera: Camera, fps: float = 30.0, max_frames: int | None = None) -> Iterator[Frame]:
-    files = sorted(p for p in Path(folder).iterdir() if p.suffix.lower() in IMAGE_EXTS)
+def image_files(folder: Path) -> list[Path]:
+    """The images in ``folder`` (by extension), sorted by name; a ``UserError`` when there are none."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise UserError(f"{folder}: no such folder; --images takes a folder of images")
+    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTS)
     if not files:
-        raise UserError(f"{folder}: no images ({', '.join(IMAGE_EXTS)})")
+        raise UserError(f"{folder}: no images in this folder ({', '.join(IMAGE_EXTS)}); give the folder that holds them")
+    return files
+
+
+def folder_frames(folder: Path, camera: Camera, fps: float = 30.0, max_frames: int | None = None,
+                  undistort: bool = True) -> Iterator[Frame]:
+    """The images of ``folder`` in name order, ``fps`` apart. The folder is checked here, before
+    the first frame is asked for."""
+    files = image_files(folder)[:max_frames]
+    frames = _folder_frames(files, camera, fps)
+    return undistort_frames(frames) if undistort else frames
+
+
+def _folder_frames(files: list[Path], camera: Camera, fps: float) -> Iterator[Frame]:
     t0 = time.time_ns()
-    for i, p in enumerate(files[:max_frames]):
+    for i, p in enumerate(files):
         bgr = cv2.imread(str(p))
         if bgr is None:
-            raise UserError(f"{p}: cannot read image")
+            raise UserError(f"{p}: cannot read image; remove it from the folder or replace it")
         yield Frame(i, t0 + int(i * 1e9 / fps), _fit(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), camera, str(p)), camera)

@@ -21,7 +21,9 @@ from mcap.well_known import MessageEncoding
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import register_schema
 
+from oovpipe.errors import UserError
 from oovpipe.geometry import Camera, Pose
+from oovpipe.io.undistort import model_name
 
 TOPIC_IMAGE = "/camera/image"
 TOPIC_CALIBRATION = "/camera/calibration"
@@ -36,12 +38,24 @@ def _stamp(ns: int) -> Timestamp:
 
 
 def calibration_msg(camera: Camera, ns: int) -> CameraCalibration:
+    """The raw camera, coefficients and all: ``distortion_model`` by their count (5 plumb_bob, 8
+    rational_polynomial, 4 as plumb_bob with k3 = 0; ``undistort.model_name``, which raises
+    ``ValueError`` for 12 or 14). P = [K | 0]: the undistorted image keeps K."""
     K = np.asarray(camera.K, float)
     P = np.hstack([K, np.zeros((3, 1))])
-    D = [] if camera.distortion is None else list(map(float, camera.distortion))
+    model, D = model_name(camera.distortion)
     return CameraCalibration(timestamp=_stamp(ns), frame_id=CAMERA_FRAME, width=camera.width,
-                             height=camera.height, distortion_model="plumb_bob" if D else "",
+                             height=camera.height, distortion_model=model,
                              D=D, K=K.ravel().tolist(), R=np.eye(3).ravel().tolist(), P=P.ravel().tolist())
+
+
+def check_recordable(camera: Camera, where: str) -> None:
+    """A ``UserError`` naming ``where`` when ``camera``'s coefficients have no name in the
+    recording's format (12 or 14: OpenCV's thin-prism and tilted models)."""
+    try:
+        model_name(camera.distortion)
+    except ValueError as e:
+        raise UserError(f"{where}: {e}") from None
 
 
 def pose_msg(pose: Pose, ns: int) -> PoseInFrame:

@@ -23,6 +23,7 @@ from oovpipe.errors import UserError
 from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose
 from oovpipe.io.mcap_sink import METADATA_NAME
+from oovpipe.io.undistort import FisheyeModel, check_distortion, pinhole, undistort_frames
 
 log = logging.getLogger(__name__)
 
@@ -62,15 +63,20 @@ def _decoders():
 
 
 def _camera_from(schema: str, msg) -> Camera:
+    """The raw camera of a calibration message. ``distortion_model`` and the coefficients are
+    checked (``check_distortion``): a fisheye model or a count OpenCV does not take raises
+    ``ValueError``; the count decides the model (recordings of oovpipe before 0.2 named 8
+    coefficients plumb_bob)."""
     if schema == "foxglove.CameraCalibration":
         K, D, w, h = msg.K, msg.D, msg.width, msg.height
     else:  # sensor_msgs/msg/CameraInfo
         K, D, w, h = msg.k, msg.d, msg.width, msg.height
     K = np.asarray(K, float).reshape(3, 3)
-    D = np.asarray(D, float)
     if not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
         raise ValueError("calibration has no valid focal length")
-    return Camera(K, int(w), int(h), D if D.size and np.any(D) else None)
+    if w <= 0 or h <= 0:
+        raise ValueError(f"calibration image size {w}x{h} is not positive")
+    return Camera(K, int(w), int(h), check_distortion(list(D), msg.distortion_model))
 
 
 def _pose_from(schema: str, msg) -> Pose:
@@ -133,11 +139,14 @@ class McapSource:
     :param image_topic: the image topic; default: the only (or first) topic with an image schema.
     :param camera: calibration to use instead of the recording's.
     :param max_frames: stop after this many frames.
+    :param undistort: yield undistorted images with a pinhole camera (``undistort_frames``; the
+        default: what every stage expects); False: the raw images with the recorded calibration.
     """
 
     def __init__(self, path: str | Path, image_topic: str | None = None, camera: Camera | None = None,
-                 max_frames: int | None = None):
+                 max_frames: int | None = None, undistort: bool = True):
         self.path = Path(path)
+        self.undistort = undistort
         check_mcap(self.path)
         self._decoders = _decoders()
         self._scan = self._first_pass()
@@ -182,8 +191,14 @@ class McapSource:
         return sorted(self._scan.topics.values(), key=lambda t: t.topic)
 
     @property
-    def camera(self) -> Camera:
+    def calibration(self) -> Camera:
+        """The raw camera (with its distortion): ``--calib``'s, else the recording's first."""
         return self.camera_override or self._scan.calibrations[0][1]
+
+    @property
+    def camera(self) -> Camera:
+        """The camera of the frames this source yields: pinhole when it undistorts."""
+        return pinhole(self.calibration) if self.undistort else self.calibration
 
     @property
     def truncated(self) -> bool:
@@ -224,6 +239,8 @@ class McapSource:
                             scan.calibrations.append((rec.log_time, _camera_from(info.schema, msg)))
                         else:
                             scan.poses.setdefault(info.topic, []).append((rec.log_time, _pose_from(info.schema, msg)))
+                    except FisheyeModel as e:
+                        raise UserError(f"{self.path}: the calibration on {info.topic}: {e}") from None
                     except Exception as e:
                         raise UserError(f"{self.path}: corrupt {info.schema} message on {info.topic} at "
                                         f"{rec.log_time} ns ({e}); re-record or drop that topic") from None
@@ -254,6 +271,9 @@ class McapSource:
         return self._gt[j] if abs(self._gt_times[j] - ns) <= GT_MAX_DT_NS else None
 
     def __iter__(self) -> Iterator[Frame]:
+        return undistort_frames(self._raw_frames()) if self.undistort else self._raw_frames()
+
+    def _raw_frames(self) -> Iterator[Frame]:
         schemas: dict[int, Schema] = {}
         image_channel, decoder = None, None
         index = 0
