@@ -139,13 +139,15 @@ def export(
 
 @app.command()
 def synth(
-    object: Annotated[str, typer.Argument(help="Built-in object (chair, screen, keyboard) or a TOML file.")],
+    object: Annotated[str, typer.Argument(help="Built-in object (chair, screen, keyboard, chessboard) or a TOML file.")],
     out: Annotated[Path, typer.Option(help="MCAP file to write.")],
     trajectory: Annotated[Trajectory, typer.Option(help="Camera path.")] = Trajectory.approach,
     frames: Annotated[int, typer.Option(min=1, help="Number of frames (30 fps).")] = 300,
     seed: Annotated[int, typer.Option(help="Seed of trajectory, background and noise.")] = 0,
     width: Annotated[int, typer.Option(min=16)] = 640,
     height: Annotated[int, typer.Option(min=16)] = 480,
+    closest: Annotated[float | None, typer.Option(min=0.05, help="Nearest camera distance, object diameters "
+                                                  "[default: 0.5 approach / handheld, 0.45 orbit].")] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
 ) -> None:
     """Render a synthetic recording with ground truth (640x480, 30 fps, test backgrounds).
@@ -163,10 +165,47 @@ def synth(
     with _progress() as bar:
         task = bar.add_task(f"render {out.name}", total=frames, info="")
         vis = synthesize(obj, out, trajectory.value, frames, seed, width, height,
-                         progress=lambda i: bar.update(task, completed=i + 1))
+                         progress=lambda i: bar.update(task, completed=i + 1), closest=closest)
     v = np.array(vis)
     typer.echo(f"wrote {out}: {frames} frames, {out.stat().st_size / 1e6:.1f} MB, visible fraction "
                f"{v.min():.2f}-{v.max():.2f}, below 0.4 in {100 * (v < 0.4).mean():.0f}% of frames")
+
+
+@app.command()
+def zoom(
+    photo: Annotated[Path, typer.Argument(help="A photo of the object (raw, as the camera took it).")],
+    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took it (OpenCV or ROS YAML).")],
+    out: Annotated[Path, typer.Option(help="MCAP file to write.")],
+    object: Annotated[str, typer.Option(help="Object in the photo (built-in or TOML file).")] = "chessboard",
+    labels: Annotated[Path | None, typer.Option(help="COCO keypoints JSON labelling the photo [default: the "
+                                                     "object's target labels it by its corners].")] = None,
+    frames: Annotated[int, typer.Option(min=2, help="Number of frames (30 fps).")] = 150,
+    seed: Annotated[int, typer.Option(help="Seed of the zoom's target point and turn.")] = 0,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+) -> None:
+    """A real-pixel approach recording from one photo: frames zoom in on the object step by step
+    (each a crop turned about the principal point, an exact pinhole camera with its own K), with
+    exact ground truth, until about a quarter of it is in view.
+
+    Example: [bold]oovpipe zoom photos/photo06.jpg --calib cal.yaml --out runs/zoom06.mcap[/bold]
+    """
+    import numpy as np
+
+    from oovpipe.io.calibration import load_calibration
+    from oovpipe.io.photos import label_photo
+    from oovpipe.objects import load_object
+    from oovpipe.synth.photo_approach import write_zoom_recording
+
+    if out.exists() and not overwrite:
+        raise UserError(f"{out} exists; pass --overwrite to replace it")
+    obj = load_object(object)
+    camera = load_calibration(calib)
+    ph = label_photo(photo, camera, obj, labels)
+    with _progress() as bar:
+        task = bar.add_task(f"zoom {out.name}", total=frames, info="")
+        vis = write_zoom_recording(ph, camera, obj, out, frames, seed, progress=lambda i: bar.update(task, completed=i + 1))
+    v = np.array(vis)
+    typer.echo(f"wrote {out}: {frames} frames, {out.stat().st_size / 1e6:.1f} MB, visible fraction {v.min():.2f}-{v.max():.2f}")
 
 
 @app.command()
@@ -382,16 +421,62 @@ def track(
         summary_json.write_text(json.dumps(summary, indent=1))
 
 
+@app.command()
+def label(
+    photos: Annotated[Path, typer.Argument(help="Folder of photos of a self-labelling target (a printed chessboard).")],
+    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took them (OpenCV or ROS YAML).")],
+    out: Annotated[Path, typer.Option(help="COCO keypoints JSON to write.")],
+    object: Annotated[str, typer.Option(help="Object with a [target] (built-in chessboard or a TOML file).")] = "chessboard",
+    split: Annotated[float | None, typer.Option(min=0.0, max=1.0, help="Also write OUT-train.json / OUT-test.json "
+                                                                  "with this share of the photos for training.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the split.")] = 0,
+) -> None:
+    """Label photos of a printed target by its own corners: each photo's pose from its inner corners
+    (undistorted, findChessboardCorners, IPPE), then every keypoint of the object projected, in view
+    or not, as COCO keypoints (raw photo px) for 'train --data' and 'compare --photos'.
+
+    Example: [bold]oovpipe label photos/ --calib cal.yaml --out photos/labels.json --split 0.8[/bold]
+    """
+    import numpy as np
+
+    from oovpipe.io.calibration import load_calibration
+    from oovpipe.io.photos import image_files, label_folder, write_coco
+    from oovpipe.objects import load_object
+
+    obj = load_object(object)
+    camera = load_calibration(calib)
+    files = image_files(photos)
+    with _progress() as bar:
+        task = bar.add_task("label", total=len(files), info="")
+        labelled, missed = label_folder(photos, camera, obj, lambda i: bar.update(task, completed=i))
+    write_coco(labelled, camera, obj, out)
+    res = np.array([p.residual_px for p in labelled])
+    typer.echo(f"labelled {len(labelled)} of {len(files)} photos (corner residual mean {res.mean():.3f} px, max "
+               f"{res.max():.3f}); wrote {out}")
+    for m in missed:
+        typer.echo(f"  target not found: {m}")
+    if split is not None:
+        perm = np.random.default_rng(seed).permutation(len(labelled))
+        k = int(round(split * len(labelled)))
+        for suffix, idx in (("train", perm[:k]), ("test", perm[k:])):
+            part = out.with_name(f"{out.stem}-{suffix}.json")
+            write_coco([labelled[i] for i in sorted(idx)], camera, obj, part)
+            typer.echo(f"wrote {part}: {len(idx)} photos ({', '.join(labelled[i].path.name for i in sorted(idx))})")
+
+
 @app.command("evaluate-heatmaps")
 def evaluate_heatmaps(
     model: Annotated[str, typer.Argument(help="Model name (s0.5, hourglass_s0.5) or .onnx path.")],
-    object: Annotated[str, typer.Option(help="Object, to resolve a model name.")] = "chair",
+    object: Annotated[str | None, typer.Option(help="Object (built-in or TOML file) [default: the recording's, else chair].")] = None,
     views: Annotated[int, typer.Option(min=7, help="Test views (test background pool), stratified by visibility.")] = 500,
     seed: Annotated[int, typer.Option(help="Seed of the test views.")] = 0,
     threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 2,
     json_out: Annotated[Path | None, typer.Option("--json", help="Also write the table as JSON.")] = None,
     recording: Annotated[Path | None, typer.Option(
         help="Evaluate on the frames of this MCAP recording (with ground truth) instead of test views.")] = None,
+    photos: Annotated[Path | None, typer.Option(help="Evaluate on views cut from labelled photos (a target's folder or "
+                                                     "a COCO JSON), as 'compare --photos' makes them.")] = None,
+    calib: Annotated[Path | None, typer.Option(help="With --photos: the calibration of their camera.")] = None,
 ) -> None:
     """Keypoint accuracy of a model: PCK@0.05 / @0.1 of N per visibility bin, for points inside
     ("in") and outside ("out", on the canvas) the input image, and the mean peak value of correct
@@ -401,7 +486,8 @@ def evaluate_heatmaps(
     heatmap cost from the true pose stays within 5 deg / 5% (low: the network loses those frames;
     high but badly tracked: the tracker does).
 
-    Example: [bold]oovpipe evaluate-heatmaps s0.5 --views 500[/bold]
+    Example: [bold]oovpipe evaluate-heatmaps s0.5 --views 500[/bold];
+    [bold]oovpipe evaluate-heatmaps s0.5 --object chessboard --photos DIR --calib CAL.yaml --views 350[/bold]
     """
     import json
 
@@ -412,6 +498,7 @@ def evaluate_heatmaps(
     from oovpipe.evaluate.heatmap_accuracy import evaluate_recording
     from oovpipe.heatmaps.onnx import OnnxHeatmapper
     from oovpipe.models import resolve_model
+    from oovpipe.objects import load_object
 
     cols = ["in_pck05", "in_pck10", "out_pck05", "out_pck10", "peak_correct", "peak_wrong"]
     heads = ["vis", "views", "in@.05", "in@.1", "out@.05", "out@.1", "peak ok", "peak bad"]
@@ -419,20 +506,32 @@ def evaluate_heatmaps(
         from oovpipe.io.mcap_source import McapSource
 
         src = McapSource(recording)
-        obj_name = src.object_name
-        m = OnnxHeatmapper(resolve_model(model, obj_name or object), threads=threads)
-        if obj_name and obj_name != m.object_name:
-            raise UserError(f"{m.path}: a model of {m.object_name!r}, but {recording} shows {obj_name!r}; pick a {obj_name} model")
+        obj = load_object(object or src.object_name or "chair")
+        m = OnnxHeatmapper(resolve_model(model, obj.name), threads=threads)
+        if src.object_name and src.object_name != m.object_name:
+            raise UserError(f"{m.path}: a model of {m.object_name!r}, but {recording} shows {src.object_name!r}; "
+                            f"pick a {src.object_name} model")
+        m.check_object(obj, f"--object {object or obj.name}")
         with _progress() as prog:
             task = prog.add_task(f"heatmaps {recording.name}", total=len(src), info="")
-            res = evaluate_recording(m, src, progress=lambda i: prog.update(task, completed=i))
+            res = evaluate_recording(m, src, progress=lambda i: prog.update(task, completed=i), obj=obj)
         title = f"{m.path.name} on {recording.name}: s = {m.s}, {res['views']} frames, {res['ms_per_view']:.1f} ms/frame"
         cols, heads = cols + ["off_peak", "gt_optimum_tracked"], heads + ["off peak", "opt@gt"]
         heads[1] = "frames"
     else:
-        m = OnnxHeatmapper(resolve_model(model, object), threads=threads)
-        res = run_eval(m, views, seed)
-        title = f"{m.path.name}: s = {m.s}, {res['views']} test views, {res['ms_per_view']:.1f} ms/view"
+        obj = load_object(object or "chair")
+        m = OnnxHeatmapper(resolve_model(model, obj.name), threads=threads)
+        m.check_object(obj, f"--object {object or obj.name}")
+        tv, what = None, "test views"
+        if photos is not None:
+            from oovpipe.evaluate.compare import CompareConfig, photo_views
+
+            cfg = CompareConfig(models=(), object=obj.name, views=views, seed=seed, photos=photos, calib=calib,
+                                out=Path("runs") / f"compare-{obj.name}-optimise-photos")
+            cfg.out.mkdir(parents=True, exist_ok=True)
+            tv, what = photo_views(cfg, obj, m.N)[0], f"views of the photos in {photos}"
+        res = run_eval(m, views, seed, obj=obj, tv=tv)
+        title = f"{m.path.name}: s = {m.s}, {res['views']} {what}, {res['ms_per_view']:.1f} ms/view"
     t = Table(title=title)
     for c in heads:
         t.add_column(c, justify="right")
@@ -454,11 +553,16 @@ def compare(
     out: Annotated[Path | None, typer.Option(help="Output folder [default: runs/compare-<object>-<tracker>].")] = None,
     references: Annotated[bool, typer.Option(help="Add reference rows: oracle_s<s> (perfect maps per s), epnp-gt.")] = True,
     threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 2,
+    photos: Annotated[Path | None, typer.Option(help="Views cut from real photos instead of renders: a folder of "
+                                                     "photos of a self-labelling target, or a COCO keypoints JSON.")] = None,
+    calib: Annotated[Path | None, typer.Option(help="With --photos: the calibration of their camera.")] = None,
 ) -> None:
     """The paper's pose-recovery experiment: per visibility bin, median reprojection, translation
-    and rotation errors, ADD@10%, 2D@5px and failures, per model; results.json and plot.png.
+    and rotation errors, ADD@10%, 2D@5px, success (5 deg and 5%) and failures, per model;
+    results.json and plot.png. With --photos the views are cut from labelled real photos the same way.
 
-    Example: [bold]oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5 --views 2500[/bold]
+    Example: [bold]oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5 --views 2500[/bold];
+    [bold]oovpipe compare s0.5 s1 --object chessboard --photos DIR --calib CAL.yaml --views 350[/bold]
     """
     import time
 
@@ -468,9 +572,9 @@ def compare(
     from oovpipe.evaluate.compare import CompareConfig
     from oovpipe.evaluate.compare import compare as run_compare
 
-    out = out or Path("runs") / f"compare-{object}-{tracker.value}"
+    out = out or Path("runs") / f"compare-{object}-{tracker.value}{'-photos' if photos else ''}"
     cfg = CompareConfig(models=tuple(models), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
-                        references=references, threads=threads)
+                        references=references, threads=threads, photos=photos, calib=calib)
     t0 = time.time()
     with _progress() as bar:
         tasks = {}
@@ -487,6 +591,7 @@ def compare(
                             ("rot_deg", "median rotation error (deg)", "{:.1f}"),
                             ("add10", "ADD accuracy at 10% of the diameter", "{:.2f}"),
                             ("proj5", "2D-projection accuracy at 5 px", "{:.2f}"),
+                            ("success", "success rate (rotation < 5 deg and translation < 5%)", "{:.2f}"),
                             ("fail", "failure rate (no pose or rotation error > 30 deg)", "{:.2f}")):
         t = Table(title=title)
         t.add_column("model", no_wrap=True, min_width=max(map(len, res["models"])))

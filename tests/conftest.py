@@ -59,3 +59,25 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
     return Rotation.random(random_state=int(rng.integers(1 << 31))).as_matrix()
+
+
+@pytest.fixture(scope="session")
+def tiny_chessboard_model(tmp_path_factory) -> Path:
+    """A tiny-config chessboard ReNet trained for 2 steps and exported."""
+    pytest.importorskip("torch")
+    import os
+
+    from oovpipe.nn.export import export
+    from oovpipe.nn.train import TrainConfig, train
+
+    d = tmp_path_factory.mktemp("chessboard_models")
+    cfg = TrainConfig(object="chessboard", config="tiny", steps=2, batch=2, full_views=10, val_views=4, val_every=2,
+                      threads=1)
+    cwd = os.getcwd()
+    os.chdir(d)
+    try:
+        train(cfg, d / "chessboard_s0.5.pt", resume=False)
+    finally:
+        os.chdir(cwd)
+    export(d / "chessboard_s0.5.pt", d / "chessboard_s0.5.onnx")
+    return d / "chessboard_s0.5.onnx"

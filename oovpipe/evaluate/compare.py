@@ -5,6 +5,7 @@ poses per model are computed once and cached, then metrics come from the cache i
 from __future__ import annotations
 
 import json
+import re
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -13,7 +14,7 @@ import cv2
 import numpy as np
 
 from oovpipe.evaluate.heatmap_accuracy import run_network
-from oovpipe.evaluate.views import BIN_EDGES, ViewSet, bin_of, make_test_views
+from oovpipe.evaluate.views import BIN_EDGES, ViewSet, bin_of, make_photo_views, make_test_views
 from oovpipe.geometry import Camera, Pose, apply_affine, in_image, pose_error, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.onnx import OnnxHeatmapper
@@ -25,6 +26,7 @@ from oovpipe.synth.views import FULL_HFOV, gaussian_heatmaps
 
 STAGES = ("optimise", "pnp", "particle")
 FAIL_ROT_DEG = 30.0
+SUCCESS_ROT_DEG, SUCCESS_TRANS_PCT = 5.0, 5.0   # a view's pose "succeeds" within both
 
 
 @dataclass(frozen=True)
@@ -39,12 +41,15 @@ class CompareConfig:
     threads: int = 2
     models_dir: Path = Path("models")
     extra: dict = field(default_factory=dict)
+    photos: Path | None = None       # labelled real photos (a target's folder or a COCO JSON) instead of renders
+    calib: Path | None = None        # their camera's calibration
 
 
 def prior_pose(obj: ObjectModel) -> Pose:
-    """The mean viewpoint of the view distribution: in front, mid elevation, at the mean distance."""
+    """The mean viewpoint of the object's viewing envelope, at the mean distance of the views."""
     r = obj.diameter / 2 / np.tan(np.radians(FULL_HFOV) / 2) * 1.175
-    el, az = 0.525, -np.pi / 2
+    el = np.radians(np.mean(obj.view_elevation_deg))
+    az = -np.pi / 2 + np.radians(np.mean(obj.view_azimuth_deg))
     eye = obj.centre + r * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     return Pose.look_at(eye, obj.centre)
 
@@ -71,7 +76,65 @@ def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str) -> tupl
 
 
 def is_reference(name: str) -> bool:
-    return name == "epnp-gt" or name.startswith("oracle_s")
+    return name in ("epnp-gt", CLASSIC) or name.startswith("oracle_s")
+
+
+CLASSIC = "findchessboard-pnp"
+
+
+def _classic(tv: ViewSet, obj: ObjectModel, N: int) -> dict:
+    """What a user would try first on a chessboard: cv2.findChessboardCorners + cornerSubPix on the
+    view's field of view at the camera's own resolution (from the photo where there is one, else
+    the N x N view), IPPE on the corners mapped back; it needs the whole pattern in view."""
+    from oovpipe.geometry import invert_affine
+    from oovpipe.io.photos import chessboard_pose
+
+    V = len(tv.images)
+    R, t, ok = np.zeros((V, 3, 3)), np.zeros((V, 3)), np.zeros(V, bool)
+    t0 = time.perf_counter()
+    for i in range(V):
+        A = tv.A[i]
+        if tv.photos is not None:
+            scale = float(np.sqrt(abs(np.linalg.det(A[:, :2]))))
+            A = A / scale                               # the same field of view, 1 photo px per px
+            size = int(np.ceil(N / scale))
+            img = cv2.warpAffine(tv.photos[tv.source[i]], A, (size, size), flags=cv2.INTER_LINEAR)
+        else:
+            img = tv.images[i]
+        gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+        Ainv = invert_affine(A)
+        found = chessboard_pose(gray, obj, tv.K, lambda p, Ainv=Ainv: apply_affine(Ainv, p))
+        if found is not None:
+            R[i], t[i], ok[i] = found[0].R, found[0].t, True
+    return {"R": R, "t": t, "ok": ok, "prior": np.zeros(V, bool), "ms_net": 0.0,
+            "ms_stage": 1000 * (time.perf_counter() - t0) / V}
+
+
+def photo_views(cfg: CompareConfig, obj: ObjectModel, N: int, progress=None) -> tuple[ViewSet, str]:
+    """Views cut from labelled photos (cached by the photos' names, sizes and times): the view set
+    and its cache file's name."""
+    import hashlib
+
+    from oovpipe.errors import UserError
+    from oovpipe.io.calibration import load_calibration
+    from oovpipe.io.photos import image_files, load_photos
+
+    if cfg.calib is None:
+        raise UserError("--photos needs --calib CAL.yaml, the calibration of the camera that took them")
+    camera = load_calibration(cfg.calib)
+    src = Path(cfg.photos)
+    files = [src] if src.suffix.lower() == ".json" else image_files(src)
+    h = hashlib.sha1(Path(cfg.calib).read_bytes())
+    for f in files:
+        st = f.stat()
+        h.update(f"{f.name}-{st.st_size}-{int(st.st_mtime)}".encode())
+    vpath = cfg.out / f"views-photos-{obj.name}-{cfg.views}-{cfg.seed}-N{N}-{h.hexdigest()[:8]}.npz"
+    if vpath.exists():
+        return ViewSet.load(vpath), vpath.name
+    photos = load_photos(src, camera, obj)
+    tv = make_photo_views(photos, camera, obj, cfg.views, N, cfg.seed, progress)
+    tv.save(vpath)
+    return tv, vpath.name
 
 
 def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: int, stage: str,
@@ -132,6 +195,7 @@ def metrics(poses: dict, tv: ViewSet, obj: ObjectModel) -> list[dict]:
         add[i] = np.linalg.norm(est.apply(verts) - gt.apply(verts), axis=1).mean()
         proj5[i] = np.linalg.norm(project(cam, est, verts) - project(cam, gt, verts), axis=1).mean()
     fail = ~poses["ok"] | (rot > FAIL_ROT_DEG)
+    success = poses["ok"] & (np.nan_to_num(rot, nan=np.inf) < SUCCESS_ROT_DEG) & (np.nan_to_num(tr, nan=np.inf) < SUCCESS_TRANS_PCT)
     bins = bin_of(tv.visible)
     rows = []
     for b in range(len(BIN_EDGES) - 1):
@@ -146,6 +210,7 @@ def metrics(poses: dict, tv: ViewSet, obj: ObjectModel) -> list[dict]:
                      "add10": float(np.mean(np.nan_to_num(add[sel], nan=np.inf) < 0.1 * obj.diameter)) if sel.any() else float("nan"),
                      "proj5": float(np.mean(np.nan_to_num(proj5[sel], nan=np.inf) < 5.0)) if sel.any() else float("nan"),
                      "fail": float(fail[sel].mean()) if sel.any() else float("nan"),
+                     "success": float(success[sel].mean()) if sel.any() else float("nan"),
                      "prior_init": float(poses["prior"][sel].mean()) if sel.any() else float("nan")})
     return rows
 
@@ -164,12 +229,16 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
         raise UserError(f"models have different input sizes {sorted(Ns)}; compare models of one config at a time")
     N = Ns.pop()
     cfg.out.mkdir(parents=True, exist_ok=True)
-    vpath = cfg.out / f"views-{obj.name}-{cfg.views}-{cfg.seed}-N{N}.npz"
-    if vpath.exists():
-        tv = ViewSet.load(vpath)
+    if cfg.photos is not None:
+        tv, vname = photo_views(cfg, obj, N)
+        vpath = cfg.out / vname
     else:
-        tv = make_test_views(obj, cfg.views, N, cfg.seed)
-        tv.save(vpath)
+        vpath = cfg.out / f"views-{obj.name}-{cfg.views}-{cfg.seed}-N{N}.npz"
+        if vpath.exists():
+            tv = ViewSet.load(vpath)
+        else:
+            tv = make_test_views(obj, cfg.views, N, cfg.seed)
+            tv.save(vpath)
     results = {}
     # loop 1: poses per model, cached (keyed by model file, its size and time, and the stage)
     entries = [(name, m, m.s) for name, m in models.items()]
@@ -178,8 +247,10 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
         # they lose the points that leave the image, which is the paper's argument for s < 1
         scales = sorted({m.s for m in models.values()} or {0.5}, reverse=True)
         entries += [(oracle_name(s), None, s) for s in scales] + [("epnp-gt", None, None)]
+        if obj.target_corners is not None:
+            entries.append((CLASSIC, None, None))
     for name, m, s in entries:
-        key = f"{name}-{cfg.tracker}"
+        key = re.sub(r"[^\w.+-]", "_", f"{name}-{cfg.tracker}")   # a model path names a file too
         cache = cfg.out / f"poses-{key}.npz"
         # what the cached poses depend on: the model file, or for the references their s
         stamp = f"s{s}" if m is None else f"{m.path.stat().st_size}-{int(m.path.stat().st_mtime)}"
@@ -189,6 +260,8 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
         else:
             if name == "epnp-gt":
                 poses = _epnp_gt(tv, obj, N)
+            elif name == CLASSIC:
+                poses = _classic(tv, obj, N)
             elif m is None:
                 sigma = 4.0 * N / 128
 

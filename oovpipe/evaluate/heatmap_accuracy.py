@@ -25,9 +25,12 @@ def run_network(model: OnnxHeatmapper, images: np.ndarray, batch: int = 32, prog
     return np.concatenate(out)
 
 
-def evaluate_heatmaps(model: OnnxHeatmapper, views: int = 500, seed: int = 0, progress=None) -> dict:
-    obj = load_object(model.object_name)
-    tv = make_test_views(obj, views, model.N, seed)
+def evaluate_heatmaps(model: OnnxHeatmapper, views: int = 500, seed: int = 0, progress=None, obj=None,
+                      tv=None) -> dict:
+    """PCK on ``views`` test views of ``obj`` (default: the model's built-in object), or on the
+    given view set ``tv`` (e.g. views cut from photos)."""
+    obj = obj or load_object(model.object_name)
+    tv = tv if tv is not None else make_test_views(obj, views, model.N, seed)
     t0 = time.perf_counter()
     maps = run_network(model, tv.images, progress=progress)
     ms = 1000 * (time.perf_counter() - t0) / len(tv.images)
@@ -46,7 +49,7 @@ def _table(model: OnnxHeatmapper, maps: np.ndarray, kp_in: np.ndarray, vis: np.n
     return pck_table(err, vals, inside, canvas, vis, model.N), vals, canvas
 
 
-def evaluate_recording(model: OnnxHeatmapper, src, progress=None) -> dict:
+def evaluate_recording(model: OnnxHeatmapper, src, progress=None, obj=None) -> dict:
     """The same table on every frame of a recording with ground truth (an ``McapSource``); the
     visible fraction is the frame's, "in" means inside the network's input square (the frame's
     centre crop). Per bin also ``gt_optimum_tracked``: the share of frames where minimising the
@@ -62,7 +65,7 @@ def evaluate_recording(model: OnnxHeatmapper, src, progress=None) -> dict:
     from oovpipe.track import TRACKED_ROT_DEG, TRACKED_TRANS_PCT
 
     path = src.path
-    obj = load_object(model.object_name)
+    obj = obj or load_object(model.object_name)
     maps, kp, vis, held = [], [], [], []
     cfg = OptimiserConfig()
     spent = 0.0   # in the network (and its crop), not in the cost minimisation

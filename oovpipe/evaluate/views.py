@@ -8,11 +8,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
-from oovpipe.geometry import Camera, Pose
+from oovpipe.geometry import Camera, Pose, apply_affine
 from oovpipe.objects import ObjectModel
-from oovpipe.synth.views import full_view_camera, make_view, render_full_views
+from oovpipe.synth.views import FullView, full_view_camera, make_view, render_full_views, sample_affine
 
 BIN_EDGES = np.round(np.arange(0.3, 1.01, 0.1), 2)  # 0.3, 0.4, ..., 1.0
 TEST_SEED_OFFSET = 100_003                           # full views never rendered for training
@@ -33,6 +34,8 @@ class ViewSet:
     K: np.ndarray
     width: int
     height: int
+    source: np.ndarray | None = None    # [V] index of the photo a view was cut from (photo views)
+    photos: np.ndarray | None = None    # [P x H x W x 3] the undistorted photos themselves
 
     @property
     def camera(self) -> Camera:
@@ -43,14 +46,16 @@ class ViewSet:
 
     def save(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
+        extra = {} if self.source is None else {"source": self.source, "photos": self.photos}
         np.savez_compressed(path, object=self.object, images=self.images, A=self.A, R=self.R, t=self.t,
-                            visible=self.visible, K=self.K, size=[self.width, self.height])
+                            visible=self.visible, K=self.K, size=[self.width, self.height], **extra)
 
     @staticmethod
     def load(path: Path) -> ViewSet:
         z = np.load(path)
         return ViewSet(str(z["object"]), z["images"], z["A"], z["R"], z["t"], z["visible"], z["K"],
-                         int(z["size"][0]), int(z["size"][1]))
+                       int(z["size"][0]), int(z["size"][1]), z["source"] if "source" in z else None,
+                       z["photos"] if "photos" in z else None)
 
 
 def make_test_views(obj: ObjectModel, count: int, N: int, seed: int = 0, progress=None) -> ViewSet:
@@ -71,6 +76,60 @@ def make_test_views(obj: ObjectModel, count: int, N: int, seed: int = 0, progres
                      np.stack([fulls[v.full_index].pose.R for v in views]),
                      np.stack([fulls[v.full_index].pose.t for v in views]),
                      np.array([v.visible_fraction for v in views]), cam.K, cam.width, cam.height)
+
+
+def photo_visible_fraction(kp_in: np.ndarray, A: np.ndarray, width: int, height: int, N: int) -> float:
+    """The paper's visible fraction for a crop of a photo: the share of the keypoints' convex hull
+    (input px) that lies inside the N x N crop *and* inside the photo (a crop reaching past the
+    photo's edge sees nothing there)."""
+    pts = np.asarray(kp_in, np.float32)
+    if not np.isfinite(pts).all():
+        return 0.0
+    hull = cv2.convexHull(pts)
+    area = cv2.contourArea(hull)
+    if area <= 1e-9:
+        return 0.0
+    crop = np.array([[0, 0], [N, 0], [N, N], [0, N]], np.float32)
+    photo = apply_affine(A, np.array([[0, 0], [width, 0], [width, height], [0, height]], float)).astype(np.float32)
+    if cv2.contourArea(photo, oriented=True) < 0:
+        photo = photo[::-1].copy()
+    a, inter = cv2.intersectConvexConvex(hull, crop)
+    if a <= 0:
+        return 0.0
+    b, _ = cv2.intersectConvexConvex(inter.astype(np.float32), photo)
+    return float(b / area)
+
+
+def make_photo_views(photos, camera: Camera, obj: ObjectModel, count: int, N: int, seed: int = 0,
+                     progress=None) -> ViewSet:
+    """The same protocol on labelled real photos (``io.photos.LabelledPhoto``): each view a random
+    rotation, zoom and shift of one (undistorted) photo cropped to N x N, stratified over the
+    visibility bins 0.3-1.0 by ``photo_visible_fraction``; the photos taken in turn."""
+    rng = np.random.default_rng(seed + TEST_SEED_OFFSET + 2)
+    fulls = [FullView(p.image, np.full(p.image.shape[:2], 255, np.uint8), p.keypoints, p.pose) for p in photos]
+    nb = len(BIN_EDGES) - 1
+    images, As, vis, src = [], [], [], []
+    for i in range(count):
+        k = i % len(fulls)
+        target = float(BIN_EDGES[i % nb] + 0.05)
+        best = None
+        for _ in range(300):
+            A, _ = sample_affine(fulls[k], N, rng)
+            v = photo_visible_fraction(apply_affine(A, fulls[k].keypoints), A, camera.width, camera.height, N)
+            if best is None or abs(v - target) < abs(best[1] - target):
+                best = (A, v)
+            if abs(v - target) <= 0.045:
+                break
+        A, v = best
+        images.append(cv2.warpAffine(fulls[k].rgb, A, (N, N), flags=cv2.INTER_AREA if A[0, 0] < 1 else cv2.INTER_LINEAR))
+        As.append(A)
+        vis.append(v)
+        src.append(k)
+        if progress:
+            progress(i)
+    return ViewSet(obj.name, np.stack(images), np.stack(As), np.stack([photos[k].pose.R for k in src]),
+                   np.stack([photos[k].pose.t for k in src]), np.array(vis), camera.K, camera.width, camera.height,
+                   np.array(src), np.stack([p.image for p in photos]))
 
 
 def bin_of(visible: np.ndarray) -> np.ndarray:

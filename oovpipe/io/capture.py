@@ -61,7 +61,7 @@ def image_files(folder: Path) -> list[Path]:
     """The images in ``folder`` (by extension), sorted by name; a ``UserError`` when there are none."""
     folder = Path(folder)
     if not folder.is_dir():
-        raise UserError(f"{folder}: no such folder; --images takes a folder of images")
+        raise UserError(f"{folder}: no such folder; give a folder of images")
     files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTS)
     if not files:
         raise UserError(f"{folder}: no images in this folder ({', '.join(IMAGE_EXTS)}); give the folder that holds them")

@@ -73,6 +73,21 @@ class ObjectModel:
     # ``track``'s default --in-view-points: from this many keypoints in the frame the s1 network
     # runs alone; below it s0.5 with s1's support ([tracking] in_view_points in the TOML)
     in_view_points: int = 4
+    # a printed chessboard target ([target] chessboard = [cols, rows] inner corners, square = m):
+    # its corners label a photo by themselves (``oovpipe label``); None for other objects
+    target_corners: tuple[int, int] | None = None
+    target_square: float = 0.0
+    # whether the particle filter polishes its estimate on the heatmaps ([tracking] refine; None:
+    # where the keypoints span 3D, see ``pose.particle_filter.keypoints_span_3d``)
+    refine: bool | None = None
+
+    def target_grid(self) -> np.ndarray:
+        """The target's inner corners in the object frame, in ``cv2.findChessboardCorners`` order:
+        row by row along +x from (-(cols-1)/2, +(rows-1)/2) squares, rows towards -y: [cols*rows x 3]."""
+        cols, rows = self.target_corners
+        q = self.target_square
+        return np.array([[(c - (cols - 1) / 2) * q, ((rows - 1) / 2 - r) * q, 0.0]
+                         for r in range(rows) for c in range(cols)])
 
     @property
     def diameter(self) -> float:
@@ -255,7 +270,21 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
     if not isinstance(in_view, int) or isinstance(in_view, bool) or not 1 <= in_view <= len(pts):
         raise UserError(f"{where}: field 'tracking.in_view_points' must be a whole number from 1 to {len(pts)} "
                         "(its keypoints)")
-    return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el, in_view)
+    refine = tracking.get("refine") if isinstance(tracking, dict) else None
+    if refine is not None and not isinstance(refine, bool):
+        raise UserError(f"{where}: field 'tracking.refine' must be true or false")
+    target = data.get("target")
+    corners, square = None, 0.0
+    if target is not None:
+        try:
+            corners = tuple(int(x) for x in target["chessboard"])
+            square = float(target["square"])
+            if len(corners) != 2 or min(corners) < 2 or not square > 0:
+                raise ValueError
+        except (TypeError, ValueError, KeyError):
+            raise UserError(f"{where}: [target] needs chessboard = [cols, rows] (inner corners, 2 or more) "
+                            "and square = side in metres") from None
+    return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el, in_view, corners, square, refine)
 
 
 BUILTINS = ("chair", "screen", "keyboard", "chessboard")

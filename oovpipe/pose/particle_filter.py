@@ -80,7 +80,8 @@ class ParticleFilter:
 
     def reset(self, camera: Camera, obj: ObjectModel, init: Pose | None) -> None:
         self.camera, self.obj = camera, obj
-        self.refine = keypoints_span_3d(obj) if self.cfg.refine is None else self.cfg.refine
+        by_object = keypoints_span_3d(obj) if obj.refine is None else obj.refine
+        self.refine = by_object if self.cfg.refine is None else self.cfg.refine
         self.t = self.q = None
         self.velocity = (np.zeros(3), np.zeros(3))
         self.weak = 0

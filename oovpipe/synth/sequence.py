@@ -22,7 +22,8 @@ START_NS = 1_700_000_000_000_000_000  # a fixed epoch so that files are reproduc
 
 def synthesize(obj: ObjectModel, out: Path, trajectory: str = "approach", frames: int = 300, seed: int = 0,
                width: int = 640, height: int = 480, hfov_deg: float = 60.0, pool: str = "test",
-               jpeg_quality: int = 60, progress: Callable[[int], None] | None = None) -> list[float]:
+               jpeg_quality: int = 60, progress: Callable[[int], None] | None = None,
+               closest: float | None = None) -> list[float]:
     """Write ``frames`` frames to ``out``; returns the visible fraction of each frame.
 
     The background is one test-pool image for the whole sequence (a static scene), and the
@@ -30,13 +31,14 @@ def synthesize(obj: ObjectModel, out: Path, trajectory: str = "approach", frames
     """
     rng = np.random.default_rng(seed)
     camera = Camera.from_fov(width, height, hfov_deg)
-    poses = GENERATORS[trajectory](obj, frames, rng)
+    poses = GENERATORS[trajectory](obj, frames, rng, **({} if closest is None else {"closest": closest}))
     # the background is out of focus, as behind a close object (and it keeps the files small)
     bg_full = cv2.GaussianBlur(backgrounds.sample(rng, pool, 2 * width, 2 * height), (0, 0), 2.0)
     cfg = RenderConfig(pool=pool, blur_prob=0.0, noise_std=(0.0, 0.0))
     meta = {"object": obj.name, "generator": "oovpipe synth",
             "params": json.dumps({"trajectory": trajectory, "frames": frames, "seed": seed, "width": width,
-                                  "height": height, "hfov_deg": hfov_deg, "pool": pool}, sort_keys=True)}
+                                  "height": height, "hfov_deg": hfov_deg, "pool": pool}
+                                 | ({} if closest is None else {"closest": closest}), sort_keys=True)}
     vis = []
     with RecordingWriter(out, meta, jpeg_quality=jpeg_quality) as w:
         w.calibration(camera, START_NS)

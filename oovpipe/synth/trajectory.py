@@ -36,16 +36,27 @@ def _jitter(poses: list[Pose], rng: np.random.Generator, scale: float, rot_deg: 
     return [Pose(Rotation.from_rotvec(r).as_matrix() @ p.R, p.t + d) for p, r, d in zip(poses, dr, dt)]
 
 
-def approach(obj: ObjectModel, n: int, rng: np.random.Generator) -> list[Pose]:
+def _elevation(x: float, lo: float, hi: float, obj: ObjectModel) -> float:
+    """``x`` drawn from [lo, hi] rad, moved into the middle half of the object's elevation envelope
+    when that range is not inside it (a board seen from above)."""
+    env = np.radians(obj.view_elevation_deg)
+    if env[0] <= lo and hi <= env[1]:
+        return x
+    a, b = env[0] + 0.25 * (env[1] - env[0]), env[1] - 0.25 * (env[1] - env[0])
+    return a + (x - lo) / (hi - lo) * (b - a)
+
+
+def approach(obj: ObjectModel, n: int, rng: np.random.Generator, closest: float = 0.5) -> list[Pose]:
+    """``closest``: the final distance to the point looked at, in object diameters."""
     c, d = obj.centre, obj.diameter
     az0 = rng.uniform(-0.6, 0.6) - np.pi / 2          # start in front of the object (-y side)
-    el0 = rng.uniform(0.25, 0.55)
+    el0 = _elevation(rng.uniform(0.25, 0.55), 0.25, 0.55, obj)
     r0 = 1.5 * d
     focus = obj.keypoints[rng.integers(len(obj.keypoints))]
     focus = c + 0.6 * (focus - c)                      # look at a part of the object, not its centre
     az1 = az0 + rng.uniform(-0.5, 0.5)
-    el1 = el0 + rng.uniform(-0.15, 0.1)
-    r1 = 0.5 * d
+    el1 = float(np.clip(el0 + rng.uniform(-0.15, 0.1), *np.radians(obj.view_elevation_deg)))
+    r1 = closest * d
     s = _ease(np.linspace(0, 1, n) * 1.6)              # arrive at ~60% and stay close
     poses = []
     for x in s:
@@ -56,13 +67,14 @@ def approach(obj: ObjectModel, n: int, rng: np.random.Generator) -> list[Pose]:
     return _jitter(poses, rng, 0.01 * d, 1.0)
 
 
-def orbit(obj: ObjectModel, n: int, rng: np.random.Generator) -> list[Pose]:
+def orbit(obj: ObjectModel, n: int, rng: np.random.Generator, closest: float = 0.45) -> list[Pose]:
+    """``closest``: the nearest distance, in object diameters."""
     c, d = obj.centre, obj.diameter
     az0 = rng.uniform(0, 2 * np.pi)
     poses = []
     for k, x in enumerate(np.linspace(0, 1, n)):
         az = az0 + 2 * np.pi * x
-        r = d * (1.2 - 0.75 * np.sin(np.pi * x) ** 2)  # in and out again
+        r = d * (1.2 - (1.2 - closest) * np.sin(np.pi * x) ** 2)  # in and out again
         el = 0.4 + 0.15 * np.sin(2 * np.pi * x)
         target = c + (obj.keypoints[k * len(obj.keypoints) // n] - c) * 0.5 * np.sin(np.pi * x) ** 2
         eye = target + r * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
@@ -70,9 +82,9 @@ def orbit(obj: ObjectModel, n: int, rng: np.random.Generator) -> list[Pose]:
     return _jitter(poses, rng, 0.01 * d, 1.0)
 
 
-def handheld(obj: ObjectModel, n: int, rng: np.random.Generator) -> list[Pose]:
+def handheld(obj: ObjectModel, n: int, rng: np.random.Generator, closest: float = 0.5) -> list[Pose]:
     """An approach with much stronger shake, as a person walking up with a phone."""
-    poses = approach(obj, n, rng)
+    poses = approach(obj, n, rng, closest)
     return _jitter(poses, rng, 0.03 * obj.diameter, 3.0)
 
 
