@@ -303,6 +303,8 @@ def record(
     images: Annotated[Path | None, typer.Option(help="A folder of images instead of a camera.")] = None,
     object: Annotated[str | None, typer.Option(help="Object in view, stored in the metadata.")] = None,
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
+    ground_truth: Annotated[bool, typer.Option(help="With an --object whose [target] labels itself (chessboard): "
+                                                    "write each frame's pose from the target's corners where found.")] = False,
 ) -> None:
     """Record a camera, a video file or an image folder to MCAP (images + calibration).
     The raw images are kept with the calibration's distortion coefficients (plumb_bob or
@@ -315,22 +317,43 @@ def record(
 
     cam = load_calibration(calib)
     check_recordable(cam, str(calib))
+    labeller = None
+    if ground_truth:
+        import cv2
+
+        from oovpipe.io.photos import chessboard_pose
+        from oovpipe.io.undistort import Undistorter
+        from oovpipe.objects import load_object
+
+        target = load_object(object) if object else None
+        if target is None or target.target_corners is None:
+            raise UserError(f"--ground-truth needs an --object with a [target] that labels itself (chessboard), "
+                            f"not {object!r}")
+        und = Undistorter(cam)
+
+        def labeller(image):
+            found = chessboard_pose(cv2.cvtColor(und(image), cv2.COLOR_RGB2GRAY), target, cam.K)
+            return None if found is None else found[0]
     frames = _live_frames(camera, video, images, cam, max_frames)
     meta = {"generator": "oovpipe record", "source": str(camera if camera is not None else video or images)}
     if object:
         meta["object"] = object
-    n = 0
+    n = labelled = 0
     with RecordingWriter(out, meta) as w, _progress() as bar:
         task = bar.add_task(f"record {out.name}", total=max_frames, info="Ctrl-C to stop")
         w.calibration(cam, 0)
         try:
             for f in frames:
+                pose = labeller(f.image) if labeller else None
+                if pose is not None:
+                    w.pose(pose, f.timestamp)
+                    labelled += 1
                 w.image(f.image, f.timestamp)
                 n += 1
                 bar.advance(task)
         except KeyboardInterrupt:
             pass
-    typer.echo(f"wrote {out}: {n} frames")
+    typer.echo(f"wrote {out}: {n} frames" + (f", {labelled} with the target's pose" if ground_truth else ""))
 
 
 def _live_frames(camera, video, images, cam, max_frames):

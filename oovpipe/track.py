@@ -91,6 +91,12 @@ def run_track(frames: Iterable[Frame], heatmapper: Heatmapper, stage: PoseStage,
             heat = replace(heat, support=support(frame, A_support), support_weight=support_weight)
         t1 = time.perf_counter()
         est = stage(frame, heat)
+        if A is not None and est.extras.get("collapsed") and hasattr(stage, "redetect"):
+            # the object may have jumped out of the square around its last pose: look at the centre
+            heat_c = net(frame, None)
+            again = stage.redetect(frame, heat_c, est)
+            if again is not None:
+                heat, est = heat_c, again
         t2 = time.perf_counter()
         pose = est.pose if est.pose is not None else last
         err = vis = None

@@ -180,3 +180,18 @@ def test_zoom_recording_has_exact_ground_truth_and_is_tracked(photo_dir, tmp_pat
     assert r.returncode == 0, r.stderr
     summary = json.loads(out.read_text())
     assert summary["all"]["tracked"] >= 0.95, summary["all"]
+
+
+def test_photos_recorded_with_their_targets_pose_are_tracked_jump_by_jump(photo_dir, tmp_path):
+    """record --ground-truth labels each photo by its corners; track re-detects the board at every
+    jump from one photo to the next (perfect heatmaps: every photo within 5 deg / 5%)."""
+    rec = tmp_path / "photos.mcap"
+    r = run_cli("record", "--images", photo_dir, "--calib", photo_dir / "calibration.yaml", "--out", rec,
+                "--object", "chessboard", "--ground-truth")
+    assert r.returncode == 0, r.stderr
+    assert f"{len(POSES)} with the target's pose" in r.stdout
+    out = tmp_path / "summary.json"
+    r = run_cli("track", rec, "--oracle", "--no-log", "--summary-json", out)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(out.read_text())["all"]
+    assert s["frames"] == len(POSES) and s["tracked"] == 1.0, s

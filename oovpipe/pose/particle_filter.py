@@ -17,7 +17,7 @@ from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
 from oovpipe.pose.optimiser import OptimiserConfig, refine
-from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
+from oovpipe.pose.pnp import PnPConfig, _planar_poses, is_planar, plane_frame, pose_from_heatmaps
 
 WEIGHTINGS = ("sum", "loglik")
 MOTIONS = ("random_walk", "constant_velocity")
@@ -38,6 +38,8 @@ class ParticleConfig:
     init_rot_deg: float = 5.0
     lost_score: float = 0.05      # mean heatmap value at the estimate below which a frame is weak
     lost_frames: int = 5          # this many weak frames in a row: re-initialise
+    collapse: float = 0.5         # a score below this share of the recent median: try to re-detect now
+    score_window: int = 10        # frames in that median
     refine: bool | None = None    # polish the estimate by the optimiser's Newton steps (None: when
                                   # the keypoints are not coplanar, see ``keypoints_span_3d``)
     off_canvas: bool = True       # an off-canvas projection reads 1 - the map's maximum, not 0
@@ -82,9 +84,11 @@ class ParticleFilter:
         self.camera, self.obj = camera, obj
         by_object = keypoints_span_3d(obj) if obj.refine is None else obj.refine
         self.refine = by_object if self.cfg.refine is None else self.cfg.refine
+        self.planar = is_planar(obj.keypoints)
         self.t = self.q = None
         self.velocity = (np.zeros(3), np.zeros(3))
         self.weak = 0
+        self.scores: list[float] = []
         self.last: Pose | None = None
         if init is not None:
             self._spread(init, self.cfg.init_trans, self.cfg.init_rot_deg)
@@ -131,11 +135,15 @@ class ParticleFilter:
             prior = self.cfg.refine_prior / sd**2
         cfg = OptimiserConfig()
         better, _ = refine(heat, self.camera, self.obj, pose, cfg, cfg.track_sigmas, prior)
-        dR = better.R @ pose.R.T
-        dt = better.t - dR @ pose.t
+        self._shift_cloud(pose, better)
+        return better
+
+    def _shift_cloud(self, old: Pose, new: Pose) -> None:
+        """Move every particle by the correction that takes ``old`` to ``new`` (left-multiplied, in camera axes)."""
+        dR = new.R @ old.R.T
+        dt = new.t - dR @ old.t
         R = Rotation.from_matrix(dR) * Rotation.from_quat(self.q)
         self.q, self.t = R.as_quat(), self.t @ dR.T + dt
-        return better
 
     def _resample(self, w: np.ndarray) -> np.ndarray:
         """filterpy's systematic resampling draws its offset from numpy's global RNG: seed that from
@@ -148,6 +156,55 @@ class ParticleFilter:
             return systematic_resample(w)
         finally:
             np.random.set_state(state)
+
+    def _redetect(self, frame: Frame, heat: Heatmaps, pose: Pose | None, score: float) -> tuple[Pose, float] | None:
+        """PnP on the peaks of ``heat``; when its pose scores at least twice ``score`` (and above
+        ``lost_score``), the particles are spread around it: (pose, score), else None."""
+        cand, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), prefer=pose)
+        if cand is None or self._score(heat, cand) < max(2 * score, self.cfg.lost_score):
+            return None
+        self._spread(cand, self.cfg.init_trans, self.cfg.init_rot_deg)
+        cand = self._refine(heat, cand) if self.refine else cand
+        self.velocity, self.last = (np.zeros(3), np.zeros(3)), cand
+        return cand, self._score(heat, cand)
+
+    def redetect(self, frame: Frame, heat: Heatmaps, previous: Estimate) -> Estimate | None:
+        """A second look at a frame whose score collapsed, on other heatmaps of it (the tracker's
+        centre square): the re-detected estimate, or None."""
+        found = self._redetect(frame, heat, previous.pose, previous.score)
+        if found is None:
+            return None
+        pose, score = found
+        self.scores[-1:] = [score]
+        w = self.w
+        return Estimate(pose, score, {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w,
+                                      "ess": float(len(w)), "reinit": True, "collapsed": False})
+
+    def _other_tilt(self, heat: Heatmaps, pose: Pose) -> Pose:
+        """A plane seen from afar looks nearly the same tilted either way (IPPE's two poses): the
+        other one of the estimate's projections, polished, replaces it (and the cloud follows)
+        when it scores higher."""
+        uv = project_batch(self.camera.K, pose.R[None], pose.t[None], self.obj.keypoints)[0]
+        plane, tol = plane_frame(self.obj.keypoints)
+        best, best_score = pose, self._score(heat, pose)
+        for R, t, _ in _planar_poses(self.obj.keypoints, uv, self.camera.K, plane, tol):
+            other = Pose(R, t)
+            if np.linalg.norm(Rotation.from_matrix(other.R @ pose.R.T).as_rotvec()) < np.radians(2.0):
+                continue   # the estimate itself
+            if (other.apply(self.obj.keypoints)[:, 2] <= 0).any():
+                continue
+            cfg = OptimiserConfig()
+            other, _ = refine(heat, self.camera, self.obj, other, cfg, cfg.track_sigmas)
+            sc = self._score(heat, other)
+            if sc > best_score:
+                best, best_score = other, sc
+        if best is not pose:
+            self._shift_cloud(pose, best)
+        return best
+
+    def _score(self, heat: Heatmaps, pose: Pose) -> float:
+        """The mean heatmap value at the pose's projected keypoints."""
+        return float(heat.sample(project_batch(self.camera.K, pose.R[None], pose.t[None], self.obj.keypoints))[0].mean())
 
     def _init_from(self, frame: Frame, heat: Heatmaps) -> bool:
         pose, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig())
@@ -177,15 +234,30 @@ class ParticleFilter:
         pose = Pose.from_quat(q_est, t_est)
         if self.refine:
             pose = self._refine(heat, pose)
-        score = float(heat.sample(project_batch(self.camera.K, pose.R[None], pose.t[None], self.obj.keypoints))[0].mean())
+            if self.planar:
+                pose = self._other_tilt(heat, pose)
+        score = self._score(heat, pose)
+        jumped = collapsed = False
+        recent = np.median(self.scores) if self.scores else None
+        if not reinit and (score < self.cfg.lost_score or (recent is not None and score < self.cfg.collapse * recent)):
+            # the score collapsed: the camera may have jumped (a cut, the next photo); PnP on this
+            # frame's peaks re-detects the object, taken when it explains the heatmaps clearly better
+            found = self._redetect(frame, heat, pose, score)
+            if found is None:
+                collapsed = True
+            else:
+                pose, score = found
+                w, ess, jumped, reinit = self.w, float(len(self.w)), True, True
+        self.scores = (self.scores + [score])[-self.cfg.score_window:]
         extras = {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w, "ess": float(ess),
-                  "reinit": reinit}
+                  "reinit": reinit, "collapsed": collapsed}
         if self.last is not None:
             dR = Rotation.from_matrix(pose.R @ self.last.R.T).as_rotvec()
             self.velocity = (pose.t - self.last.t, dR)
         self.last = pose
-        idx = self._resample(w)
-        self.t, self.q = self.t[idx], self.q[idx]
+        if not jumped:
+            idx = self._resample(w)
+            self.t, self.q = self.t[idx], self.q[idx]
         self.weak = self.weak + 1 if score < self.cfg.lost_score else 0
         if self.weak >= self.cfg.lost_frames:  # lost: re-initialise from this frame's peaks next time
             extras["lost"] = True
