@@ -25,6 +25,7 @@ recordings:
     {{bin}}oovpipe synth chair --out recordings/chair.mcap --trajectory approach --frames 300 --seed 1 --overwrite
     {{bin}}oovpipe synth screen --out recordings/screen.mcap --trajectory approach --frames 300 --seed 1 --overwrite
     {{bin}}oovpipe synth keyboard --out recordings/keyboard.mcap --trajectory approach --frames 300 --seed 0 --overwrite
+    {{bin}}oovpipe synth chessboard --out recordings/chessboard.mcap --trajectory approach --frames 300 --seed 1 --closest 0.2 --overwrite
 
 # The shipped models: one `oovpipe train` command each, then `oovpipe export`, in queues of two
 # side by side on the two cores (1 torch thread each: ~1.2x the steps per second of one 2-thread
