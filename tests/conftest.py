@@ -1,5 +1,6 @@
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,22 @@ def tiny_model(tmp_path_factory) -> Path:
     (d / "models").mkdir()
     export(d / "chair_s0.5.pt", d / "models" / "chair_s0.5.onnx")
     return d / "models" / "chair_s0.5.onnx"
+
+
+def oovpipe(*args, cwd=None, timeout: float = 180) -> subprocess.CompletedProcess:
+    """The console script as a user runs it: ``python -m oovpipe ARGS`` in a subprocess."""
+    return subprocess.run([sys.executable, "-m", "oovpipe", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, cwd=cwd)
+
+
+def assert_one_line(r: subprocess.CompletedProcess, *names) -> str:
+    """Exit 2 and exactly one non-empty line on stderr, no traceback, naming each of ``names``."""
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2, (r.returncode, r.stderr[-3000:])
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr[-3000:]
+    for name in names:
+        assert str(name) in lines[0], lines[0]
+    return lines[0]
 
 
 def rerun_run(*args: str) -> subprocess.CompletedProcess:

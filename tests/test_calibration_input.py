@@ -1,12 +1,10 @@
 """Bad calibrations, photo folders and image sizes: the console script prints one line on stderr
 that names the file, and exits with 2 (no traceback)."""
 
-import subprocess
-import sys
-
 import cv2
 import numpy as np
 import pytest
+from conftest import assert_one_line, oovpipe
 
 from oovpipe.geometry import Camera
 from oovpipe.io.calibration import save_calibration
@@ -53,20 +51,6 @@ CALIBRATIONS = {
     "ros-not-a-mapping": ("- 50\n- 0\n- 32\n", "not a YAML mapping"),
     "twelve-coefficients": (_opencv(D="[0.1, -0.01, 0, 0, 0, 0, 0, 0, 0.001, 0, 0, 0]"), "no distortion_model name"),
 }
-
-
-def oovpipe(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "oovpipe", *map(str, args)], capture_output=True, text=True,
-                          timeout=120)
-
-
-def assert_one_line(r: subprocess.CompletedProcess, *names) -> str:
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert r.returncode == 2, (r.returncode, r.stderr)
-    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
-    for name in names:
-        assert str(name) in lines[0], lines[0]
-    return lines[0]
 
 
 @pytest.fixture

@@ -44,6 +44,32 @@ def session_options(threads: int):
     return opts
 
 
+def _checked_metadata(path: Path, meta: dict, session) -> tuple[tuple[str, ...], float, int, int]:
+    """(keypoint names, s, N, M) from a model's metadata, each checked against what it must be and
+    against the graph's input [B x 3 x N x N] and output [B x n x M x M] where those are fixed."""
+    fix = "re-export it with 'oovpipe export'"
+    try:
+        names = json.loads(meta["keypoint_names"])
+        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+            raise ValueError
+    except ValueError:
+        raise UserError(f"{path}: ONNX metadata keypoint_names {meta['keypoint_names'][:40]!r} is not a JSON list of "
+                        f"names; {fix}") from None
+    try:
+        s, N, M = float(meta["s"]), int(meta["N"]), int(meta["M"])
+        if not (0 < s <= 1 and N > 0 and M > 0):
+            raise ValueError
+    except ValueError:
+        raise UserError(f"{path}: ONNX metadata s {meta['s']!r}, N {meta['N']!r}, M {meta['M']!r} must be 0 < s <= 1 and "
+                        f"whole numbers of pixels; {fix}") from None
+    want_in, want_out = [3, N, N], [len(names), M, M]
+    got_in, got_out = list(session.get_inputs()[0].shape[1:]), list(session.get_outputs()[0].shape[1:])
+    for got, want, what in ((got_in, want_in, "input"), (got_out, want_out, "output")):
+        if len(got) != 3 or any(isinstance(g, int) and g != w for g, w in zip(got, want)):
+            raise UserError(f"{path}: the network's {what} is {got}, but its metadata says {want} (n keypoints, N, M); {fix}")
+    return tuple(names), s, N, M
+
+
 class OnnxHeatmapper:
     """:param path: an .onnx file written by ``oovpipe export``.
     :param threads: ONNX Runtime intra-op threads (0: its default).
@@ -69,9 +95,8 @@ class OnnxHeatmapper:
             raise UserError(f"{self.path}: ONNX metadata lacks {', '.join(missing)}; re-export it with 'oovpipe export'")
         self.metadata = dict(meta)
         self.object_name = meta["object"]
-        self.keypoint_names = tuple(json.loads(meta["keypoint_names"]))
-        self.s, self.N, self.M = float(meta["s"]), int(meta["N"]), int(meta["M"])
         self.arch = meta["arch"]
+        self.keypoint_names, self.s, self.N, self.M = _checked_metadata(self.path, meta, self.session)
         self.input_name = self.session.get_inputs()[0].name
 
     def check_object(self, obj: ObjectModel, where: str = "the recording") -> None:

@@ -19,7 +19,7 @@ class TorchHeatmapper:
         from oovpipe.nn.train import load_checkpoint, model_from_checkpoint
 
         self.torch = torch
-        self.model, cfg, obj = model_from_checkpoint(load_checkpoint(Path(ckpt)))
+        self.model, cfg, obj = model_from_checkpoint(load_checkpoint(Path(ckpt)), ckpt)
         self.model.to(device)
         self.device = device
         self.s, self.N = cfg.s, CONFIGS[cfg.config].N

@@ -78,18 +78,24 @@ def coco_full_views(obj: ObjectModel, coco_json: Path) -> list[FullView]:
         raise UserError(f"{coco_json}: not a COCO keypoints file ({e})") from None
     views = []
     for a in anns:
-        names = cats[a["category_id"]].get("keypoints", [])
+        try:
+            names = list(cats[a["category_id"]].get("keypoints", []))
+            kp = np.asarray(a["keypoints"], float).reshape(-1, 3)
+            path = Path(coco_json).parent / images[a["image_id"]]["file_name"]
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise UserError(f"{coco_json}: malformed annotation ({type(e).__name__}: {e}); give COCO keypoints "
+                            "with category_id, image_id and keypoints [x, y, v, ...]") from None
         if tuple(names) != obj.keypoint_names:
             raise UserError(f"{coco_json}: category keypoints {names} do not match the {obj.name} keypoints "
                             f"{list(obj.keypoint_names)}")
-        kp = np.asarray(a["keypoints"], float).reshape(-1, 3)
+        if len(kp) != len(obj.keypoints) or not np.isfinite(kp).all():
+            raise UserError(f"{coco_json}: an annotation has {len(kp)} keypoints (or non-finite ones) for the "
+                            f"{len(obj.keypoints)} of {obj.name}")
         if (kp[:, 2] == 0).any():
             continue  # not every point labelled: not a full view
-        im = images[a["image_id"]]
-        path = Path(coco_json).parent / im["file_name"]
-        bgr = cv2.imread(str(path))
+        bgr = cv2.imread(str(path)) if path.is_file() else None
         if bgr is None:
-            raise UserError(f"{path}: cannot read image listed in {coco_json}")
+            raise UserError(f"{path}: cannot read image listed in {coco_json}; put it there or fix its file_name")
         h, w = bgr.shape[:2]
         scale = FULL_SIZE / max(h, w)
         A = np.array([[scale, 0, (FULL_SIZE - scale * w) / 2], [0, scale, (FULL_SIZE - scale * h) / 2]])

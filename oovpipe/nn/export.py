@@ -29,7 +29,7 @@ class _Export(nn.Module):
 def export(ckpt_path: Path, out: Path, opset: int = 17) -> dict:
     """Write ``out`` and check it: onnx.checker, and ONNX Runtime against torch on one batch."""
     ckpt = load_checkpoint(ckpt_path)
-    model, cfg, obj = model_from_checkpoint(ckpt)
+    model, cfg, obj = model_from_checkpoint(ckpt, ckpt_path)
     N = CONFIGS[cfg.config].N
     wrapper = _Export(model).eval()
     x = torch.rand(2, 3, N, N, generator=torch.Generator().manual_seed(0))

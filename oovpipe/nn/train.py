@@ -104,18 +104,41 @@ def _dist_info() -> tuple[int, int]:
     return 0, 1
 
 
-def load_checkpoint(path: Path) -> dict:
+CHECKPOINT_KEYS = ("model", "optimizer", "scheduler", "step", "history", "train_config")
+
+
+def load_checkpoint(path: Path, need: tuple[str, ...] = CHECKPOINT_KEYS) -> dict:
+    """A checkpoint written by ``train``, checked to hold ``need`` (default: what resume and export
+    read; ``--init-from`` needs only the weights); anything else is a ``UserError`` naming ``path``."""
+    what = "give a .pt from 'oovpipe train'"
+    if not Path(path).is_file():
+        raise UserError(f"{path}: no such checkpoint; {what}")
     try:
-        return torch.load(path, map_location="cpu", weights_only=False)
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as e:
-        raise UserError(f"{path}: not an oovpipe checkpoint ({type(e).__name__}); give a .pt from 'oovpipe train'") from None
+        raise UserError(f"{path}: not an oovpipe checkpoint ({type(e).__name__}); {what}") from None
+    missing = [k for k in need if k not in ckpt] if isinstance(ckpt, dict) else list(need)
+    if missing:
+        raise UserError(f"{path}: not an oovpipe checkpoint (no {', '.join(missing)}); {what}")
+    types = {"model": dict, "train_config": dict, "step": int}
+    if any(not isinstance(ckpt[k], t) for k, t in types.items() if k in need):
+        raise UserError(f"{path}: not an oovpipe checkpoint (its model, train_config or step is of another type); {what}")
+    return ckpt
 
 
-def model_from_checkpoint(ckpt: dict) -> tuple[nn.Module, TrainConfig, ObjectModel]:
-    cfg = TrainConfig(**ckpt["train_config"])
+def model_from_checkpoint(ckpt: dict, path: Path | str = "checkpoint") -> tuple[nn.Module, TrainConfig, ObjectModel]:
+    try:
+        cfg = TrainConfig(**ckpt["train_config"])
+    except TypeError as e:
+        raise UserError(f"{path}: its train_config does not fit this oovpipe ({e}); retrain it") from None
     obj = load_object(cfg.object)
     model = build_model(cfg.arch, cfg.config, len(obj.keypoints))
-    model.load_state_dict(ckpt["model"])
+    try:
+        model.load_state_dict(ckpt["model"])
+    except (RuntimeError, TypeError, AttributeError) as e:
+        first = str(e).strip().splitlines()[:2]
+        raise UserError(f"{path}: its weights do not fit a {cfg.config} {cfg.arch} of {obj.name} "
+                        f"({' '.join(first)[:160]}); retrain it") from None
     return model.eval(), cfg, obj
 
 
@@ -180,9 +203,12 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
         ckpt = load_checkpoint(out)
         if ckpt["train_config"] != asdict(cfg):
             raise UserError(f"{out}: checkpoint was trained with another config; pass --out elsewhere or --no-resume")
-        model.load_state_dict(ckpt["model"])
-        opt.load_state_dict(ckpt["optimizer"])
-        sched.load_state_dict(ckpt["scheduler"])
+        try:
+            model.load_state_dict(ckpt["model"])
+            opt.load_state_dict(ckpt["optimizer"])
+            sched.load_state_dict(ckpt["scheduler"])
+        except (RuntimeError, ValueError, KeyError, TypeError) as e:
+            raise UserError(f"{out}: cannot resume from it ({type(e).__name__}); pass --out elsewhere or --no-resume") from None
         step, history, elapsed = ckpt["step"], ckpt["history"], ckpt.get("elapsed_s", 0.0)
     ddp = nn.parallel.DistributedDataParallel(model) if world > 1 else model
     rng = np.random.default_rng((cfg.seed, rank, step))
@@ -220,8 +246,8 @@ def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()
     `merge_h` columns, which take the heatmaps back in) is copied slice by slice for the keypoints
     both objects name, so a point added to an object starts from random weights, the others from
     what they had learnt."""
-    ckpt = load_checkpoint(ckpt_path)
-    src = ckpt["model"]
+    ckpt = load_checkpoint(ckpt_path, need=("model",))
+    src = {k: v for k, v in ckpt["model"].items() if isinstance(v, torch.Tensor)}
     own = model.state_dict()
     fit = {k: v for k, v in src.items() if k in own and own[k].shape == v.shape}
     old_names = list(ckpt.get("keypoint_names") or [])

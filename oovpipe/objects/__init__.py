@@ -187,7 +187,9 @@ def _load_mesh_file(path: Path, color) -> Mesh:
         raise UserError(f"{path}: cannot read mesh ({e}); give an OBJ, PLY or GLB file") from None
     v, f = np.asarray(loaded.vertices, float), np.asarray(loaded.faces, np.int64)
     if len(f) == 0:
-        raise UserError(f"{path}: mesh has no faces")
+        raise UserError(f"{path}: mesh has no faces; give an OBJ, PLY or GLB file of a triangle mesh")
+    if not np.isfinite(v).all():
+        raise UserError(f"{path}: mesh has non-finite vertex coordinates; fix the mesh file")
     F = len(f)
     colors = np.tile(np.asarray(color, np.uint8), (F, 1))
     image, uv = _uv_texture(loaded)
@@ -217,8 +219,14 @@ def _field(d: dict, key: str, where: str):
 
 def parse_object(data: dict, where: str, base_dir: Path | None = None) -> ObjectModel:
     name = _field(data, "name", where)
+    if not isinstance(name, str):
+        raise UserError(f"{where}: field 'name' must be a string")
     kp = _field(data, "keypoints", where)
+    if not isinstance(kp, dict):
+        raise UserError(f"{where}: 'keypoints' must be a table: [keypoints] with names = [...] and points = [[x, y, z], ...]")
     names = _field(kp, "names", where + " [keypoints]")
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise UserError(f"{where}: field 'keypoints.names' must be a list of strings")
     try:
         pts = np.asarray(_field(kp, "points", where + " [keypoints]"), float)
     except ValueError:
@@ -230,9 +238,13 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
     if not np.isfinite(pts).all():
         raise UserError(f"{where}: field 'keypoints.points' holds non-finite numbers")
     if "mesh" in data:
+        if not isinstance(data["mesh"], str):
+            raise UserError(f"{where}: field 'mesh' must be a file name (OBJ, PLY or GLB, relative to the TOML file)")
         mesh = _load_mesh_file((base_dir or Path.cwd()) / data["mesh"], data.get("color", [160, 160, 160]))
     else:
         parts = _field(data, "parts", where)
+        if not isinstance(parts, list) or not parts or not all(isinstance(p, dict) for p in parts):
+            raise UserError(f"{where}: 'parts' must be one or more [[parts]] tables (or give mesh = FILE)")
         meshes = []
         for i, p in enumerate(parts):
             pw = f"{where} [[parts]] #{i + 1}"
@@ -252,12 +264,20 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
             except (TypeError, ValueError):
                 raise UserError(f"{pw}: 'texture_extent' must be [width, height] in metres, both > 0") from None
             try:
-                meshes.append(box_mesh(_field(p, "center", pw), _field(p, "size", pw),
-                                       p.get("color", [160, 160, 160]), texture, picture, tuple(faces), extent))
-            except (ValueError, TypeError):
-                raise UserError(f"{pw}: 'center', 'size' and 'color' must be 3 numbers each") from None
+                center, size = (np.asarray(_field(p, k, pw), float) for k in ("center", "size"))
+                if center.shape != (3,) or size.shape != (3,) or not np.isfinite([center, size]).all():
+                    raise ValueError
+                meshes.append(box_mesh(center, size, p.get("color", [160, 160, 160]), texture, picture, tuple(faces),
+                                       extent))
+            except (ValueError, TypeError, OverflowError):
+                raise UserError(f"{pw}: 'center', 'size' and 'color' must be 3 finite numbers each (colour 0-255)") from None
         mesh = merge_meshes(meshes)
+    extent = np.ptp(mesh.vertices, axis=0) if len(mesh.vertices) else np.zeros(3)
+    if not np.isfinite(mesh.vertices).all() or not extent.max() > 0:
+        raise UserError(f"{where}: the object's mesh has non-finite or no extent; give parts of positive size in metres")
     views = data.get("views", {})
+    if not isinstance(views, dict):
+        raise UserError(f"{where}: 'views' must be a table: [views] azimuth_deg = [min, max], elevation_deg = [min, max]")
     try:
         az = tuple(float(x) for x in views.get("azimuth_deg", (-180.0, 180.0)))
         el = tuple(float(x) for x in views.get("elevation_deg", (3.0, 57.0)))
@@ -297,10 +317,17 @@ def load_object(name_or_path: str | Path) -> ObjectModel:
         text = data.joinpath(f"{name_or_path}.toml").read_text()
         return parse_object(tomllib.loads(text), f"built-in object {name_or_path}", Path(str(data)))
     path = Path(name_or_path)
-    if not path.exists():
+    if not path.is_file():
         raise UserError(f"{path}: no such object file; give a built-in ({', '.join(BUILTINS)}) or a TOML file")
     try:
         data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as e:
+        raise UserError(f"{path}: cannot read the object file ({type(e).__name__}); give a UTF-8 TOML file") from None
     except tomllib.TOMLDecodeError as e:
         raise UserError(f"{path}: not valid TOML ({e})") from None
-    return parse_object(data, str(path), path.parent)
+    try:
+        return parse_object(data, str(path), path.parent)
+    except (TypeError, ValueError, AttributeError, KeyError, IndexError, OverflowError) as e:
+        # the checks above name the common mistakes; this catches a field of a type none of them expects
+        raise UserError(f"{path}: a field has the wrong type ({type(e).__name__}: {e}); compare it with a built-in "
+                        "object's TOML (oovpipe/objects/data/chair.toml)") from None
