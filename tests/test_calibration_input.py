@@ -49,6 +49,7 @@ CALIBRATIONS = {
     "zero-width": (_opencv(w=0), "image size 0x48 is not positive"),
     "negative-height": (_opencv(h=-48), "is not positive"),
     "ros-not-a-mapping": ("- 50\n- 0\n- 32\n", "not a YAML mapping"),
+    "opencv-sequence": ("%YAML:1.0\n---\n- 50\n- 0\n", "not a mapping of named fields"),
     "twelve-coefficients": (_opencv(D="[0.1, -0.01, 0, 0, 0, 0, 0, 0, 0.001, 0, 0, 0]"), "no distortion_model name"),
 }
 

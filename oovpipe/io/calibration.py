@@ -95,10 +95,16 @@ def _node_values(node) -> np.ndarray | None:
     if node.isNone():
         return None
     if node.isMap():
-        m = node.mat()
-        if m is None:
+        # an !!opencv-matrix read by hand: OpenCV 5.1's FileNode.mat() on a malformed one (a key
+        # misspelt, rows x cols not the data's length) corrupts memory after its assertion, and the
+        # process dies later (fuzzed in tests/test_fuzz_readers.py)
+        rows, cols, data = (node.getNode(k) for k in ("rows", "cols", "data"))
+        if not (rows.isInt() and cols.isInt() and data.isSeq()):
             raise ValueError
-        return np.asarray(m, float).ravel()
+        values = _node_values(data)
+        if values.size != rows.real() * cols.real():
+            raise ValueError
+        return values
     if node.isSeq():
         items = [node.at(i) for i in range(node.size())]
         if not all(it.isReal() or it.isInt() for it in items):
@@ -128,6 +134,8 @@ def _opencv(path: Path) -> Camera:
         raise UserError(f"{path}: OpenCV cannot open it as FileStorage YAML; {_WHAT}")
     values = {}
     try:
+        if not fs.root().isMap():
+            raise UserError(f"{path}: the calibration is not a mapping of named fields; {_WHAT}")
         for key, (names, what) in _FIELDS.items():
             node = next((n for n in map(fs.getNode, names) if not n.isNone()), fs.getNode(names[0]))
             try:

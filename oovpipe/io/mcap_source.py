@@ -248,7 +248,11 @@ class McapSource:
 
     def _decoder(self, channel: Channel, schema: Schema | None):
         for factory in self._decoders:
-            dec = factory.decoder_for(channel.message_encoding, schema)
+            try:
+                dec = factory.decoder_for(channel.message_encoding, schema)
+            except Exception as e:  # a damaged schema record: protobuf and ROS 2 raise their own kinds
+                raise UserError(f"{self.path}: corrupt schema {schema.name if schema else ''!r} of {channel.topic} "
+                                f"({type(e).__name__}); re-record the file") from None
             if dec is not None:
                 return dec
         return None

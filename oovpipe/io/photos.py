@@ -39,6 +39,8 @@ class LabelledPhoto:
 
 def read_photo(path: Path, camera: Camera) -> np.ndarray:
     """The photo as RGB, checked against the calibration's size."""
+    if not Path(path).is_file():
+        raise UserError(f"{path}: no such photo; check the path (COCO file_name is relative to the JSON file)")
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None:
         raise UserError(f"{path}: cannot read image; give a PNG or JPEG")
@@ -151,24 +153,24 @@ def coco_photos(coco_json: Path, camera: Camera, obj: ObjectModel) -> list[Label
         data = json.loads(coco_json.read_text())
         cats = {c["id"]: c for c in data["categories"]}
         images = {im["id"]: im for im in data["images"]}
-        anns = data["annotations"]
+        anns = list(data["annotations"])
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise UserError(f"{coco_json}: not a COCO keypoints file ({type(e).__name__}: {e})") from None
     und = Undistorter(camera)
     photos = []
     for a in anns:
         try:
-            names = cats[a["category_id"]].get("keypoints", [])
+            names = list(cats[a["category_id"]].get("keypoints", []))
             kp = np.asarray(a["keypoints"], float).reshape(-1, 3)
-            im = images[a["image_id"]]
-        except (KeyError, TypeError, ValueError) as e:
+            path = coco_json.parent / images[a["image_id"]]["file_name"]
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise UserError(f"{coco_json}: malformed annotation ({type(e).__name__}: {e})") from None
         if tuple(names) != obj.keypoint_names:
             raise UserError(f"{coco_json}: category keypoints {names} do not match the {obj.name} keypoints "
                             f"{list(obj.keypoint_names)}; label with the object's keypoint names")
-        if len(kp) != len(obj.keypoints):
-            raise UserError(f"{coco_json}: an annotation has {len(kp)} keypoints for the {len(obj.keypoints)} of {obj.name}")
-        path = coco_json.parent / im["file_name"]
+        if len(kp) != len(obj.keypoints) or not np.isfinite(kp).all():
+            raise UserError(f"{coco_json}: an annotation has {len(kp)} keypoints (or non-finite ones) for the "
+                            f"{len(obj.keypoints)} of {obj.name}")
         rgb = und(read_photo(path, camera))
         labelled = kp[:, 2] > 0
         sol = solve_pose(obj.keypoints[labelled], und.points(kp[labelled, :2]), camera.K)

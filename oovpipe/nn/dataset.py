@@ -73,7 +73,7 @@ def coco_full_views(obj: ObjectModel, coco_json: Path) -> list[FullView]:
         data = json.loads(Path(coco_json).read_text())
         cats = {c["id"]: c for c in data["categories"]}
         images = {im["id"]: im for im in data["images"]}
-        anns = data["annotations"]
+        anns = list(data["annotations"])
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise UserError(f"{coco_json}: not a COCO keypoints file ({e})") from None
     views = []
