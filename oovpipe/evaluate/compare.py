@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from oovpipe.evaluate.heatmap_accuracy import run_network
-from oovpipe.evaluate.views import BIN_EDGES, ViewSet, bin_of, make_photo_views, make_test_views
+from oovpipe.evaluate.views import BIN_EDGES, ViewSet, bin_of, make_photo_views, make_test_views, save_npz
 from oovpipe.geometry import Camera, Pose, apply_affine, in_image, pose_error, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.onnx import OnnxHeatmapper
@@ -54,15 +54,20 @@ def prior_pose(obj: ObjectModel) -> Pose:
     return Pose.look_at(eye, obj.centre)
 
 
-def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str) -> tuple[Pose | None, bool]:
-    """Pose for one view; returns (pose, used_prior). Initial pose: PnP from peaks, else the prior."""
+def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str, image: np.ndarray | None = None) -> tuple[Pose | None, bool]:
+    """Pose for one view; returns (pose, used_prior). Initial pose: PnP from peaks, else the prior.
+    For an object with a symmetry the view's ``image`` (a crop by ``heat.A``) tells the pose from its twin."""
+    from oovpipe.pose.symmetry import resolve_twin, symmetrized
+
+    heat = symmetrized(heat, obj)
     init, _ = pose_from_heatmaps(heat, camera, obj, PnPConfig())
     used_prior = init is None
     if stage == "pnp":
-        return init, used_prior
+        return (resolve_twin(image, camera, obj, init, heat.A) if image is not None else init), used_prior
     start = init if init is not None else prior_pose(obj)
     if stage == "optimise":
-        return refine(heat, camera, obj, start, OptimiserConfig())[0], used_prior
+        pose = refine(heat, camera, obj, start, OptimiserConfig())[0]
+        return (resolve_twin(image, camera, obj, pose, heat.A) if image is not None else pose), used_prior
     from oovpipe.frame import Frame
     from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
 
@@ -72,7 +77,7 @@ def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str) -> tupl
     est = None
     for _ in range(15):  # a static "sequence": the filter settles on the single view
         est = pf(frame, heat)
-    return est.pose, used_prior
+    return (resolve_twin(image, camera, obj, est.pose, heat.A) if image is not None else est.pose), used_prior
 
 
 def is_reference(name: str) -> bool:
@@ -150,7 +155,7 @@ def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: i
         b = time.perf_counter()
         for j, m in enumerate(maps):
             i = i0 + j
-            pose, prior[i] = _solve(Heatmaps(m, s, N, tv.A[i]), cam, obj, stage)
+            pose, prior[i] = _solve(Heatmaps(m, s, N, tv.A[i]), cam, obj, stage, tv.images[i])
             if pose is not None:
                 R[i], t[i], ok[i] = pose.R, pose.t, True
         t_net += b - a
@@ -276,7 +281,7 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
             else:
                 poses = _poses_for(name, lambda a, b, m=m: run_network(m, tv.images[a:b]), tv, obj, m.s, N,
                                    cfg.tracker, progress)
-            np.savez(cache, stamp=f"{stamp}-{vpath.name}", **{k: v for k, v in poses.items()})
+            save_npz(cache, stamp=f"{stamp}-{vpath.name}", **{k: v for k, v in poses.items()})
         results[name] = poses
     # loop 2: metrics from the cache
     table = {name: metrics(p, tv, obj) for name, p in results.items()}

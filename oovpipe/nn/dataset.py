@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -21,6 +21,7 @@ from oovpipe.errors import UserError
 from oovpipe.geometry import scale_to_canvas
 from oovpipe.heatmaps.onnx import images_to_input
 from oovpipe.objects import ObjectModel
+from oovpipe.pose.symmetry import canonical
 from oovpipe.synth.camera_look import LookConfig
 from oovpipe.synth.textures import texture_density, texture_stack
 from oovpipe.synth.views import CLOSE_DISTANCE, FULL_SIZE, FullView, View, gaussian_heatmaps, make_view, render_full_views
@@ -60,9 +61,12 @@ def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None, clo
     views = render_full_views(obj, count, seed, progress, close_fraction, tuple(close_distance))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")  # two trainings may render at once
-    np.savez(tmp, rgb=np.stack([v.rgb for v in views]), alpha=np.stack([v.alpha for v in views]),
-             kp=np.stack([v.keypoints for v in views]), close=np.array([v.close for v in views]))
-    tmp.replace(path)
+    try:
+        np.savez(tmp, rgb=np.stack([v.rgb for v in views]), alpha=np.stack([v.alpha for v in views]),
+                 kp=np.stack([v.keypoints for v in views]), close=np.array([v.close for v in views]))
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)   # stopped while writing: no half file left
     return views
 
 
@@ -123,10 +127,19 @@ def labels(view: View, s: float, N: int, M: int, sigma: float) -> np.ndarray:
     return gaussian_heatmaps(scale_to_canvas(view.keypoints, s, N, M), M, sigma)
 
 
+def _canonical_view(v: View, symmetry: tuple[int, ...]) -> View:
+    kp = canonical(v.keypoints, symmetry)
+    return v if kp is v.keypoints else replace(v, keypoints=kp, in_image=v.in_image[list(symmetry)])
+
+
 def make_batch(full_views: list[FullView], indices: np.ndarray, rng: np.random.Generator, s: float, N: int,
-               M: int, sigma: float, pool: str = "train", jitter: bool = True, look: LookConfig | None = None) -> Batch:
+               M: int, sigma: float, pool: str = "train", jitter: bool = True, look: LookConfig | None = None,
+               symmetry: tuple[int, ...] | None = None) -> Batch:
+    """``symmetry``: the object's; labels then follow ``pose.symmetry.canonical``."""
     views = [make_view(full_views, int(i), N, rng, pool, target_vis=rng.uniform(0.25, 1.0), jitter=jitter, look=look)
              for i in indices]
+    if symmetry is not None:
+        views = [_canonical_view(v, symmetry) for v in views]
     return Batch(images_to_input(np.stack([v.image for v in views])),
                  np.stack([labels(v, s, N, M, sigma) for v in views]),
                  np.stack([v.keypoints for v in views]), np.stack([v.in_image for v in views]),

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import threading
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -142,6 +144,30 @@ def model_from_checkpoint(ckpt: dict, path: Path | str = "checkpoint") -> tuple[
     return model.eval(), cfg, obj
 
 
+class _StopRequest:
+    """While the training loop runs (one process, the main thread), SIGINT and SIGTERM ask it to
+    stop after the step under way: a signal in the middle of a step would leave the weights half
+    updated, and the checkpoint saved on the way out would not resume the run it came from.
+    ``signal``: the name of the one that came, or None."""
+
+    def __init__(self, active: bool):
+        self.active = active and threading.current_thread() is threading.main_thread()
+        self.signal: str | None = None
+        self._old: dict = {}
+
+    def _ask(self, signum, frame) -> None:
+        self.signal = signal.Signals(signum).name
+
+    def __enter__(self) -> _StopRequest:
+        if self.active:
+            self._old = {s: signal.signal(s, self._ask) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._old.items():
+            signal.signal(s, handler)
+
+
 def validate(model: nn.Module, val_batch, cfg: TrainConfig, N: int, device) -> dict:
     model.eval()
     with torch.no_grad():
@@ -190,7 +216,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     train_idx, val_idx = split(len(full), cfg.seed)
     look = LookConfig() if cfg.camera_look else None
     val_batch = make_batch(full, np.resize(val_idx, cfg.val_views), np.random.default_rng(cfg.seed + 1), cfg.s,
-                           N, M, sigma, pool="train", jitter=False)
+                           N, M, sigma, pool="train", jitter=False, symmetry=obj.symmetry)
     precision = resolve_precision(cfg.precision, device)
     # channels-last: ~15% faster convolutions on CPU (oneDNN); the state dict is the same
     model = build_model(cfg.arch, cfg.config, len(obj.keypoints)).to(device, memory_format=torch.channels_last)
@@ -215,29 +241,39 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     model.train()
     t0 = time.time() - elapsed
     loss_avg = None
-    while step < min(cfg.steps, stop_at or cfg.steps):
-        batch = make_batch(full, rng.choice(train_idx, cfg.batch), rng, cfg.s, N, M, sigma, look=look)
-        if picture is not None and step == 0 and rank == 0:
-            batch_picture(batch, cfg.s, picture)
-        x = torch.from_numpy(batch.images).to(device, memory_format=torch.channels_last)
-        y = torch.from_numpy(batch.heatmaps).to(device)
-        loss = train_step(ddp, opt, x, y, precision == "bf16", cfg.pos_weight)
-        sched.step()
-        step += 1
-        loss_avg = loss.item() if loss_avg is None else 0.98 * loss_avg + 0.02 * loss.item()
-        row = {"step": step, "loss": loss_avg, "lr": sched.get_last_lr()[0]}
-        if step % cfg.val_every == 0 or step == cfg.steps or step == stop_at:
-            row.update({"val_" + k: v for k, v in validate(model, val_batch, cfg, N, device).items()})
-            row["elapsed_s"] = time.time() - t0
-            row["precision"] = precision
-            history.append(row)
-            if rank == 0:
-                _save(out, model, opt, sched, step, history, cfg, obj, time.time() - t0)
-        if progress and rank == 0:
-            progress(row)
+    saved = step
+    # under torchrun a process that stopped alone would hang the others in their all-reduce: there
+    # a signal ends the run as before, and the last validation's checkpoint is the one to resume
+    with _StopRequest(world == 1) as stop:
+        while step < min(cfg.steps, stop_at or cfg.steps) and stop.signal is None:
+            batch = make_batch(full, rng.choice(train_idx, cfg.batch), rng, cfg.s, N, M, sigma, look=look,
+                               symmetry=obj.symmetry)
+            if picture is not None and step == 0 and rank == 0:
+                batch_picture(batch, cfg.s, picture)
+            x = torch.from_numpy(batch.images).to(device, memory_format=torch.channels_last)
+            y = torch.from_numpy(batch.heatmaps).to(device)
+            loss = train_step(ddp, opt, x, y, precision == "bf16", cfg.pos_weight)
+            sched.step()
+            step += 1
+            loss_avg = loss.item() if loss_avg is None else 0.98 * loss_avg + 0.02 * loss.item()
+            row = {"step": step, "loss": loss_avg, "lr": sched.get_last_lr()[0]}
+            if step % cfg.val_every == 0 or step == cfg.steps or step == stop_at:
+                row.update({"val_" + k: v for k, v in validate(model, val_batch, cfg, N, device).items()})
+                row["elapsed_s"] = time.time() - t0
+                row["precision"] = precision
+                history.append(row)
+                if rank == 0:
+                    _save(out, model, opt, sched, step, history, cfg, obj, time.time() - t0)
+                    saved = step
+            if progress and rank == 0:
+                progress(row)
+    if stop.signal is not None:
+        if step != saved:
+            _save(out, model, opt, sched, step, history, cfg, obj, time.time() - t0)
+        return {"history": history, "elapsed_s": time.time() - t0, "step": step, "interrupted": stop.signal}
     if world > 1:
         dist.barrier()
-    return {"history": history, "elapsed_s": time.time() - t0}
+    return {"history": history, "elapsed_s": time.time() - t0, "step": step}
 
 
 def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()) -> None:
@@ -274,9 +310,15 @@ def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()
 
 def _save(out: Path, model, opt, sched, step, history, cfg, obj, elapsed) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".part")
-    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                "step": step, "history": history, "train_config": asdict(cfg), "net_config": CONFIGS[cfg.config].to_dict(),
-                "keypoint_names": list(obj.keypoint_names), "elapsed_s": elapsed}, tmp)
-    tmp.replace(out)
-    (out.with_suffix(".json")).write_text(json.dumps({"train_config": asdict(cfg), "history": history}, indent=1))
+    tmp, log = out.with_name(out.name + ".part"), out.with_suffix(".json.part")
+    try:   # by way of temporary names: a run killed while it saves keeps the last checkpoint whole
+        torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                    "step": step, "history": history, "train_config": asdict(cfg),
+                    "net_config": CONFIGS[cfg.config].to_dict(), "keypoint_names": list(obj.keypoint_names),
+                    "elapsed_s": elapsed}, tmp)
+        log.write_text(json.dumps({"train_config": asdict(cfg), "history": history}, indent=1))
+        tmp.replace(out)
+        log.replace(out.with_suffix(".json"))
+    finally:
+        tmp.unlink(missing_ok=True)
+        log.unlink(missing_ok=True)

@@ -80,6 +80,9 @@ class ObjectModel:
     # whether the particle filter polishes its estimate on the heatmaps ([tracking] refine; None:
     # where the keypoints span 3D, see ``pose.particle_filter.keypoints_span_3d``)
     refine: bool | None = None
+    # a near-symmetry ([keypoints] symmetric = names): the index of the keypoint each one becomes
+    # under it (a chessboard turned by 180 degrees); the pose stages read a point with its twin
+    symmetry: tuple[int, ...] | None = None
 
     def target_grid(self) -> np.ndarray:
         """The target's inner corners in the object frame, in ``cv2.findChessboardCorners`` order:
@@ -290,6 +293,17 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
     if not isinstance(in_view, int) or isinstance(in_view, bool) or not 1 <= in_view <= len(pts):
         raise UserError(f"{where}: field 'tracking.in_view_points' must be a whole number from 1 to {len(pts)} "
                         "(its keypoints)")
+    symmetric = kp.get("symmetric")
+    symmetry = None
+    if symmetric is not None:
+        index = {n: i for i, n in enumerate(map(str, names))}
+        if (not isinstance(symmetric, list) or len(symmetric) != len(names)
+                or not all(isinstance(x, str) and x in index for x in symmetric)):
+            raise UserError(f"{where}: field 'keypoints.symmetric' must list, for each keypoint, the name of the one it "
+                            "becomes under the object's symmetry")
+        symmetry = tuple(index[x] for x in symmetric)
+        if any(symmetry[symmetry[i]] != i for i in range(len(symmetry))):
+            raise UserError(f"{where}: field 'keypoints.symmetric' must pair keypoints both ways (a with b and b with a)")
     refine = tracking.get("refine") if isinstance(tracking, dict) else None
     if refine is not None and not isinstance(refine, bool):
         raise UserError(f"{where}: field 'tracking.refine' must be true or false")
@@ -304,7 +318,8 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
         except (TypeError, ValueError, KeyError):
             raise UserError(f"{where}: [target] needs chessboard = [cols, rows] (inner corners, 2 or more) "
                             "and square = side in metres") from None
-    return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el, in_view, corners, square, refine)
+    return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el, in_view, corners, square, refine,
+                       symmetry)
 
 
 BUILTINS = ("chair", "screen", "keyboard", "chessboard")

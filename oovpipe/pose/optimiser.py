@@ -185,9 +185,12 @@ class Optimiser:
         self.camera, self.obj, self.last, self.weak = camera, obj, init, 0
 
     def __call__(self, frame: Frame, heat: Heatmaps) -> Estimate:
+        from oovpipe.pose.symmetry import symmetrized
+
         reinit = False
+        heat = symmetrized(heat, self.obj)   # a point may show where its twin is: its cost reads either
         if self.last is None:
-            self.last, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig())
+            self.last, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), image=frame.image)
             if self.last is None:
                 return Estimate(None, 0.0, {"reinit": False})
             reinit = True
@@ -199,7 +202,7 @@ class Optimiser:
         if self.weak >= self.cfg.lost_frames:
             extras["lost"] = True
             self.weak = 0
-            again, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig())
+            again, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), image=frame.image)
             pose = again or pose
         self.last = pose
         return Estimate(pose, score, extras)

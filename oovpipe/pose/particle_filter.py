@@ -18,6 +18,7 @@ from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
 from oovpipe.pose.optimiser import OptimiserConfig, refine
 from oovpipe.pose.pnp import PnPConfig, _planar_poses, is_planar, plane_frame, pose_from_heatmaps
+from oovpipe.pose.symmetry import symmetrized
 
 WEIGHTINGS = ("sum", "loglik")
 MOTIONS = ("random_walk", "constant_velocity")
@@ -160,7 +161,7 @@ class ParticleFilter:
     def _redetect(self, frame: Frame, heat: Heatmaps, pose: Pose | None, score: float) -> tuple[Pose, float] | None:
         """PnP on the peaks of ``heat``; when its pose scores at least twice ``score`` (and above
         ``lost_score``), the particles are spread around it: (pose, score), else None."""
-        cand, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), prefer=pose)
+        cand, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), prefer=pose, image=frame.image)
         if cand is None or self._score(heat, cand) < max(2 * score, self.cfg.lost_score):
             return None
         self._spread(cand, self.cfg.init_trans, self.cfg.init_rot_deg)
@@ -171,6 +172,7 @@ class ParticleFilter:
     def redetect(self, frame: Frame, heat: Heatmaps, previous: Estimate) -> Estimate | None:
         """A second look at a frame whose score collapsed, on other heatmaps of it (the tracker's
         centre square): the re-detected estimate, or None."""
+        heat = symmetrized(heat, self.obj)
         found = self._redetect(frame, heat, previous.pose, previous.score)
         if found is None:
             return None
@@ -207,7 +209,7 @@ class ParticleFilter:
         return float(heat.sample(project_batch(self.camera.K, pose.R[None], pose.t[None], self.obj.keypoints))[0].mean())
 
     def _init_from(self, frame: Frame, heat: Heatmaps) -> bool:
-        pose, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig())
+        pose, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), image=frame.image)
         if pose is None:
             return False
         self._spread(pose, self.cfg.init_trans, self.cfg.init_rot_deg)
@@ -215,6 +217,7 @@ class ParticleFilter:
 
     def __call__(self, frame: Frame, heat: Heatmaps) -> Estimate:
         self.camera = frame.camera
+        heat = symmetrized(heat, self.obj)   # a point may show where its twin is: weigh either
         reinit = False
         if self.t is None:
             if not self._init_from(frame, heat):

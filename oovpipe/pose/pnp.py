@@ -238,15 +238,35 @@ def solve_pnp(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, flags: int = cv
 
 
 def pose_from_heatmaps(heat: Heatmaps, camera: Camera, obj: ObjectModel, cfg: PnPConfig = PnPConfig(),
-                       guess: Pose | None = None, prefer: Pose | None = None) -> tuple[Pose | None, dict]:
+                       guess: Pose | None = None, prefer: Pose | None = None, image: np.ndarray | None = None,
+                       image_affine: np.ndarray | None = None) -> tuple[Pose | None, dict]:
     """PnP on the confident peaks; returns (pose or None, extras with peaks, confidence, inliers).
-    ``guess`` and ``prefer``: see ``solve_pnp_ransac``."""
+    ``guess`` and ``prefer``: see ``solve_pnp_ransac``. For an object with a symmetry, ``image``
+    (``camera``'s, or its crop by ``image_affine``) tells the pose from its twin, else ``prefer``."""
+    from oovpipe.pose.symmetry import nearer, pose_from_pairs, resolve_twin, symmetrized
+
+    heat = symmetrized(heat, obj)
     peaks, conf = heat.peaks()
     ok = conf >= cfg.min_confidence
     extras = {"peaks": peaks, "confidence": conf, "used": ok}
     if ok.sum() < cfg.min_inliers:
         return None, extras
     frame_px_per_heat_px = 1.0 / (heat.s * abs(heat.A[0, 0]) * heat.M / heat.N)
+    if obj.symmetry is not None:
+        # a keypoint's peak may be its twin's: the pairs' peaks either way, then the twin by the image
+        def solve(p3, p2):
+            found = solve_pnp_ransac(p3, p2, camera.K, cfg.ransac_px * frame_px_per_heat_px, front=obj.keypoints,
+                                     min_inliers=cfg.min_inliers, tie_px=cfg.ambiguous_px * frame_px_per_heat_px,
+                                     iterations=50)
+            return None if found is None else found[0]
+
+        pose = pose_from_pairs(heat, camera, obj, cfg.min_confidence, solve)
+        if pose is not None and image is not None:
+            pose = resolve_twin(image, camera, obj, pose, image_affine)
+        elif pose is not None and prefer is not None:
+            pose = nearer(pose, obj, prefer)
+        extras["inliers"] = np.flatnonzero(ok)
+        return pose, extras
     found = solve_pnp_ransac(obj.keypoints[ok], peaks[ok], camera.K, cfg.ransac_px * frame_px_per_heat_px,
                              guess=guess, prefer=prefer, front=obj.keypoints, min_inliers=cfg.min_inliers,
                              tie_px=cfg.ambiguous_px * frame_px_per_heat_px, iterations=cfg.ransac_iterations)
