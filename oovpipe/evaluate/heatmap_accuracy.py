@@ -13,6 +13,7 @@ from oovpipe.evaluate.views import make_test_views
 from oovpipe.geometry import apply_affine, in_image, project
 from oovpipe.heatmaps.onnx import OnnxHeatmapper, images_to_input
 from oovpipe.objects import load_object
+from oovpipe.pose.symmetry import canonical, symmetrized
 
 
 def run_network(model: OnnxHeatmapper, images: np.ndarray, batch: int = 32, progress=None) -> np.ndarray:
@@ -35,7 +36,9 @@ def evaluate_heatmaps(model: OnnxHeatmapper, views: int = 500, seed: int = 0, pr
     maps = run_network(model, tv.images, progress=progress)
     ms = 1000 * (time.perf_counter() - t0) / len(tv.images)
     cam = tv.camera
-    kp_in = np.stack([apply_affine(tv.A[i], project(cam, tv.pose(i), obj.keypoints)) for i in range(len(tv.images))])
+    # a symmetric object's network labels its points canonically (``pose.symmetry.canonical``): so does its score
+    kp_in = np.stack([canonical(apply_affine(tv.A[i], project(cam, tv.pose(i), obj.keypoints)), obj.symmetry)
+                      for i in range(len(tv.images))])
     rows, _, _ = _table(model, maps, kp_in, tv.visible)
     return {"model": str(model.path), "s": model.s, "views": len(tv.images), "ms_per_view": ms, "rows": rows}
 
@@ -77,9 +80,9 @@ def evaluate_recording(model: OnnxHeatmapper, src, progress=None, obj=None) -> d
         spent += time.perf_counter() - t0
         g = project(f.camera, f.gt, obj.keypoints)
         maps.append(h.maps)
-        kp.append(apply_affine(h.A, g))
+        kp.append(canonical(apply_affine(h.A, g), obj.symmetry))
         vis.append(visible_fraction(g, f.camera.width, f.camera.height))
-        best, _ = refine(h, f.camera, obj, f.gt, cfg, (3.0, 1.0))
+        best, _ = refine(symmetrized(h, obj), f.camera, obj, f.gt, cfg, (3.0, 1.0))
         e = pose_error(best, f.gt, f.camera, obj.keypoints)
         held.append(e.rot_deg < TRACKED_ROT_DEG and e.trans_pct < TRACKED_TRANS_PCT)
         if progress:
