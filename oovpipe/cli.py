@@ -11,11 +11,13 @@ from typing import Annotated
 import typer
 from typer.core import TyperGroup
 
-from oovpipe.errors import UserError
+from oovpipe.errors import UserError, exit_code, signal_name
 
 
 class _Group(TyperGroup):
-    """Turns a ``UserError`` from any command into one red line and exit code 2, never a traceback."""
+    """Turns a ``UserError`` from any command into one red line and exit code 2, never a traceback;
+    Ctrl-C or SIGTERM (after the command has finished its outputs and said what it kept) into
+    one line and the shell's code for the signal (130, 143)."""
 
     def invoke(self, ctx):
         try:
@@ -23,6 +25,9 @@ class _Group(TyperGroup):
         except UserError as e:
             typer.secho(f"error: {e}", fg="red", err=True)
             raise typer.Exit(2) from None
+        except KeyboardInterrupt as e:
+            typer.secho(f"interrupted ({signal_name(e)})", fg="yellow", err=True)
+            raise typer.Exit(exit_code(e)) from None
 
 
 app = typer.Typer(cls=_Group, add_completion=False, no_args_is_help=True, rich_markup_mode="rich",
@@ -56,6 +61,13 @@ class Tracker(StrEnum):
 @app.callback()
 def main(verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Debug logging.")] = False) -> None:
     logging.basicConfig(level=logging.DEBUG if verbose else logging.WARNING, format="%(levelname)s: %(message)s")
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        from oovpipe.errors import raise_terminated
+
+        signal.signal(signal.SIGTERM, raise_terminated)   # kill stops a run as Ctrl-C does
 
 
 
@@ -117,6 +129,9 @@ def train(
             bar.update(task, completed=row["step"], info=f"loss {row['loss']:.4f} " + (str(val) if val else ""))
 
         result = run_train(cfg, out, resume=resume, progress=show, picture=picture, stop_at=stop_at)
+    if result.get("interrupted"):
+        typer.echo(f"stopped at step {result['step']} of {steps}: saved {out}; the same command resumes it")
+        raise typer.Exit(exit_code(result["interrupted"]))
     if result["history"]:
         typer.echo(f"saved {out} ({result['elapsed_s']:.0f} s); last validation: {result['history'][-1]}")
 
@@ -162,10 +177,19 @@ def synth(
     if out.exists() and not overwrite:
         raise UserError(f"{out} exists; pass --overwrite to replace it")
     obj = load_object(object)
-    with _progress() as bar:
-        task = bar.add_task(f"render {out.name}", total=frames, info="")
-        vis = synthesize(obj, out, trajectory.value, frames, seed, width, height,
-                         progress=lambda i: bar.update(task, completed=i + 1), closest=closest)
+    done = [0]
+    try:
+        with _progress() as bar:
+            task = bar.add_task(f"render {out.name}", total=frames, info="")
+
+            def show(i):
+                done[0] = i + 1
+                bar.update(task, completed=i + 1)
+
+            vis = synthesize(obj, out, trajectory.value, frames, seed, width, height, progress=show, closest=closest)
+    except KeyboardInterrupt:
+        typer.echo(f"wrote {out}: {done[0]} of {frames} frames (stopped), a finished recording")
+        raise
     v = np.array(vis)
     typer.echo(f"wrote {out}: {frames} frames, {out.stat().st_size / 1e6:.1f} MB, visible fraction "
                f"{v.min():.2f}-{v.max():.2f}, below 0.4 in {100 * (v < 0.4).mean():.0f}% of frames")
@@ -279,19 +303,29 @@ def replay(
         path.parent.mkdir(parents=True, exist_ok=True)
     stream = open_recording(target, str(path) if path else None)
     logger = RerunLogger(stream, obj, log_heatmaps=False)
-    start, t0 = None, time.monotonic()
-    with _progress() as bar:
-        task = bar.add_task("replay", total=len(src), info="")
-        for frame in src:
-            if realtime:
-                start = frame.timestamp if start is None else start
-                time.sleep(max(0.0, (frame.timestamp - start) / 1e9 - (time.monotonic() - t0)))
-            logger.log_frame(frame, None, None, {}, None, None, {})
-            bar.advance(task)
-    stream.flush()
-    stream.disconnect()
-    if path:
-        typer.echo(f"wrote {path}; open it with: rerun {path}")
+    start, t0, n = None, time.monotonic(), 0
+    try:
+        with _progress() as bar:
+            task = bar.add_task("replay", total=len(src), info="")
+            for frame in src:
+                if realtime:
+                    start = frame.timestamp if start is None else start
+                    time.sleep(max(0.0, (frame.timestamp - start) / 1e9 - (time.monotonic() - t0)))
+                logger.log_frame(frame, None, None, {}, None, None, {})
+                n += 1
+                bar.advance(task)
+    except KeyboardInterrupt as e:
+        stopped = e
+    else:
+        stopped = None
+    finally:
+        stream.flush()
+        stream.disconnect()
+    where = f"wrote {path}" if path else "sent"
+    typer.echo(f"{where}: {n} of {len(src)} frames" + (" (stopped)" if stopped else "")
+               + (f"; open it with: rerun {path}" if path else ""))
+    if stopped:
+        raise stopped
 
 
 @app.command()
@@ -339,6 +373,7 @@ def record(
     if object:
         meta["object"] = object
     n = labelled = 0
+    stopped = False
     with RecordingWriter(out, meta) as w, _progress() as bar:
         task = bar.add_task(f"record {out.name}", total=max_frames, info="Ctrl-C to stop")
         w.calibration(cam, 0)
@@ -351,9 +386,10 @@ def record(
                 w.image(f.image, f.timestamp)
                 n += 1
                 bar.advance(task)
-        except KeyboardInterrupt:
-            pass
-    typer.echo(f"wrote {out}: {n} frames" + (f", {labelled} with the target's pose" if ground_truth else ""))
+        except KeyboardInterrupt:   # the way to stop a camera: exit 0 with the file finished
+            stopped = True
+    typer.echo(f"wrote {out}: {n} frames" + (f", {labelled} with the target's pose" if ground_truth else "")
+               + (" (stopped)" if stopped else ""))
 
 
 def _live_frames(camera, video, images, cam, max_frames):
@@ -442,6 +478,8 @@ def track(
 
         summary_json.parent.mkdir(parents=True, exist_ok=True)
         summary_json.write_text(json.dumps(summary, indent=1))
+    if summary.get("interrupted"):
+        raise typer.Exit(exit_code(summary["interrupted"]))
 
 
 @app.command()
@@ -599,15 +637,21 @@ def compare(
     cfg = CompareConfig(models=tuple(models), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
                         references=references, threads=threads, photos=photos, calib=calib)
     t0 = time.time()
-    with _progress() as bar:
-        tasks = {}
+    try:
+        with _progress() as bar:
+            tasks = {}
 
-        def show(name, done):
-            if name not in tasks:
-                tasks[name] = bar.add_task(f"{name}", total=views, info="")
-            bar.update(tasks[name], completed=done)
+            def show(name, done):
+                if name not in tasks:
+                    tasks[name] = bar.add_task(f"{name}", total=views, info="")
+                bar.update(tasks[name], completed=done)
 
-        res = run_compare(cfg, progress=show)
+            res = run_compare(cfg, progress=show)
+    except KeyboardInterrupt:
+        kept = sorted(p.name for p in out.glob("*.npz")) if out.is_dir() else []
+        typer.echo(f"stopped; kept in {out}: {', '.join(kept) or 'nothing'} (each one finished; the same command "
+                   "goes on from them)")
+        raise
     con = Console()
     for key, title, fmt in (("reproj_px", "median reprojection error (px)", "{:.1f}"),
                             ("trans_pct", "median translation error (% of distance)", "{:.1f}"),

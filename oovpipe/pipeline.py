@@ -12,7 +12,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from oovpipe.errors import UserError
+from oovpipe.errors import UserError, signal_name
 from oovpipe.io.undistort import undistort_frames
 from oovpipe.models import MODELS_DIR, oracle_name, resolve_model, scale_in_name
 from oovpipe.objects import load_object
@@ -125,6 +125,8 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
     stage = make_stage(o.tracker, o.particles, o.seed, o.weighting, o.refine)
     con = Console()
     logger, stream, rrd_path = None, None, None
+    done: list = []              # the frames tracked, also when a signal stops the loop
+    stopped: KeyboardInterrupt | None = None
     if o.log:
         from oovpipe.io.rerun_log import RerunLogger, open_recording
 
@@ -134,7 +136,41 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
             rrd_path = o.rrd or Path("runs") / f"{label}-{o.tracker}-{model_label}.rrd"
             rrd_path.parent.mkdir(parents=True, exist_ok=True)
             stream = open_recording("save", str(rrd_path) + ".part")
-        logger = RerunLogger(stream, obj, log_heatmaps=o.log_heatmaps)
+    try:
+        if stream is not None:
+            logger = RerunLogger(stream, obj, log_heatmaps=o.log_heatmaps)
+        stopped = _track_frames(o, frames, heatmapper, stage, obj, in_view, logger, label, model_label, total,
+                                progress_factory, done)
+    except KeyboardInterrupt as e:   # before the first frame or after the loop: the files are finished all the same
+        stopped = e
+    finally:
+        if stream is not None:
+            stream.flush()
+            stream.disconnect()
+            if rrd_path is not None:
+                os.replace(str(rrd_path) + ".part", rrd_path)
+    if not done:
+        if stopped is not None:
+            raise stopped
+        raise UserError(f"{o.rec or 'input'}: no frames were tracked")
+    summary = summarise(done)
+    summary.update({"input": str(o.rec or label), "model": model_label, "tracker": o.tracker,
+                    "object": obj.name, "rrd": str(rrd_path) if rrd_path else None})
+    _print_summary(con, summary, f"{label} ({o.tracker}, {model_label})")
+    if stopped is not None:
+        summary["interrupted"] = signal_name(stopped)
+        con.print(f"stopped by {summary['interrupted']} after {len(done)}" + (f" of {total}" if total else "")
+                  + " frames; the files hold the frames tracked")
+    if rrd_path:
+        con.print(f"wrote {rrd_path}; open it with: [bold]rerun {rrd_path}[/bold]")
+    return summary
+
+
+def _track_frames(o: TrackOptions, frames, heatmapper, stage, obj, in_view, logger, label, model_label, total,
+                  progress_factory, done: list) -> KeyboardInterrupt | None:
+    """The tracking loop with its MCAP sink and progress bar; each frame's result lands in ``done``.
+    Returns the signal that stopped it (the MCAP file finished all the same), or None."""
+    stopped = None
     with contextlib.ExitStack() as stack:
         writer = None
         out = o.record or o.out_mcap
@@ -150,30 +186,17 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
         task = bar.add_task(f"track {label}", total=total, info="")
 
         def on_frame(r):
+            done.append(r)
             info = f"rot {r.error.rot_deg:.1f} deg" if r.error else ""
             bar.update(task, advance=1, info=info)
 
         try:
-            results = run_track(frames, heatmapper, stage, obj, init=o.init, logger=logger, writer=writer,
-                                on_frame=on_frame, crop=o.crop, in_view=in_view,
-                                in_view_points=o.in_view_points or obj.in_view_points,
-                                support_weight=o.close_up_weight)
-        except KeyboardInterrupt:
-            results = None
-    if stream is not None:
-        stream.flush()
-        stream.disconnect()
-        if rrd_path is not None:
-            os.replace(str(rrd_path) + ".part", rrd_path)
-    if not results:
-        raise UserError(f"{o.rec or 'input'}: no frames were tracked")
-    summary = summarise(results)
-    summary.update({"input": str(o.rec or label), "model": model_label, "tracker": o.tracker,
-                    "object": obj.name, "rrd": str(rrd_path) if rrd_path else None})
-    _print_summary(con, summary, f"{label} ({o.tracker}, {model_label})")
-    if rrd_path:
-        con.print(f"wrote {rrd_path}; open it with: [bold]rerun {rrd_path}[/bold]")
-    return summary
+            run_track(frames, heatmapper, stage, obj, init=o.init, logger=logger, writer=writer,
+                      on_frame=on_frame, crop=o.crop, in_view=in_view,
+                      in_view_points=o.in_view_points or obj.in_view_points, support_weight=o.close_up_weight)
+        except KeyboardInterrupt as e:
+            stopped = e
+    return stopped
 
 
 def in_view_model_name(o: TrackOptions, object_name: str, models_dir: Path = MODELS_DIR) -> str | None:

@@ -19,6 +19,17 @@ BIN_EDGES = np.round(np.arange(0.3, 1.01, 0.1), 2)  # 0.3, 0.4, ..., 1.0
 TEST_SEED_OFFSET = 100_003                           # full views never rendered for training
 
 
+def save_npz(path: Path, compressed: bool = False, **arrays) -> None:
+    """``np.savez`` by way of a temporary name, so that a run stopped while it writes leaves the old
+    file or none, never half of one (``compare`` trusts its caches by name)."""
+    tmp = path.with_name(path.stem + ".part.npz")
+    try:
+        (np.savez_compressed if compressed else np.savez)(tmp, **arrays)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 @dataclass(frozen=True)
 class ViewSet:
     """``images``: [V x N x N x 3] uint8; ``A``: [V x 2 x 3] full-view px -> input px;
@@ -47,8 +58,8 @@ class ViewSet:
     def save(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         extra = {} if self.source is None else {"source": self.source, "photos": self.photos}
-        np.savez_compressed(path, object=self.object, images=self.images, A=self.A, R=self.R, t=self.t,
-                            visible=self.visible, K=self.K, size=[self.width, self.height], **extra)
+        save_npz(path, True, object=self.object, images=self.images, A=self.A, R=self.R, t=self.t,
+                 visible=self.visible, K=self.K, size=[self.width, self.height], **extra)
 
     @staticmethod
     def load(path: Path) -> ViewSet:

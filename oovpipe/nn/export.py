@@ -35,6 +35,18 @@ def export(ckpt_path: Path, out: Path, opset: int = 17) -> dict:
     x = torch.rand(2, 3, N, N, generator=torch.Generator().manual_seed(0))
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".part.onnx")
+    try:
+        diff, meta = _export_to(tmp, wrapper, x, ckpt, cfg, obj, N, opset)
+        if diff > 1e-4:
+            raise RuntimeError(f"ONNX Runtime and torch disagree by {diff:.2e} on {ckpt_path}")
+        tmp.replace(out)
+    finally:
+        tmp.unlink(missing_ok=True)   # a failed or stopped export leaves no half file
+    return {"path": str(out), "max_abs_diff": diff, **meta}
+
+
+def _export_to(tmp: Path, wrapper: nn.Module, x, ckpt: dict, cfg, obj, N: int, opset: int) -> tuple[float, dict]:
+    """Write the checked ONNX file with its metadata to ``tmp``: (max |ONNX Runtime - torch|, metadata)."""
     with warnings.catch_warnings():
         # torch 2.13: the dynamo exporter needs onnxscript; the TorchScript one handles our GRUs
         warnings.simplefilter("ignore")
@@ -56,8 +68,4 @@ def export(ckpt_path: Path, out: Path, opset: int = 17) -> dict:
 
     sess = ort.InferenceSession(str(tmp), providers=["CPUExecutionProvider"])
     diff = float(np.abs(sess.run(None, {"image": x.numpy()})[0] - wrapper(x).detach().numpy()).max())
-    if diff > 1e-4:
-        tmp.unlink()
-        raise RuntimeError(f"ONNX Runtime and torch disagree by {diff:.2e} on {ckpt_path}")
-    tmp.replace(out)
-    return {"path": str(out), "max_abs_diff": diff, **meta}
+    return diff, meta
