@@ -152,3 +152,12 @@ train-chessboard:
 train-chessboard-s1:
     {{bin}}oovpipe train chessboard --s 1 --steps 6000 {{chess}} --out checkpoints/chessboard_s1.pt
     {{bin}}oovpipe export checkpoints/chessboard_s1.pt models/chessboard_s1.onnx
+
+# the paper's way (it trained on ~250 labelled webcam photos): fine-tune the synthetic chessboard s0.5
+# on photos labelled by `oovpipe label DIR --calib CAL --out L.json --split 0.8` (L-train.json: 80% of
+# the photos), then compare it with the synthetic-only model on the held-out 20% (L-test.json).
+# Not shipped: the shipped models stay synthetic-only.
+finetune-chessboard labels calib:
+    {{bin}}oovpipe train chessboard --s 0.5 --data {{labels}}-train.json --init-from checkpoints/chessboard_s0.5.pt --steps 1500 --lr 5e-4 --full-views 6000 --threads 2 --camera-look --val-every 500 --out checkpoints/chessboard_s0.5_photos.pt
+    {{bin}}oovpipe export checkpoints/chessboard_s0.5_photos.pt runs/chessboard_s0.5_photos.onnx
+    {{bin}}oovpipe compare s0.5 runs/chessboard_s0.5_photos.onnx --object chessboard --photos {{labels}}-test.json --calib {{calib}} --views 350 --out runs/compare-chessboard-heldout-photos

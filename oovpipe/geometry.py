@@ -113,7 +113,7 @@ def project_batch(K: np.ndarray, R: np.ndarray, t: np.ndarray, pts_obj: np.ndarr
                   return_depth: bool = False):
     """Vectorised projection of P poses. R: [P x 3 x 3], t: [P x 3], pts: [n x 3] -> [P x n x 2]
     (and the camera-frame depths [P x n] with ``return_depth``)."""
-    pc = np.einsum("pij,nj->pni", R, pts_obj) + t[:, None, :]
+    pc = pts_obj @ R.transpose(0, 2, 1) + t[:, None, :]      # matmul: ~2x an einsum here
     z = np.maximum(pc[..., 2:3], 1e-6)
     uv = (pc[..., :2] / z) @ K[:2, :2].T + K[:2, 2]
     return (uv, pc[..., 2]) if return_depth else uv
@@ -199,6 +199,34 @@ def pose_error(est: Pose, gt: Pose, camera: Camera, pts_obj: np.ndarray) -> Pose
     dist = float(np.linalg.norm(gt.t))
     reproj = float(np.linalg.norm(project(camera, est, pts_obj) - project(camera, gt, pts_obj), axis=1).mean())
     return PoseError(float(rot), dt, 100 * dt / max(dist, 1e-9), reproj)
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products a * b of xyzw quaternions [..., 4] (the rotation b, then a)."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def quat_from_rotvec(v: np.ndarray) -> np.ndarray:
+    """Rotation vectors [..., 3] -> xyzw quaternions [..., 4]."""
+    angle = np.linalg.norm(v, axis=-1, keepdims=True)
+    half = 0.5 * angle
+    # sin(x/2)/x -> 1/2 - x^2/48 near 0
+    k = np.where(angle > 1e-8, np.sin(half) / np.maximum(angle, 1e-300), 0.5 - angle**2 / 48)
+    return np.concatenate([v * k, np.cos(half)], axis=-1)
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """xyzw quaternions [..., 4] (normalised here) -> rotation matrices [..., 3, 3]."""
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+                     np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+                     np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 def average_quaternions(q_xyzw: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:

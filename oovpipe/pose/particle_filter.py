@@ -1,6 +1,6 @@
 """``particle``: the paper's tracker. Particles are (t, q) with q a unit quaternion (xyzw);
 weights w = sum_i h_i(p^s_i), the heatmap values at each particle's scaled projections (or a
-log-likelihood product); systematic resampling (filterpy); estimate = weighted mean t and
+log-likelihood product); systematic resampling; estimate = weighted mean t and
 Markley's weighted quaternion average. Vectorised over particles and points."""
 
 from __future__ import annotations
@@ -8,11 +8,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.monte_carlo import systematic_resample
 from scipy.spatial.transform import Rotation
 
 from oovpipe.frame import Frame
-from oovpipe.geometry import Camera, Pose, average_quaternions, project_batch
+from oovpipe.geometry import Camera, Pose, average_quaternions, project_batch, quat_from_rotvec, quat_multiply, quat_to_matrix
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
@@ -97,24 +96,23 @@ class ParticleFilter:
     def _spread(self, pose: Pose, trans: float, rot_deg: float) -> None:
         P, d = self.cfg.particles, self.obj.diameter
         self.t = pose.t + self.rng.normal(0, trans * d, (P, 3))
-        R = Rotation.from_rotvec(self.rng.normal(0, np.radians(rot_deg), (P, 3))) * Rotation.from_matrix(pose.R)
-        self.q = R.as_quat()
+        self.q = quat_multiply(quat_from_rotvec(self.rng.normal(0, np.radians(rot_deg), (P, 3))), pose.quat())
         self.w = np.full(P, 1.0 / P)
         self.last = pose
 
     def _move(self) -> None:
         """Random walk (or constant velocity plus noise), rotations about the object centre."""
         P, d, c = len(self.t), self.obj.diameter, self.obj.centre
-        R = Rotation.from_quat(self.q)
+        R = quat_to_matrix(self.q)
         dv, dw = self.velocity if self.cfg.motion == "constant_velocity" else (np.zeros(3), np.zeros(3))
-        dR = Rotation.from_rotvec(dw + self.rng.normal(0, np.radians(self.cfg.rot_noise_deg), (P, 3)))
-        Rn = dR * R
+        qn = quat_multiply(quat_from_rotvec(dw + self.rng.normal(0, np.radians(self.cfg.rot_noise_deg), (P, 3))), self.q)
+        Rn = quat_to_matrix(qn)
         # keep the object centre fixed under the rotation noise: t' = t + R c - R' c
-        self.t = self.t + R.apply(c) - Rn.apply(c) + dv + self.rng.normal(0, self.cfg.trans_noise * d, (P, 3))
-        self.q = Rn.as_quat()
+        self.t = self.t + (R - Rn) @ c + dv + self.rng.normal(0, self.cfg.trans_noise * d, (P, 3))
+        self.q = qn
 
     def _weights(self, heat: Heatmaps) -> np.ndarray:
-        Rm = Rotation.from_quat(self.q).as_matrix()
+        Rm = quat_to_matrix(self.q)
         uv, depth = project_batch(self.camera.K, Rm, self.t, self.obj.keypoints, return_depth=True)  # [P x n x 2]
         h = heat.evidence(uv, self.cfg.off_canvas)   # [P x n], or [P x 2n] with a support
         behind = (depth <= 0).any(1)
@@ -143,44 +141,15 @@ class ParticleFilter:
         """Move every particle by the correction that takes ``old`` to ``new`` (left-multiplied, in camera axes)."""
         dR = new.R @ old.R.T
         dt = new.t - dR @ old.t
-        R = Rotation.from_matrix(dR) * Rotation.from_quat(self.q)
-        self.q, self.t = R.as_quat(), self.t @ dR.T + dt
+        self.q, self.t = quat_multiply(Pose(dR, np.zeros(3)).quat(), self.q), self.t @ dR.T + dt
 
     def _resample(self, w: np.ndarray) -> np.ndarray:
-        """filterpy's systematic resampling draws its offset from numpy's global RNG: seed that from
-        this filter's generator for the call and put it back, so that ``--seed`` makes a run
-        repeatable (it was not: the same command gave 42-50% on the screen recording) and nothing
-        else's random stream is touched."""
-        state = np.random.get_state()
-        np.random.seed(int(self.rng.integers(2**32)))
-        try:
-            return systematic_resample(w)
-        finally:
-            np.random.set_state(state)
-
-    def _redetect(self, frame: Frame, heat: Heatmaps, pose: Pose | None, score: float) -> tuple[Pose, float] | None:
-        """PnP on the peaks of ``heat``; when its pose scores at least twice ``score`` (and above
-        ``lost_score``), the particles are spread around it: (pose, score), else None."""
-        cand, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), prefer=pose, image=frame.image)
-        if cand is None or self._score(heat, cand) < max(2 * score, self.cfg.lost_score):
-            return None
-        self._spread(cand, self.cfg.init_trans, self.cfg.init_rot_deg)
-        cand = self._refine(heat, cand) if self.refine else cand
-        self.velocity, self.last = (np.zeros(3), np.zeros(3)), cand
-        return cand, self._score(heat, cand)
-
-    def redetect(self, frame: Frame, heat: Heatmaps, previous: Estimate) -> Estimate | None:
-        """A second look at a frame whose score collapsed, on other heatmaps of it (the tracker's
-        centre square): the re-detected estimate, or None."""
-        heat = symmetrized(heat, self.obj)
-        found = self._redetect(frame, heat, previous.pose, previous.score)
-        if found is None:
-            return None
-        pose, score = found
-        self.scores[-1:] = [score]
-        w = self.w
-        return Estimate(pose, score, {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w,
-                                      "ess": float(len(w)), "reinit": True, "collapsed": False})
+        """Systematic resampling: P evenly spaced positions from one offset of this filter's
+        generator, each taking the particle whose cumulative weight passes it."""
+        P = len(w)
+        cum = np.cumsum(w)
+        cum[-1] = 1.0
+        return np.minimum(np.searchsorted(cum, (self.rng.random() + np.arange(P)) / P), P - 1)
 
     def _other_tilt(self, heat: Heatmaps, pose: Pose) -> Pose:
         """A plane seen from afar looks nearly the same tilted either way (IPPE's two poses): the
