@@ -47,6 +47,12 @@ def tiny_model(tmp_path_factory) -> Path:
     return d / "models" / "chair_s0.5.onnx"
 
 
+@pytest.fixture(scope="session")
+def tiny_checkpoint(tiny_model) -> Path:
+    """The checkpoint ``tiny_model`` was exported from (2 steps)."""
+    return tiny_model.parent.parent / "chair_s0.5.pt"
+
+
 def oovpipe(*args, cwd=None, timeout: float = 180) -> subprocess.CompletedProcess:
     """The console script as a user runs it: ``python -m oovpipe ARGS`` in a subprocess."""
     return subprocess.run([sys.executable, "-m", "oovpipe", *map(str, args)], capture_output=True, text=True,

@@ -100,11 +100,6 @@ def test_bad_onnx_model(name, message, bad_models, tiny_rec):
     assert message in line
 
 
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tiny_model):
-    return tiny_model.parent.parent / "chair_s0.5.pt"    # conftest's tiny_model trained it there
-
-
 @pytest.mark.parametrize("content,message", [
     (b"garbage", "not an oovpipe checkpoint"),
     ("dict", "not an oovpipe checkpoint (no model, optimizer"),

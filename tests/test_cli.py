@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import rerun_run, rerun_verify
+from conftest import oovpipe, rerun_run, rerun_verify
 from typer.testing import CliRunner
 
 from oovpipe.cli import app
@@ -133,6 +133,27 @@ def test_bad_input_is_one_clear_line(args, message, tiny_rec, tiny_model, tmp_pa
     assert message in r.output
     assert "Traceback" not in r.output
     assert len([ln for ln in r.output.splitlines() if ln.strip()]) <= 3
+
+
+def test_export_through_the_cli(tiny_checkpoint, tmp_path):
+    """``oovpipe export`` writes an ONNX file whose metadata says what the network is (a garbage
+    .pt: tests/test_bad_input.py::test_export_of_what_is_not_a_checkpoint)."""
+    pytest.importorskip("torch")
+    import onnxruntime as ort
+
+    out = tmp_path / "sub" / "chair_s0.5.onnx"
+    r = oovpipe("export", tiny_checkpoint, out)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert f"wrote {out}" in r.stdout and "object chair, s 0.5, N 64, arch renet, steps 2" in r.stdout.replace("\n", " ")
+    meta = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).get_modelmeta().custom_metadata_map
+    from oovpipe.objects import load_object
+
+    assert json.loads(meta["keypoint_names"]) == list(load_object("chair").keypoint_names)
+    assert {k: meta[k] for k in ("object", "s", "N", "M", "arch", "config", "data", "steps")} == {
+        "object": "chair", "s": "0.5", "N": "64", "M": "64", "arch": "renet", "config": "tiny", "data": "synth",
+        "steps": "2"}
+    assert "val_in_pck05" in json.loads(meta["validation"])
+    assert not list(out.parent.glob("*.part*"))
 
 
 def test_console_script_has_no_traceback(tmp_path):
