@@ -78,6 +78,20 @@ def rerun_verify(path: Path) -> subprocess.CompletedProcess:
     return rerun_run("rrd", "verify", str(path))
 
 
+def rrd_rows(path: Path) -> dict[str, int]:
+    """What an .rrd holds, by ``rerun rrd print``: rows per entity and archetype, summed over its
+    chunks, e.g. ``{"/world/camera:Transform3D": 12, "/world/camera/image:EncodedImage": 12, ...}``."""
+    import re
+    from collections import Counter
+
+    r = rerun_run("rrd", "print", str(path))
+    assert r.returncode == 0, r.stderr
+    rows: Counter = Counter()
+    for m in re.finditer(r"^Chunk\(\S+\) with (\d+) rows \([^)]*\) - (\S+) - data columns: \[(\w+):", r.stdout, re.M):
+        rows[f"{m[2]}:{m[3]}"] += int(m[1])
+    return dict(rows)
+
+
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 

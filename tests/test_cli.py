@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import oovpipe, rerun_run, rerun_verify
+from conftest import oovpipe, rerun_run, rerun_verify, rrd_rows
 from typer.testing import CliRunner
 
 from oovpipe.cli import app
@@ -35,6 +35,10 @@ def test_synth_inspect_replay(tmp_path):
     assert r.exit_code == 0, r.output
     v = rerun_verify(rrd)
     assert v.returncode == 0, v.stderr
+    rows = rrd_rows(rrd)   # every frame's image and true camera, the camera model and the object once
+    assert rows["/world/camera/image:EncodedImage"] == 6 and rows["/world/gt_camera:Transform3D"] == 6
+    assert rows["/world/camera/image:Pinhole"] == 1 and rows["/world/object:Mesh3D"] == 1
+    assert rows["/world/camera/image/gt:LineStrips2D"] == 6 and "/world/camera:Transform3D" not in rows
 
 
 def test_track_oracle_writes_verified_rrd_and_estimates(tiny_rec, tmp_path):
@@ -44,13 +48,32 @@ def test_track_oracle_writes_verified_rrd_and_estimates(tiny_rec, tmp_path):
     assert r.exit_code == 0, r.output
     assert "tracked" in r.output and "rerun " + str(rrd) in r.output.replace("\n", "")
     assert rerun_verify(rrd).returncode == 0
+    rows = rrd_rows(rrd)   # each frame: image, estimated and true camera, drawings, heatmaps, particles, errors
+    for entity in ("/world/camera/image:EncodedImage", "/world/camera:Transform3D", "/world/gt_camera:Transform3D",
+                   "/world/camera/image/estimate:LineStrips2D", "/world/camera/image/gt:LineStrips2D",
+                   "/world/camera/image/keypoints:Points2D", "/heatmaps/canvas:EncodedImage", "/world/particles:Points3D",
+                   "/metrics/error/rotation_deg:Scalars", "/metrics/run/visible_fraction:Scalars"):
+        assert rows.get(entity) == 12, (entity, rows.get(entity))
+    assert rows["/world/camera/image:Pinhole"] == 1 and rows["/world/object:Mesh3D"] == 1
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory
+
+    from oovpipe.geometry import Pose, pose_error
+    from oovpipe.io.mcap_source import McapSource
+    from oovpipe.objects import load_object
 
     with open(est, "rb") as f:
         msgs = list(make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
     assert len(msgs) == 12 and {m.channel.topic for m in msgs} == {"/oovpipe/estimate"}
-    assert msgs[0].schema.name == "foxglove.PoseInFrame" and msgs[-1].decoded_message.pose.position.z > 0
+    assert msgs[0].schema.name == "foxglove.PoseInFrame"
+    # the estimates against the ground truth of the same frames: the oracle's heatmaps track it closely
+    truth = {f.timestamp: f for f in McapSource(tiny_rec)}
+    keypoints = load_object("chair").keypoints
+    for m in msgs:
+        p, q = m.decoded_message.pose.position, m.decoded_message.pose.orientation
+        frame = truth[m.message.log_time]
+        e = pose_error(Pose.from_quat([q.x, q.y, q.z, q.w], [p.x, p.y, p.z]), frame.gt, frame.camera, keypoints)
+        assert e.rot_deg < 3 and e.trans_pct < 3, (frame.index, e)
 
 
 @pytest.mark.parametrize("model,s", [("s0.5", 0.5), ("s0.25", 0.25), ("hourglass_s1", 1.0)])
@@ -111,6 +134,9 @@ def test_track_with_onnx_model(tiny_rec, tiny_model, tmp_path):
     r = runner.invoke(app, ["track", str(tiny_rec), "--model", str(tiny_model), "--tracker", "pnp", "--rrd", str(rrd)])
     assert r.exit_code == 0, r.output
     assert rerun_verify(rrd).returncode == 0
+    rows = rrd_rows(rrd)
+    assert rows["/world/camera/image:EncodedImage"] == 12 and rows["/heatmaps/canvas:EncodedImage"] == 12
+    assert rows["/metrics/run/heatmap_s:Scalars"] == 12
 
 
 @pytest.mark.parametrize("args,message", [

@@ -14,7 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import ROOT, rerun_verify
+from conftest import ROOT, rerun_verify, rrd_rows
 
 from oovpipe.errors import exit_code
 from oovpipe.geometry import Camera
@@ -68,6 +68,8 @@ def test_track_stopped(sig, tmp_path):
     assert not no_part_files(tmp_path)
     v = rerun_verify(rrd)
     assert v.returncode == 0, v.stderr
+    rows = rrd_rows(rrd)   # the signal may land between logging a frame and counting it
+    assert n <= rows["/world/camera/image:EncodedImage"] <= n + 1 and n <= rows["/world/camera:Transform3D"] <= n + 1
     from mcap.reader import make_reader
 
     with open(est, "rb") as f:   # a finished file: the summary section is there
@@ -86,6 +88,7 @@ def test_replay_stopped(tmp_path):
     assert 0 < n < 300 and "of 300 frames (stopped)" in line
     v = rerun_verify(rrd)
     assert v.returncode == 0, v.stderr
+    assert n <= rrd_rows(rrd)["/world/camera/image:EncodedImage"] <= n + 1
     assert not no_part_files(tmp_path)
 
 
