@@ -1,3 +1,4 @@
+import re
 import shutil
 import subprocess
 import sys
@@ -51,6 +52,13 @@ def tiny_model(tmp_path_factory) -> Path:
 def tiny_checkpoint(tiny_model) -> Path:
     """The checkpoint ``tiny_model`` was exported from (2 steps)."""
     return tiny_model.parent.parent / "chair_s0.5.pt"
+
+
+def about(path, fragment: str) -> str:
+    """A ``pytest.raises(match=...)`` pattern for an error about ``path``: the message starts with
+    the path and says ``fragment`` after it, so that a temporary path (which holds the test's name)
+    cannot match by itself."""
+    return rf"^{re.escape(str(path))}\b.*{re.escape(fragment)}"
 
 
 def oovpipe(*args, cwd=None, timeout: float = 180) -> subprocess.CompletedProcess:

@@ -3,6 +3,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import about
 
 from oovpipe.errors import UserError
 from oovpipe.geometry import Camera, Pose
@@ -43,7 +44,7 @@ def test_truncated_file_yields_frames_before_break(tmp_path, caplog):
 def test_not_mcap(tmp_path):
     p = tmp_path / "x.mcap"
     p.write_bytes(b"GIF89a not an mcap at all")
-    with pytest.raises(UserError, match="not an MCAP file"):
+    with pytest.raises(UserError, match=about(p, "not an MCAP file")):
         McapSource(p)
 
 
@@ -65,14 +66,14 @@ def _write(path, *, calib=True, image=True, corrupt=False):
 def test_mcap_without_images(tmp_path):
     p = tmp_path / "noimg.mcap"
     _write(p, image=False)
-    with pytest.raises(UserError, match="no image messages"):
+    with pytest.raises(UserError, match=about(p, "no image messages")):
         McapSource(p)
 
 
 def test_missing_calibration(tmp_path):
     p = tmp_path / "nocal.mcap"
     _write(p, calib=False)
-    with pytest.raises(UserError, match="no camera calibration"):
+    with pytest.raises(UserError, match=about(p, "no camera calibration")):
         McapSource(p)
     # a calibration file fixes it
     assert len(list(McapSource(p, camera=Camera.from_fov(64, 48)))) == 1
@@ -81,7 +82,7 @@ def test_missing_calibration(tmp_path):
 def test_corrupt_image(tmp_path):
     p = tmp_path / "corrupt.mcap"
     _write(p, corrupt=True)
-    with pytest.raises(UserError, match="corrupt image message"):
+    with pytest.raises(UserError, match=about(p, "corrupt image message")):
         list(McapSource(p))
 
 
@@ -108,11 +109,11 @@ def test_calibration_files(tmp_path):
     assert r.K[0, 0] == 500 and r.distortion is not None and r.distortion[0] == 0.1
     bad = tmp_path / "bad.yaml"
     bad.write_text("just: [a list\n")
-    with pytest.raises(UserError, match="calibration"):
+    with pytest.raises(UserError, match=about(bad, "unreadable calibration")):
         load_calibration(bad)
     nok = tmp_path / "nok.yaml"
     nok.write_text("image_width: 640\n")
-    with pytest.raises(UserError, match="camera_matrix"):
+    with pytest.raises(UserError, match=about(nok, "calibration needs camera_matrix")):
         load_calibration(nok)
 
 
@@ -158,7 +159,7 @@ def test_ros2_bag_from_rosbags(tmp_path):
     assert frames[2].image[0, 0].tolist() == [255, 0, 0] and frames[2].image[1, 1, 0] == 20
     assert frames[0].camera.K[0, 0] == 30.0
     assert np.isclose(frames[2].gt.t[2], 3.0)
-    with pytest.raises(UserError, match="no image topic"):
+    with pytest.raises(UserError, match=about(files[0], "no image topic '/nope'")):
         McapSource(files[0], image_topic="/nope")
 
 
@@ -194,5 +195,5 @@ def test_nan_calibration_is_a_clear_error(tmp_path):
     with RecordingWriter(p) as w:
         w.calibration(cam, 0)
         w.image(np.zeros((48, 64, 3), np.uint8), 1)
-    with pytest.raises(UserError, match="corrupt foxglove.CameraCalibration"):
+    with pytest.raises(UserError, match=about(p, "corrupt foxglove.CameraCalibration")):
         McapSource(p)

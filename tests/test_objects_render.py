@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, about
 
 from oovpipe.errors import UserError
 from oovpipe.geometry import Camera, Pose, project, visible_fraction
@@ -46,7 +46,7 @@ def test_user_object_with_obj_mesh(tmp_path):
 def test_malformed_object_names_the_field(tmp_path, text, field):
     p = tmp_path / "bad.toml"
     p.write_text(text)
-    with pytest.raises(UserError, match=field):
+    with pytest.raises(UserError, match=about(p, field)):
         load_object(p)
 
 

@@ -3,6 +3,7 @@
 import cv2
 import numpy as np
 import pytest
+from conftest import about
 
 from oovpipe.errors import UserError
 from oovpipe.geometry import Camera, Pose, project
@@ -131,5 +132,5 @@ def test_bad_texture_names_the_part(tmp_path, part, match):
     (tmp_path / "notimage.png").write_text("not a picture")
     (tmp_path / "x.toml").write_text('name = "x"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n'
                                      f'[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n{part}\n')
-    with pytest.raises(UserError, match=match):
+    with pytest.raises(UserError, match=about(tmp_path / "x.toml", match)):
         load_object(tmp_path / "x.toml")
