@@ -191,11 +191,13 @@ def test_coco_training_data(tmp_path, monkeypatch):
 
 
 def test_torchrun_ddp_two_processes(tmp_path):
-    """The same train command under torchrun (DDP, gloo on the CPU) for a few steps."""
+    """The same train command under torchrun (DDP, gloo on the CPU) for a few steps; --standalone
+    rendezvous on a free port of its own, so that two test runs (or a training) side by side do not
+    collide on a fixed one."""
     exe = os.path.join(os.path.dirname(sys.executable), "torchrun")
     out = tmp_path / "ddp.pt"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    r = subprocess.run([exe, "--nproc-per-node", "2", "--master-port", "29533", "-m", "oovpipe", "train", "chair",
+    r = subprocess.run([exe, "--standalone", "--nproc-per-node", "2", "-m", "oovpipe", "train", "chair",
                         "--config", "tiny", "--steps", "3", "--batch", "2", "--full-views", "10", "--val-every", "3",
                         "--threads", "1", "--out", str(out)], cwd=tmp_path, env=env, capture_output=True, text=True,
                        timeout=300)
