@@ -179,18 +179,23 @@ def _calibration(tmp_path, w=64, h=48):
     return cal
 
 
-@pytest.mark.parametrize("what", ["not-a-video", "no-such-video"])
-def test_video_that_does_not_open(what, tmp_path):
+@pytest.mark.parametrize("what,message", [("not-a-video", "cannot open camera or video"),
+                                          ("no-such-video", "no such video file"),
+                                          ("camera-index", "cannot open camera or video")])
+def test_video_or_camera_that_does_not_open(what, message, tmp_path):
+    """One line, no OpenCV warnings beside it (its backends each warn when they fail to open)."""
     video = tmp_path / "v.avi"
     if what == "not-a-video":
         video.write_bytes(b"RIFF but not really a video")
+    source = ["--camera", "97"] if what == "camera-index" else ["--video", video]
+    named = "camera 97" if what == "camera-index" else video
     out = tmp_path / "r.mcap"
-    line = assert_one_line(oovpipe("record", "--video", video, "--calib", _calibration(tmp_path), "--out", out), video)
-    assert "cannot open camera or video" in line
+    line = assert_one_line(oovpipe("record", *source, "--calib", _calibration(tmp_path), "--out", out), named)
+    assert message in line
     assert not out.exists() and not list(tmp_path.glob("*.part"))
-    line = assert_one_line(oovpipe("track", "--video", video, "--calib", _calibration(tmp_path), "--object", "chair",
-                                   "--oracle", "--no-log"), video)
-    assert "cannot open camera or video" in line
+    line = assert_one_line(oovpipe("track", *source, "--calib", _calibration(tmp_path), "--object", "chair",
+                                   "--oracle", "--no-log"), named)
+    assert message in line
 
 
 def test_unreadable_image_in_a_folder(tmp_path):

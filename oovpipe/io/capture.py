@@ -32,15 +32,29 @@ def _fit(rgb: np.ndarray, camera: Camera, where: str) -> np.ndarray:
 
 def video_frames(source: int | str, camera: Camera, max_frames: int | None = None,
                  undistort: bool = True) -> Iterator[Frame]:
-    """A camera index or a video file; timestamps from the wall clock (camera) or the file's rate."""
-    frames = _video_frames(source, camera, max_frames)
+    """A camera index or a video file; timestamps from the wall clock (camera) or the file's rate.
+    The source is opened here, before the first frame is asked for, so that one that does not
+    open is an error before any output is started."""
+    frames = _video_frames(_open(source), source, camera, max_frames)
     return undistort_frames(frames) if undistort else frames
 
 
-def _video_frames(source: int | str, camera: Camera, max_frames: int | None) -> Iterator[Frame]:
-    cap = cv2.VideoCapture(source)
+def _open(source: int | str) -> cv2.VideoCapture:
+    what = f"camera {source}" if isinstance(source, int) else str(source)
+    if isinstance(source, str) and not Path(source).is_file():
+        raise UserError(f"{what}: no such video file; check the path")
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)   # OpenCV warns per backend it tries
+    try:
+        cap = cv2.VideoCapture(source)
+    finally:
+        cv2.utils.logging.setLogLevel(level)
     if not cap.isOpened():
-        raise UserError(f"{source}: cannot open camera or video; check the index or the file")
+        raise UserError(f"{what}: cannot open camera or video; check the index or the file")
+    return cap
+
+
+def _video_frames(cap: cv2.VideoCapture, source: int | str, camera: Camera, max_frames: int | None) -> Iterator[Frame]:
     fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
     live = isinstance(source, int)
     t0 = time.time_ns()
