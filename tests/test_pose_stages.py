@@ -330,7 +330,7 @@ def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):
     assert not any(r.support for r in rs) and len(used) == len(rs)
 
 
-def test_in_view_model_auto_takes_the_shipped_s1_for_shipped_models_below_s1(tmp_path):
+def test_in_view_model_auto_takes_the_shipped_s1_for_shipped_models_below_s1(tmp_path, monkeypatch):
     """--in-view-model auto (the default): the object's shipped s1 model beside a shipped s0.5 or
     s0.25 model; nothing beside s1 itself, a model file, an hourglass, --oracle, or where no s1
     model is shipped; none and a name mean what they say."""
@@ -348,4 +348,5 @@ def test_in_view_model_auto_takes_the_shipped_s1_for_shipped_models_below_s1(tmp
     assert name(model=str(models / "chair_s1.onnx")) is None and name(model="runs/mine_s0.5.onnx") is None
     assert in_view_model_name(TrackOptions(), "keyboard", models) is None     # no keyboard_s1 there
     assert name(in_view_model="none") is None and name(in_view_model="s0.33") == "s0.33"
+    monkeypatch.chdir(ROOT)   # models/ is relative to where track runs: the repository, for the shipped ones
     assert in_view_model_name(TrackOptions(), "chair") == "s1"                # the shipped models/
