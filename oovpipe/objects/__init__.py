@@ -24,6 +24,7 @@ TEXTURES = ("none", "wood", "fabric", "plastic", "screen", "keys")
 
 
 BOX_FACES = ("-x", "+x", "-y", "+y", "-z", "+z")
+MAX_COORD_M = 1000.0   # an object coordinate beyond 1 km is a unit mistake (mm?), and overflows the renderer
 
 
 @dataclass(frozen=True)
@@ -185,7 +186,8 @@ def merge_meshes(meshes: list[Mesh]) -> Mesh:
 def _load_mesh_file(path: Path, color) -> Mesh:
     try:
         import trimesh
-        loaded = trimesh.load(path, force="mesh")
+        with np.errstate(all="ignore"):   # trimesh 4's vertex merging warns on huge or NaN coordinates
+            loaded = trimesh.load(path, force="mesh")
     except Exception as e:  # trimesh raises many kinds for bad files
         raise UserError(f"{path}: cannot read mesh ({e}); give an OBJ, PLY or GLB file") from None
     v, f = np.asarray(loaded.vertices, float), np.asarray(loaded.faces, np.int64)
@@ -238,8 +240,9 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
         raise UserError(f"{where}: field 'keypoints.points' must be a list of [x, y, z] in metres")
     if len(names) != len(pts):
         raise UserError(f"{where}: field 'keypoints.names' has {len(names)} names for {len(pts)} points")
-    if not np.isfinite(pts).all():
-        raise UserError(f"{where}: field 'keypoints.points' holds non-finite numbers")
+    if not np.isfinite(pts).all() or np.abs(pts).max() > MAX_COORD_M:
+        raise UserError(f"{where}: field 'keypoints.points' holds non-finite numbers or ones beyond "
+                        f"{MAX_COORD_M:g} m (coordinates are in metres)")
     if "mesh" in data:
         if not isinstance(data["mesh"], str):
             raise UserError(f"{where}: field 'mesh' must be a file name (OBJ, PLY or GLB, relative to the TOML file)")
@@ -275,9 +278,11 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
             except (ValueError, TypeError, OverflowError):
                 raise UserError(f"{pw}: 'center', 'size' and 'color' must be 3 finite numbers each (colour 0-255)") from None
         mesh = merge_meshes(meshes)
-    extent = np.ptp(mesh.vertices, axis=0) if len(mesh.vertices) else np.zeros(3)
-    if not np.isfinite(mesh.vertices).all() or not extent.max() > 0:
-        raise UserError(f"{where}: the object's mesh has non-finite or no extent; give parts of positive size in metres")
+    v = mesh.vertices
+    # in this order: a coordinate of 1e300 passes isfinite, and np.ptp of it would overflow (and warn)
+    if not len(v) or not np.isfinite(v).all() or np.abs(v).max() > MAX_COORD_M or not np.ptp(v, axis=0).max() > 0:
+        raise UserError(f"{where}: the object's mesh has non-finite or no extent, or reaches beyond {MAX_COORD_M:g} m; "
+                        "give parts of positive size in metres")
     views = data.get("views", {})
     if not isinstance(views, dict):
         raise UserError(f"{where}: 'views' must be a table: [views] azimuth_deg = [min, max], elevation_deg = [min, max]")
