@@ -120,6 +120,16 @@ def test_export_of_what_is_not_a_checkpoint(content, message, tmp_path):
     assert not out.exists() and not list(tmp_path.glob("*.part*"))
 
 
+def test_resume_from_what_is_not_a_checkpoint(tmp_path):
+    """train resumes from --out when it exists: a file there that is not a checkpoint is named."""
+    pytest.importorskip("torch")
+    out = tmp_path / "c.pt"
+    out.write_bytes(b"not a checkpoint")
+    line = assert_one_line(oovpipe("train", "chair", "--config", "tiny", "--steps", "1", "--batch", "2",
+                                   "--full-views", "10", "--threads", "1", "--out", out, cwd=tmp_path), out)
+    assert "not an oovpipe checkpoint" in line and out.read_bytes() == b"not a checkpoint"
+
+
 def test_init_from_where_no_weight_fits(tiny_checkpoint, tmp_path):
     """A ReNet's weights into an hourglass: no layer shares a name and a shape."""
     pytest.importorskip("torch")
