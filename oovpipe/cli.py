@@ -617,6 +617,8 @@ def compare(
     photos: Annotated[Path | None, typer.Option(help="Views cut from real photos instead of renders: a folder of "
                                                      "photos of a self-labelling target, or a COCO keypoints JSON.")] = None,
     calib: Annotated[Path | None, typer.Option(help="With --photos: the calibration of their camera.")] = None,
+    polish: Annotated[bool, typer.Option(help="Also a row per model with each pose polished on the corners of a "
+                                              "chessboard target in the view (MODEL+corners).")] = False,
 ) -> None:
     """The paper's pose-recovery experiment: per visibility bin, median reprojection, translation
     and rotation errors, ADD@10%, 2D@5px, success (5 deg and 5%) and failures, per model;
@@ -635,7 +637,7 @@ def compare(
 
     out = out or Path("runs") / f"compare-{object}-{tracker.value}{'-photos' if photos else ''}"
     cfg = CompareConfig(models=tuple(models), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
-                        references=references, threads=threads, photos=photos, calib=calib)
+                        references=references, threads=threads, photos=photos, calib=calib, polish=polish)
     t0 = time.time()
     try:
         with _progress() as bar:

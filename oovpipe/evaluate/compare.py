@@ -21,7 +21,8 @@ from oovpipe.heatmaps.onnx import OnnxHeatmapper
 from oovpipe.models import oracle_name, resolve_model
 from oovpipe.objects import ObjectModel, load_object
 from oovpipe.pose.optimiser import OptimiserConfig, refine
-from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps, solve_pnp
+from oovpipe.pose.pnp import PnPConfig, is_planar, pose_from_heatmaps, solve_pnp
+from oovpipe.pose.target import _other_tilts, corner_polish
 from oovpipe.synth.views import FULL_HFOV, gaussian_heatmaps
 
 STAGES = ("optimise", "pnp", "particle")
@@ -43,6 +44,7 @@ class CompareConfig:
     extra: dict = field(default_factory=dict)
     photos: Path | None = None       # labelled real photos (a target's folder or a COCO JSON) instead of renders
     calib: Path | None = None        # their camera's calibration
+    polish: bool = False             # also each model polished on a target's corners in the view
 
 
 def prior_pose(obj: ObjectModel) -> Pose:
@@ -67,6 +69,9 @@ def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str, image: 
     start = init if init is not None else prior_pose(obj)
     if stage == "optimise":
         pose = refine(heat, camera, obj, start, OptimiserConfig())[0]
+        if is_planar(obj.keypoints):   # a plane's other tilt projects nearly alike: keep the one the maps hold better
+            pose = max([pose] + [refine(heat, camera, obj, p, OptimiserConfig())[0] for p in _other_tilts(camera, obj, pose)],
+                       key=lambda p: float(heat.sample(project(camera, p, obj.keypoints)[None])[0].mean()))
         return (resolve_twin(image, camera, obj, pose, heat.A) if image is not None else pose), used_prior
     from oovpipe.frame import Frame
     from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
@@ -98,14 +103,7 @@ def _classic(tv: ViewSet, obj: ObjectModel, N: int) -> dict:
     R, t, ok = np.zeros((V, 3, 3)), np.zeros((V, 3)), np.zeros(V, bool)
     t0 = time.perf_counter()
     for i in range(V):
-        A = tv.A[i]
-        if tv.photos is not None:
-            scale = float(np.sqrt(abs(np.linalg.det(A[:, :2]))))
-            A = A / scale                               # the same field of view, 1 photo px per px
-            size = int(np.ceil(N / scale))
-            img = cv2.warpAffine(tv.photos[tv.source[i]], A, (size, size), flags=cv2.INTER_LINEAR)
-        else:
-            img = tv.images[i]
+        img, A = view_pixels(tv, i, N)
         gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
         Ainv = invert_affine(A)
         found = chessboard_pose(gray, obj, tv.K, lambda p, Ainv=Ainv: apply_affine(Ainv, p))
@@ -113,6 +111,16 @@ def _classic(tv: ViewSet, obj: ObjectModel, N: int) -> dict:
             R[i], t[i], ok[i] = found[0].R, found[0].t, True
     return {"R": R, "t": t, "ok": ok, "prior": np.zeros(V, bool), "ms_net": 0.0,
             "ms_stage": 1000 * (time.perf_counter() - t0) / V}
+
+
+def view_pixels(tv: ViewSet, i: int, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """The pixels of view i at the camera's own resolution (from its photo where there is one, else
+    the N x N view itself) and their affine from the full camera: (image, A)."""
+    from oovpipe.pose.target import native_view
+
+    if tv.photos is None:
+        return tv.images[i], tv.A[i]
+    return native_view(tv.photos[tv.source[i]], tv.A[i], N)
 
 
 def photo_views(cfg: CompareConfig, obj: ObjectModel, N: int, progress=None) -> tuple[ViewSet, str]:
@@ -142,8 +150,14 @@ def photo_views(cfg: CompareConfig, obj: ObjectModel, N: int, progress=None) -> 
     return tv, vpath.name
 
 
+def _pixels_and_camera(tv: ViewSet, i: int, N: int, cam: Camera, obj: ObjectModel, pose: Pose):
+    img, A = view_pixels(tv, i, N)
+    return img, cam, obj, pose, A
+
+
 def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: int, stage: str,
-               progress=None) -> dict:
+               progress=None, polish: bool = False) -> dict:
+    """``polish``: each pose then polished on the target's corners in the view (``pose.target``)."""
     cam = tv.camera
     V = len(tv.images)
     R, t, ok, prior = np.zeros((V, 3, 3)), np.zeros((V, 3)), np.zeros(V, bool), np.zeros(V, bool)
@@ -156,6 +170,8 @@ def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: i
         for j, m in enumerate(maps):
             i = i0 + j
             pose, prior[i] = _solve(Heatmaps(m, s, N, tv.A[i]), cam, obj, stage, tv.images[i])
+            if pose is not None and polish:
+                pose = corner_polish(*_pixels_and_camera(tv, i, N, cam, obj, pose))
             if pose is not None:
                 R[i], t[i], ok[i] = pose.R, pose.t, True
         t_net += b - a
@@ -246,15 +262,17 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
             tv.save(vpath)
     results = {}
     # loop 1: poses per model, cached (keyed by model file, its size and time, and the stage)
-    entries = [(name, m, m.s) for name, m in models.items()]
+    entries = [(name, m, m.s, False) for name, m in models.items()]
+    if cfg.polish and obj.target_corners is not None:   # each model again, polished on the corners in view
+        entries += [(f"{name}+corners", m, m.s, True) for name, m in models.items()]
     if cfg.references:
         # perfect heatmaps at every label scale among the models (0.5 without models): at s = 1 even
         # they lose the points that leave the image, which is the paper's argument for s < 1
         scales = sorted({m.s for m in models.values()} or {0.5}, reverse=True)
-        entries += [(oracle_name(s), None, s) for s in scales] + [("epnp-gt", None, None)]
+        entries += [(oracle_name(s), None, s, False) for s in scales] + [("epnp-gt", None, None, False)]
         if obj.target_corners is not None:
-            entries.append((CLASSIC, None, None))
-    for name, m, s in entries:
+            entries.append((CLASSIC, None, None, False))
+    for name, m, s, polish in entries:
         key = re.sub(r"[^\w.+-]", "_", f"{name}-{cfg.tracker}")   # a model path names a file too
         cache = cfg.out / f"poses-{key}.npz"
         # what the cached poses depend on: the model file, or for the references their s
@@ -280,16 +298,17 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
                 poses = _poses_for(name, oracle_maps, tv, obj, s, N, cfg.tracker, progress)
             else:
                 poses = _poses_for(name, lambda a, b, m=m: run_network(m, tv.images[a:b]), tv, obj, m.s, N,
-                                   cfg.tracker, progress)
+                                   cfg.tracker, progress, polish)
             save_npz(cache, stamp=f"{stamp}-{vpath.name}", **{k: v for k, v in poses.items()})
         results[name] = poses
     # loop 2: metrics from the cache
     table = {name: metrics(p, tv, obj) for name, p in results.items()}
-    scale_of = {name: s for name, _, s in entries}
+    scale_of = {name: s for name, _, s, _ in entries}
     out = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
            "views": len(tv.images), "N": N, "bins": [r["visible"] for r in next(iter(table.values()))],
            "models": {name: {"s": scale_of[name],
-                             "arch": models[name].arch if name in models else name,
+                             "arch": models[name.removesuffix("+corners")].arch
+                             if name.removesuffix("+corners") in models else name,
                              "ms_per_view_network": results[name]["ms_net"],
                              "ms_per_view_stage": results[name]["ms_stage"], "rows": table[name]}
                       for name in results}}

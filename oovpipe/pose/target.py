@@ -1,0 +1,108 @@
+"""A printed chessboard target polishes a pose by its own corners: the inner corners that the
+pose puts in the image are found there to sub-pixel (``cv2.cornerSubPix``, a window of a third of
+a square, so that a corner cannot jump to its neighbour), and the pose is solved again on them (IPPE, then LM),
+twice. Nine heatmap peaks fix a board's tilt poorly; its corners in view fix it well, also when
+most of the board is out of the image."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from oovpipe.geometry import Camera, Pose, apply_affine, invert_affine, project
+from oovpipe.objects import ObjectModel
+from oovpipe.pose.pnp import solve_pnp
+
+CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
+MIN_CORNERS = 6
+
+
+def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose | None,
+                  A: np.ndarray | None = None, rounds: int = 3, twins: bool = True) -> Pose | None:
+    """``pose`` refined on the target's inner corners found in ``image`` (``camera``'s frame, or
+    its crop by the affine ``A``); ``pose`` itself when the object has no target or too few
+    corners are found. ``twins`` (a symmetric target, a single view): its twin is polished too and
+    the pixels pick one (``resolve_twin``); a tracker, whose estimate knows its twin, passes False."""
+    if pose is None or obj.target_corners is None:
+        return pose
+    tries = [pose] + _other_tilts(camera, obj, pose)   # a board's tilt is what nine peaks fix worst
+    if obj.symmetry is not None and twins:
+        from oovpipe.pose.symmetry import twin
+
+        tries += [twin(p, obj) for p in tries]
+    polished = [_polish(image, camera, obj, p, A, rounds) for p in tries]
+    best, used = max(polished, key=lambda r: r[1])
+    if used < MIN_CORNERS:
+        return pose
+    if not twins and obj.symmetry is not None:
+        from oovpipe.pose.symmetry import nearer
+
+        best = nearer(best, obj, pose)
+    if obj.symmetry is not None and twins:   # the twin rests on the same corners: the pixels decide
+        from oovpipe.pose.symmetry import resolve_twin
+
+        best = resolve_twin(image, camera, obj, best, A)
+    return best
+
+
+def _other_tilts(camera: Camera, obj: ObjectModel, pose: Pose) -> list[Pose]:
+    """The plane's other IPPE pose for the keypoints where ``pose`` projects them."""
+    from oovpipe.pose.pnp import _planar_poses, plane_frame
+
+    uv = project(camera, pose, obj.keypoints)
+    out = []
+    for R, t, _ in _planar_poses(obj.keypoints, uv, camera.K, *plane_frame(obj.keypoints)):
+        if np.arccos(np.clip((np.trace(R @ pose.R.T) - 1) / 2, -1, 1)) > np.radians(2):
+            out.append(Pose(R, t))
+    return out
+
+
+def native_view(photo: np.ndarray, A: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """The field of view of the N x N crop ``A`` of ``photo`` at the photo's own resolution: (image, its affine)."""
+    scale = float(np.sqrt(abs(np.linalg.det(A[:, :2]))))
+    An = A / scale
+    size = int(np.ceil(N / scale))
+    return cv2.warpAffine(photo, An, (size, size), flags=cv2.INTER_LINEAR), An
+
+
+def _polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, A: np.ndarray | None,
+            rounds: int) -> tuple[Pose, int]:
+    """(the polished pose, how many corners it rests on)."""
+    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+    gray = gray.astype(np.float32)
+    h, w = gray.shape
+    grid = obj.target_grid()
+    step = np.array([obj.target_square, 0.0, 0.0])
+    to_img = (lambda p: apply_affine(A, p)) if A is not None else (lambda p: p)
+    from_img = (lambda p: apply_affine(invert_affine(A), p)) if A is not None else (lambda p: p)
+    best, used = pose, 0
+    for _ in range(rounds):
+        ahead = best.apply(grid)[:, 2] > 0
+        uv = to_img(project(camera, best, grid))
+        side = np.linalg.norm(to_img(project(camera, best, grid + step)) - uv, axis=1)  # a square, image px
+        win = int(np.clip(np.median(side[ahead]) / 3, 2, 12)) if ahead.any() else 2
+        inside = ahead & (uv[:, 0] > win + 1) & (uv[:, 0] < w - win - 2) & (uv[:, 1] > win + 1) & (uv[:, 1] < h - win - 2)
+        if inside.sum() < MIN_CORNERS:
+            return best, used
+        found = cv2.cornerSubPix(gray, uv[inside].astype(np.float32).reshape(-1, 1, 2).copy(), (win, win), (-1, -1),
+                                 CRITERIA).reshape(-1, 2)
+        near = np.linalg.norm(found - uv[inside], axis=1) < 0.4 * side[inside]
+        if near.sum() < MIN_CORNERS:
+            return best, used
+        pts3 = grid[inside][near].astype(np.float64)
+        pts2 = from_img(found[near].astype(np.float64))
+        # a corner that snapped to its neighbour breaks the plane's homography: keep its inliers
+        _, inl = cv2.findHomography(pts3[:, :2], pts2, cv2.RANSAC, 1.5)
+        if inl is None or inl.sum() < MIN_CORNERS:
+            return best, used
+        keep = inl.ravel() > 0
+        pts3, pts2 = pts3[keep], pts2[keep]
+        # IPPE afresh (not LM from the pose: a wrong tilt is the local minimum LM would keep), then LM
+        start = solve_pnp(pts3, pts2, camera.K) or best
+        rvec, tvec = cv2.solvePnPRefineLM(pts3, pts2, camera.K, None, cv2.Rodrigues(start.R)[0],
+                                          start.t.reshape(3, 1).astype(np.float64).copy())
+        polished = Pose.from_rotvec(rvec.ravel(), tvec.ravel())
+        if not np.isfinite(polished.t).all() or (polished.apply(grid)[:, 2] <= 0).any():
+            return best, used
+        best, used = polished, len(pts3)
+    return best, used
