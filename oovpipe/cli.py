@@ -416,6 +416,9 @@ def track(
     refine: Annotated[bool | None, typer.Option(
         help="Particle filter: polish each estimate by Newton steps on the heatmaps (default: when the keypoints are not coplanar).",
         show_default=False)] = None,
+    corners: Annotated[bool | None, typer.Option(
+        help="Particle filter: polish each estimate on a chessboard target's corners in the frame (default: for an "
+             "object with a [target]).", show_default=False)] = None,
     heatmaps: Annotated[bool, typer.Option(help="Log heatmaps to Rerun (--no-heatmaps: faster, smaller).")] = True,
     log: Annotated[bool, typer.Option(help="Log to Rerun at all (--no-log for timing).")] = True,
     init: Annotated[str, typer.Option(help="Initial pose: pnp (from the first frame's heatmaps) or gt.")] = "pnp",
@@ -467,7 +470,7 @@ def track(
     if rec is None and camera is None and video is None:
         raise typer.BadParameter("give a recording, --camera or --video")
     opts = TrackOptions(rec=rec, model=model, tracker=tracker.value, rrd=rrd, out_mcap=out_mcap, particles=particles,
-                        weighting=weighting, refine=refine,
+                        weighting=weighting, refine=refine, corners=corners,
                         log_heatmaps=heatmaps, log=log, init=init, oracle=oracle, spawn=spawn, connect=connect,
                         camera=camera, video=video, calib=calib, object=object, record=record_to,
                         image_topic=image_topic, max_frames=max_frames, threads=threads, seed=seed, crop=crop,

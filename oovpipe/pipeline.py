@@ -30,6 +30,7 @@ class TrackOptions:
     particles: int = 1000
     weighting: str = "sum"
     refine: bool | None = None
+    corners: bool | None = None
     log_heatmaps: bool = True
     log: bool = True
     init: str = "pnp"
@@ -51,13 +52,15 @@ class TrackOptions:
     close_up_weight: float = 2.0  # particle: the in-view model's share in the close-ups (``run_track``'s support_weight)
 
 
-def make_stage(name: str, particles: int = 1000, seed: int = 0, weighting: str = "sum", refine: bool | None = None):
+def make_stage(name: str, particles: int = 1000, seed: int = 0, weighting: str = "sum", refine: bool | None = None,
+               corners: bool | None = None):
     if name not in TRACKERS:
         raise UserError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
     if name == "particle":
         from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
 
-        return ParticleFilter(ParticleConfig(particles=particles, seed=seed, weighting=weighting, refine=refine))
+        return ParticleFilter(ParticleConfig(particles=particles, seed=seed, weighting=weighting, refine=refine,
+                                             corners=corners))
     return TRACKERS[name]()
 
 
@@ -122,7 +125,7 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
     if in_view_name is not None:
         in_view, in_view_label = _heatmapper(o, in_view_name, obj, 1.0)
         model_label += "+" + in_view_label
-    stage = make_stage(o.tracker, o.particles, o.seed, o.weighting, o.refine)
+    stage = make_stage(o.tracker, o.particles, o.seed, o.weighting, o.refine, o.corners)
     con = Console()
     logger, stream, rrd_path = None, None, None
     done: list = []              # the frames tracked, also when a signal stops the loop

@@ -18,6 +18,7 @@ from oovpipe.pose.base import Estimate
 from oovpipe.pose.optimiser import OptimiserConfig, refine
 from oovpipe.pose.pnp import PnPConfig, _planar_poses, is_planar, plane_frame, pose_from_heatmaps
 from oovpipe.pose.symmetry import symmetrized
+from oovpipe.pose.target import corner_polish
 
 WEIGHTINGS = ("sum", "loglik")
 MOTIONS = ("random_walk", "constant_velocity")
@@ -44,6 +45,7 @@ class ParticleConfig:
                                   # the keypoints are not coplanar, see ``keypoints_span_3d``)
     off_canvas: bool = True       # an off-canvas projection reads 1 - the map's maximum, not 0
     refine_prior: float = 0.0     # weight of the motion noise as a prior on the polish (0: none)
+    corners: bool | None = None   # polish on a chessboard target's corners in the frame (None: when the object has one)
     seed: int = 0
 
 
@@ -85,6 +87,7 @@ class ParticleFilter:
         by_object = keypoints_span_3d(obj) if obj.refine is None else obj.refine
         self.refine = by_object if self.cfg.refine is None else self.cfg.refine
         self.planar = is_planar(obj.keypoints)
+        self.corners = (obj.target_corners is not None) if self.cfg.corners is None else self.cfg.corners
         self.t = self.q = None
         self.velocity = (np.zeros(3), np.zeros(3))
         self.weak = 0
@@ -173,6 +176,30 @@ class ParticleFilter:
             self._shift_cloud(pose, best)
         return best
 
+    def _redetect(self, frame: Frame, heat: Heatmaps, pose: Pose | None, score: float) -> tuple[Pose, float] | None:
+        """PnP on the peaks of ``heat``; when its pose scores at least twice ``score`` (and above
+        ``lost_score``), the particles are spread around it: (pose, score), else None."""
+        cand, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), prefer=pose, image=frame.image)
+        if cand is None or self._score(heat, cand) < max(2 * score, self.cfg.lost_score):
+            return None
+        self._spread(cand, self.cfg.init_trans, self.cfg.init_rot_deg)
+        cand = self._refine(heat, cand) if self.refine else cand
+        self.velocity, self.last = (np.zeros(3), np.zeros(3)), cand
+        return cand, self._score(heat, cand)
+
+    def redetect(self, frame: Frame, heat: Heatmaps, previous: Estimate) -> Estimate | None:
+        """A second look at a frame whose score collapsed, on other heatmaps of it (the tracker's
+        centre square): the re-detected estimate, or None."""
+        heat = symmetrized(heat, self.obj)
+        found = self._redetect(frame, heat, previous.pose, previous.score)
+        if found is None:
+            return None
+        pose, score = found
+        self.scores[-1:] = [score]
+        w = self.w
+        return Estimate(pose, score, {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w,
+                                      "ess": float(len(w)), "reinit": True, "collapsed": False})
+
     def _score(self, heat: Heatmaps, pose: Pose) -> float:
         """The mean heatmap value at the pose's projected keypoints."""
         return float(heat.sample(project_batch(self.camera.K, pose.R[None], pose.t[None], self.obj.keypoints))[0].mean())
@@ -208,6 +235,11 @@ class ParticleFilter:
             pose = self._refine(heat, pose)
             if self.planar:
                 pose = self._other_tilt(heat, pose)
+        if self.corners:
+            polished = corner_polish(frame.image, self.camera, self.obj, pose, twins=False)
+            if polished is not pose:
+                self._shift_cloud(pose, polished)
+                pose = polished
         score = self._score(heat, pose)
         jumped = collapsed = False
         recent = np.median(self.scores) if self.scores else None

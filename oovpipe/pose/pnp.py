@@ -262,7 +262,11 @@ def pose_from_heatmaps(heat: Heatmaps, camera: Camera, obj: ObjectModel, cfg: Pn
 
         pose = pose_from_pairs(heat, camera, obj, cfg.min_confidence, solve)
         if pose is not None and image is not None:
-            pose = resolve_twin(image, camera, obj, pose, image_affine)
+            # the pixels tell the twins apart only at a precise pose: a target's corners give one first
+            from oovpipe.pose.target import corner_polish
+
+            polished = corner_polish(image, camera, obj, pose, image_affine)
+            pose = resolve_twin(image, camera, obj, pose, image_affine) if polished is pose else polished
         elif pose is not None and prefer is not None:
             pose = nearer(pose, obj, prefer)
         extras["inliers"] = np.flatnonzero(ok)

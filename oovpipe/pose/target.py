@@ -21,8 +21,9 @@ def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
                   A: np.ndarray | None = None, rounds: int = 3, twins: bool = True) -> Pose | None:
     """``pose`` refined on the target's inner corners found in ``image`` (``camera``'s frame, or
     its crop by the affine ``A``); ``pose`` itself when the object has no target or too few
-    corners are found. ``twins`` (a symmetric target, a single view): its twin is polished too and
-    the pixels pick one (``resolve_twin``); a tracker, whose estimate knows its twin, passes False."""
+    corners are found. ``twins`` (a single view): its twin is polished too, and of the result, its
+    twin and both shifted by a square (which rest on the same corners) the pixels pick one
+    (``appearance_match``); a tracker, whose estimate knows where it is, passes False."""
     if pose is None or obj.target_corners is None:
         return pose
     tries = [pose] + _other_tilts(camera, obj, pose)   # a board's tilt is what nine peaks fix worst
@@ -38,10 +39,14 @@ def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
         from oovpipe.pose.symmetry import nearer
 
         best = nearer(best, obj, pose)
-    if obj.symmetry is not None and twins:   # the twin rests on the same corners: the pixels decide
-        from oovpipe.pose.symmetry import resolve_twin
+    if twins:   # the grid shifted by a square, and the twin, rest on the same corners: the pixels decide
+        from oovpipe.pose.symmetry import appearance_match, twin
 
-        best = resolve_twin(image, camera, obj, best, A)
+        q = obj.target_square
+        cands = [best.compose(Pose(np.eye(3), np.array([dx * q, dy * q, 0.0]))) for dx in (-1, 0, 1) for dy in (-1, 0, 1)]
+        if obj.symmetry is not None:
+            cands += [twin(c, obj) for c in cands]
+        best = max(cands, key=lambda c: appearance_match(image, camera, obj, c, A))
     return best
 
 
@@ -84,9 +89,16 @@ def _polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, A: 
         inside = ahead & (uv[:, 0] > win + 1) & (uv[:, 0] < w - win - 2) & (uv[:, 1] > win + 1) & (uv[:, 1] < h - win - 2)
         if inside.sum() < MIN_CORNERS:
             return best, used
-        found = cv2.cornerSubPix(gray, uv[inside].astype(np.float32).reshape(-1, 1, 2).copy(), (win, win), (-1, -1),
-                                 CRITERIA).reshape(-1, 2)
-        near = np.linalg.norm(found - uv[inside], axis=1) < 0.4 * side[inside]
+        # the image's own corners (not the predictions refined in place: where cornerSubPix finds
+        # no saddle it leaves a prediction where it was, which would only confirm the pose)
+        feats = cv2.goodFeaturesToTrack(gray, 4 * len(grid), 0.02, max(3.0, 0.4 * float(np.median(side[ahead]))))
+        if feats is None or len(feats) < MIN_CORNERS:
+            return best, used
+        feats = cv2.cornerSubPix(gray, feats.astype(np.float32), (win, win), (-1, -1), CRITERIA).reshape(-1, 2)
+        d = np.linalg.norm(uv[inside][:, None, :] - feats[None], axis=2)
+        nearest = d.argmin(1)
+        near = d[np.arange(len(nearest)), nearest] < 0.4 * side[inside]
+        found = feats[nearest]
         if near.sum() < MIN_CORNERS:
             return best, used
         pts3 = grid[inside][near].astype(np.float64)
