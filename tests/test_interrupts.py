@@ -56,7 +56,8 @@ def no_part_files(folder: Path) -> list[Path]:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
 def test_track_stopped(sig, tmp_path):
     rrd, est, js = tmp_path / "t.rrd", tmp_path / "est.mcap", tmp_path / "s.json"
-    proc = start("track", CHAIR, "--oracle", "--particles", "2000", "--rrd", rrd, "--out-mcap", est,
+    # 10,000 particles: slow enough that the signal lands mid-run on a quiet machine too
+    proc = start("track", CHAIR, "--oracle", "--particles", "10000", "--rrd", rrd, "--out-mcap", est,
                  "--summary-json", js)
     code, out, err = stop_when(proc, size_over(tmp_path / "t.rrd.part", 300_000), sig)
     assert code == exit_code(sig.name), (code, out[-2000:], err[-2000:])
@@ -98,7 +99,7 @@ def test_record_images_stopped(tmp_path):
     d.mkdir()
     noise = np.random.default_rng(0).integers(0, 256, (480, 640, 3), np.uint8)   # large JPEGs: the file grows fast
     cv2.imwrite(str(d / "0000.png"), noise)
-    for i in range(1, 400):
+    for i in range(1, 2000):
         os.link(d / "0000.png", d / f"{i:04d}.png")
     cal = tmp_path / "cal.yaml"
     save_calibration(Camera.from_fov(640, 480), cal)
@@ -108,7 +109,7 @@ def test_record_images_stopped(tmp_path):
     assert code == 0, (code, stdout[-2000:], err[-2000:])
     line = next(ln for ln in stdout.splitlines() if ln.startswith("wrote"))
     n = int(line.split(": ")[1].split()[0])
-    assert 0 < n < 400 and line.endswith("(stopped)")
+    assert 0 < n < 2000 and line.endswith("(stopped)")
     assert len(list(McapSource(out))) == n
     assert not no_part_files(tmp_path)
 
@@ -131,7 +132,8 @@ def test_compare_stopped(tiny_model, tmp_path):
     from oovpipe.evaluate.views import ViewSet
 
     out = tmp_path / "cmp"
-    proc = start("compare", tiny_model, "--views", "350", "--out", out, "--threads", "1")
+    # the particle stage: slow enough per view that the signal lands while poses are computed
+    proc = start("compare", tiny_model, "--views", "350", "--out", out, "--threads", "1", "--tracker", "particle")
     code, stdout, err = stop_when(proc, lambda: any(".part" not in p.name for p in out.glob("views-*.npz")), signal.SIGINT)
     assert code == 130, (code, stdout[-2000:], err[-2000:])
     assert "Traceback" not in err and "stopped; kept in" in stdout
