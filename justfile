@@ -160,4 +160,4 @@ train-chessboard-s1:
 finetune-chessboard labels calib:
     {{bin}}oovpipe train chessboard --s 0.5 --data {{labels}}-train.json --init-from checkpoints/chessboard_s0.5.pt --steps 1500 --lr 5e-4 --full-views 6000 --threads 1 --camera-look --val-every 500 --out checkpoints/chessboard_s0.5_photos.pt
     {{bin}}oovpipe export checkpoints/chessboard_s0.5_photos.pt runs/chessboard_s0.5_photos.onnx
-    {{bin}}oovpipe compare s0.5 runs/chessboard_s0.5_photos.onnx --object chessboard --photos {{labels}}-test.json --calib {{calib}} --views 350 --out runs/compare-chessboard-heldout-photos
+    {{bin}}oovpipe compare s0.5 runs/chessboard_s0.5_photos.onnx --object chessboard --photos {{labels}}-test.json --calib {{calib}} --views 350 --polish --no-references --out runs/compare-chessboard-heldout-photos
