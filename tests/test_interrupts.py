@@ -49,6 +49,19 @@ def size_over(path: Path, nbytes: int):
     return lambda: path.exists() and path.stat().st_size > nbytes
 
 
+def at_work_for(path: Path, seconds: float):
+    """Ready once ``path`` has existed for ``seconds`` (Rerun writes its file in batches: its size
+    may stay small until the end)."""
+    seen = []
+
+    def ready():
+        if not path.exists():
+            return False
+        seen.append(time.monotonic()) if not seen else None
+        return time.monotonic() - seen[0] >= seconds
+    return ready
+
+
 def no_part_files(folder: Path) -> list[Path]:
     return [p for p in folder.rglob("*") if ".part" in p.name]
 
@@ -59,7 +72,7 @@ def test_track_stopped(sig, tmp_path):
     # 10,000 particles: slow enough that the signal lands mid-run on a quiet machine too
     proc = start("track", CHAIR, "--oracle", "--particles", "10000", "--rrd", rrd, "--out-mcap", est,
                  "--summary-json", js)
-    code, out, err = stop_when(proc, size_over(tmp_path / "t.rrd.part", 300_000), sig)
+    code, out, err = stop_when(proc, at_work_for(tmp_path / "t.rrd.part", 4.0), sig)
     assert code == exit_code(sig.name), (code, out[-2000:], err[-2000:])
     assert "Traceback" not in err, err
     summary = json.loads(js.read_text())
