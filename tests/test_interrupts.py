@@ -24,9 +24,16 @@ from oovpipe.io.mcap_source import McapSource
 CHAIR = ROOT / "recordings" / "chair.mcap"   # 300 frames, 640x480
 
 
+def _default_sigint() -> None:
+    # a job started in the background (nohup, &, some CI runners) ignores SIGINT, and a Python
+    # started so keeps ignoring it: give the command the default, as a terminal would
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(*args, cwd=None) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "oovpipe", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=cwd, env={**os.environ, "COLUMNS": "200"})
+                            stderr=subprocess.PIPE, text=True, cwd=cwd, env={**os.environ, "COLUMNS": "200"},
+                            preexec_fn=_default_sigint)
 
 
 def stop_when(proc: subprocess.Popen, ready, sig: signal.Signals, timeout: float = 120) -> tuple[int, str, str]:
