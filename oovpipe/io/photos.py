@@ -145,9 +145,9 @@ def label_photo(path: Path, camera: Camera, obj: ObjectModel, labels: Path | Non
     return LabelledPhoto(path, rgb, found[0], project(und.camera, found[0], obj.keypoints), found[2])
 
 
-def coco_photos(coco_json: Path, camera: Camera, obj: ObjectModel) -> list[LabelledPhoto]:
-    """Photos of a COCO keypoints JSON (raw photo px) with poses by PnP on their labelled points
-    (4 or more, labels undistorted first)."""
+def coco_annotations(coco_json: Path, obj: ObjectModel):
+    """(image path, keypoints [n x 3]: x, y, v) of each annotation of a COCO keypoints JSON, checked
+    against ``obj``'s keypoint names and count; a ``UserError`` naming the file otherwise."""
     coco_json = Path(coco_json)
     try:
         data = json.loads(coco_json.read_text())
@@ -156,21 +156,30 @@ def coco_photos(coco_json: Path, camera: Camera, obj: ObjectModel) -> list[Label
         anns = list(data["annotations"])
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise UserError(f"{coco_json}: not a COCO keypoints file ({type(e).__name__}: {e})") from None
-    und = Undistorter(camera)
-    photos = []
     for a in anns:
         try:
             names = list(cats[a["category_id"]].get("keypoints", []))
             kp = np.asarray(a["keypoints"], float).reshape(-1, 3)
             path = coco_json.parent / images[a["image_id"]]["file_name"]
         except (KeyError, TypeError, ValueError, AttributeError) as e:
-            raise UserError(f"{coco_json}: malformed annotation ({type(e).__name__}: {e})") from None
+            raise UserError(f"{coco_json}: malformed annotation ({type(e).__name__}: {e}); give COCO keypoints "
+                            "with category_id, image_id and keypoints [x, y, v, ...]") from None
         if tuple(names) != obj.keypoint_names:
             raise UserError(f"{coco_json}: category keypoints {names} do not match the {obj.name} keypoints "
                             f"{list(obj.keypoint_names)}; label with the object's keypoint names")
         if len(kp) != len(obj.keypoints) or not np.isfinite(kp).all():
             raise UserError(f"{coco_json}: an annotation has {len(kp)} keypoints (or non-finite ones) for the "
                             f"{len(obj.keypoints)} of {obj.name}")
+        yield path, kp
+
+
+def coco_photos(coco_json: Path, camera: Camera, obj: ObjectModel) -> list[LabelledPhoto]:
+    """Photos of a COCO keypoints JSON (raw photo px) with poses by PnP on their labelled points
+    (4 or more, labels undistorted first)."""
+    coco_json = Path(coco_json)
+    und = Undistorter(camera)
+    photos = []
+    for path, kp in coco_annotations(coco_json, obj):
         rgb = und(read_photo(path, camera))
         labelled = kp[:, 2] > 0
         sol = solve_pose(obj.keypoints[labelled], und.points(kp[labelled, :2]), camera.K)

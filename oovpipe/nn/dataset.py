@@ -9,7 +9,6 @@ Gaussians at the scaled points p^s (eq. 2), also for points outside the crop.
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 from oovpipe.errors import UserError
 from oovpipe.geometry import scale_to_canvas
 from oovpipe.heatmaps.onnx import images_to_input
+from oovpipe.io.photos import coco_annotations
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.symmetry import canonical
 from oovpipe.synth.camera_look import LookConfig
@@ -73,28 +73,8 @@ def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None, clo
 def coco_full_views(obj: ObjectModel, coco_json: Path) -> list[FullView]:
     """Full views from COCO keypoints (CVAT / Label Studio export). The category's keypoint names
     must be the object's; every keypoint must be labelled (full views, as in the paper)."""
-    try:
-        data = json.loads(Path(coco_json).read_text())
-        cats = {c["id"]: c for c in data["categories"]}
-        images = {im["id"]: im for im in data["images"]}
-        anns = list(data["annotations"])
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise UserError(f"{coco_json}: not a COCO keypoints file ({e})") from None
     views = []
-    for a in anns:
-        try:
-            names = list(cats[a["category_id"]].get("keypoints", []))
-            kp = np.asarray(a["keypoints"], float).reshape(-1, 3)
-            path = Path(coco_json).parent / images[a["image_id"]]["file_name"]
-        except (KeyError, TypeError, ValueError, AttributeError) as e:
-            raise UserError(f"{coco_json}: malformed annotation ({type(e).__name__}: {e}); give COCO keypoints "
-                            "with category_id, image_id and keypoints [x, y, v, ...]") from None
-        if tuple(names) != obj.keypoint_names:
-            raise UserError(f"{coco_json}: category keypoints {names} do not match the {obj.name} keypoints "
-                            f"{list(obj.keypoint_names)}")
-        if len(kp) != len(obj.keypoints) or not np.isfinite(kp).all():
-            raise UserError(f"{coco_json}: an annotation has {len(kp)} keypoints (or non-finite ones) for the "
-                            f"{len(obj.keypoints)} of {obj.name}")
+    for path, kp in coco_annotations(coco_json, obj):
         if (kp[:, 2] == 0).any():
             continue  # not every point labelled: not a full view
         bgr = cv2.imread(str(path)) if path.is_file() else None
