@@ -21,8 +21,8 @@ from oovpipe.heatmaps.onnx import OnnxHeatmapper
 from oovpipe.models import oracle_name, resolve_model
 from oovpipe.objects import ObjectModel, load_object
 from oovpipe.pose.optimiser import OptimiserConfig, refine
-from oovpipe.pose.pnp import PnPConfig, is_planar, pose_from_heatmaps, solve_pnp
-from oovpipe.pose.target import _other_tilts, corner_polish
+from oovpipe.pose.pnp import PnPConfig, is_planar, other_tilts, pose_from_heatmaps, solve_pnp
+from oovpipe.pose.target import corner_polish
 from oovpipe.synth.views import FULL_HFOV, gaussian_heatmaps
 
 STAGES = ("optimise", "pnp", "particle")
@@ -70,7 +70,7 @@ def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str, image: 
     if stage == "optimise":
         pose = refine(heat, camera, obj, start, OptimiserConfig())[0]
         if is_planar(obj.keypoints):   # a plane's other tilt projects nearly alike: keep the one the maps hold better
-            pose = max([pose] + [refine(heat, camera, obj, p, OptimiserConfig())[0] for p in _other_tilts(camera, obj, pose)],
+            pose = max([pose] + [refine(heat, camera, obj, p, OptimiserConfig())[0] for p in other_tilts(camera, obj, pose)],
                        key=lambda p: float(heat.sample(project(camera, p, obj.keypoints)[None])[0].mean()))
         return (resolve_twin(image, camera, obj, pose, heat.A) if image is not None else pose), used_prior
     from oovpipe.frame import Frame

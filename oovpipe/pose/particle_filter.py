@@ -16,7 +16,7 @@ from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
 from oovpipe.pose.optimiser import OptimiserConfig, refine
-from oovpipe.pose.pnp import PnPConfig, _planar_poses, is_planar, plane_frame, pose_from_heatmaps
+from oovpipe.pose.pnp import PnPConfig, is_planar, other_tilts, pose_from_heatmaps
 from oovpipe.pose.symmetry import symmetrized
 from oovpipe.pose.target import corner_polish
 
@@ -158,13 +158,8 @@ class ParticleFilter:
         """A plane seen from afar looks nearly the same tilted either way (IPPE's two poses): the
         other one of the estimate's projections, polished, replaces it (and the cloud follows)
         when it scores higher."""
-        uv = project_batch(self.camera.K, pose.R[None], pose.t[None], self.obj.keypoints)[0]
-        plane, tol = plane_frame(self.obj.keypoints)
         best, best_score = pose, self._score(heat, pose)
-        for R, t, _ in _planar_poses(self.obj.keypoints, uv, self.camera.K, plane, tol):
-            other = Pose(R, t)
-            if np.linalg.norm(Rotation.from_matrix(other.R @ pose.R.T).as_rotvec()) < np.radians(2.0):
-                continue   # the estimate itself
+        for other in other_tilts(self.camera, self.obj, pose):
             if (other.apply(self.obj.keypoints)[:, 2] <= 0).any():
                 continue
             cfg = OptimiserConfig()

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from oovpipe.frame import Frame
-from oovpipe.geometry import Camera, Pose
+from oovpipe.geometry import Camera, Pose, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
@@ -235,6 +235,16 @@ def solve_pnp(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, flags: int = cv
     if not found or not np.isfinite(tvec).all():
         return None
     return Pose.from_rotvec(rvec.ravel(), tvec.ravel())
+
+
+def other_tilts(camera: Camera, obj: ObjectModel, pose: Pose) -> list[Pose]:
+    """The plane's other IPPE pose for the keypoints where ``pose`` projects them."""
+    uv = project(camera, pose, obj.keypoints)
+    out = []
+    for R, t, _ in _planar_poses(obj.keypoints, uv, camera.K, *plane_frame(obj.keypoints)):
+        if np.arccos(np.clip((np.trace(R @ pose.R.T) - 1) / 2, -1, 1)) > np.radians(2):
+            out.append(Pose(R, t))
+    return out
 
 
 def pose_from_heatmaps(heat: Heatmaps, camera: Camera, obj: ObjectModel, cfg: PnPConfig = PnPConfig(),

@@ -11,7 +11,7 @@ import numpy as np
 
 from oovpipe.geometry import Camera, Pose, apply_affine, invert_affine, project
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.pnp import solve_pnp
+from oovpipe.pose.pnp import other_tilts, solve_pnp
 
 CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
 MIN_CORNERS = 6
@@ -26,7 +26,7 @@ def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
     (``appearance_match``); a tracker, whose estimate knows where it is, passes False."""
     if pose is None or obj.target_corners is None:
         return pose
-    tries = [pose] + _other_tilts(camera, obj, pose)   # a board's tilt is what nine peaks fix worst
+    tries = [pose] + other_tilts(camera, obj, pose)   # a board's tilt is what nine peaks fix worst
     if obj.symmetry is not None and twins:
         from oovpipe.pose.symmetry import twin
 
@@ -48,18 +48,6 @@ def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
             cands += [twin(c, obj) for c in cands]
         best = max(cands, key=lambda c: appearance_match(image, camera, obj, c, A))
     return best
-
-
-def _other_tilts(camera: Camera, obj: ObjectModel, pose: Pose) -> list[Pose]:
-    """The plane's other IPPE pose for the keypoints where ``pose`` projects them."""
-    from oovpipe.pose.pnp import _planar_poses, plane_frame
-
-    uv = project(camera, pose, obj.keypoints)
-    out = []
-    for R, t, _ in _planar_poses(obj.keypoints, uv, camera.K, *plane_frame(obj.keypoints)):
-        if np.arccos(np.clip((np.trace(R @ pose.R.T) - 1) / 2, -1, 1)) > np.radians(2):
-            out.append(Pose(R, t))
-    return out
 
 
 def native_view(photo: np.ndarray, A: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
