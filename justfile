@@ -67,29 +67,29 @@ train-chair-s05:
     {{bin}}oovpipe train chair --s 0.5 --steps 10000 --full-views 6000 --close-fraction 0.6 --threads 2 --out checkpoints/chair_s0.5_10k.pt
     {{bin}}oovpipe train chair --s 0.5 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/chair_s0.5_10k.pt --out checkpoints/chair_s0.5_16k.pt
     {{bin}}oovpipe train chair --s 0.5 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 1 --init-from checkpoints/chair_s0.5_16k.pt --out checkpoints/chair_s0.5.pt
-    {{bin}}oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx && touch checkpoints/.chair_s0.5.done
+    {{bin}}oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx --recipe train-chair-s05 && touch checkpoints/.chair_s0.5.done
 
 train-q1:
     {{bin}}oovpipe train chair --s 0.25 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.25.pt
-    {{bin}}oovpipe export checkpoints/chair_s0.25.pt models/chair_s0.25.onnx
+    {{bin}}oovpipe export checkpoints/chair_s0.25.pt models/chair_s0.25.onnx --recipe train-q1
     {{bin}}oovpipe train chair --s 0.33 {{tune}} --init-from checkpoints/chair_s0.5.pt --out checkpoints/chair_s0.33.pt
-    {{bin}}oovpipe export checkpoints/chair_s0.33.pt models/chair_s0.33.onnx
+    {{bin}}oovpipe export checkpoints/chair_s0.33.pt models/chair_s0.33.onnx --recipe train-q1
 
 train-q2:
     {{bin}}oovpipe train chair --s 1 --steps 7000 {{views}} --out checkpoints/chair_s1.pt
-    {{bin}}oovpipe export checkpoints/chair_s1.pt models/chair_s1.onnx
+    {{bin}}oovpipe export checkpoints/chair_s1.pt models/chair_s1.onnx --recipe train-q2
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 1800 {{views}} --out checkpoints/chair_hourglass_s0.5.pt
-    {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx
+    {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx --recipe train-q2
 
 # screen: close fraction 0.3 (more views of the whole screen than 0.6: its 4-corner s0.5 tracked
 # 47-50% of the recording at 0.3, 39-41% at 0.6)
 train-q3:
     {{bin}}oovpipe train screen --s 0.5 --steps 6000 {{views3}} --out checkpoints/screen_s0.5.pt
-    {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx
+    {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx --recipe train-q3
     {{bin}}oovpipe train screen --s 0.25 --steps 2500 --lr 1e-3 {{views3}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s0.25.pt
-    {{bin}}oovpipe export checkpoints/screen_s0.25.pt models/screen_s0.25.onnx
+    {{bin}}oovpipe export checkpoints/screen_s0.25.pt models/screen_s0.25.onnx --recipe train-q3
     {{bin}}oovpipe train screen --s 1 --steps 2000 --lr 1e-3 {{views3}} --init-from checkpoints/screen_s0.5.pt --out checkpoints/screen_s1.pt
-    {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx
+    {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx --recipe train-q3
 
 # keyboard (9 points): s0.5's first 6000 steps from scratch, and the first two stages of its s1
 # (both finished by train-keyboard), the s1 model of its 4 corners (recipes/keyboard_corners.toml),
@@ -109,10 +109,10 @@ train-q4:
 # by default 93.3-95.0% -> 95.7-98.7% (6 seeds), the held-out one 91.3-93.7% -> 89.7-95.3%
 train-keyboard:
     {{bin}}oovpipe train keyboard --s 0.5 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/keyboard_s0.5_6k.pt --out checkpoints/keyboard_s0.5.pt
-    {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx
+    {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx --recipe train-keyboard
     {{bin}}oovpipe train keyboard --s 1 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/keyboard_corners_s1.pt --out checkpoints/keyboard_s1_6k.pt
     {{bin}}oovpipe train keyboard --s 1 --steps 5000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 1 --init-from checkpoints/keyboard_s1_6k.pt --out checkpoints/keyboard_s1.pt
-    {{bin}}oovpipe export checkpoints/keyboard_s1.pt models/keyboard_s1.onnx
+    {{bin}}oovpipe export checkpoints/keyboard_s1.pt models/keyboard_s1.onnx --recipe train-keyboard
 
 # the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare
 eval-all:
@@ -147,11 +147,11 @@ chess := "--full-views 6000 --close-fraction 0.5 --threads 1 --camera-look --val
 
 train-chessboard:
     {{bin}}oovpipe train chessboard --s 0.5 --steps 7000 {{chess}} --out checkpoints/chessboard_s0.5.pt --picture runs/chessboard-batch.png
-    {{bin}}oovpipe export checkpoints/chessboard_s0.5.pt models/chessboard_s0.5.onnx
+    {{bin}}oovpipe export checkpoints/chessboard_s0.5.pt models/chessboard_s0.5.onnx --recipe train-chessboard
 
 train-chessboard-s1:
     {{bin}}oovpipe train chessboard --s 1 --steps 6000 {{chess}} --out checkpoints/chessboard_s1.pt
-    {{bin}}oovpipe export checkpoints/chessboard_s1.pt models/chessboard_s1.onnx
+    {{bin}}oovpipe export checkpoints/chessboard_s1.pt models/chessboard_s1.onnx --recipe train-chessboard-s1
 
 # the paper's way (it trained on ~250 labelled webcam photos): fine-tune the synthetic chessboard s0.5
 # on photos labelled by `oovpipe label DIR --calib CAL --out L.json --split 0.8` (L-train.json: 80% of
@@ -159,5 +159,20 @@ train-chessboard-s1:
 # Not shipped: the shipped models stay synthetic-only.
 finetune-chessboard labels calib:
     {{bin}}oovpipe train chessboard --s 0.5 --data {{labels}}-train.json --init-from checkpoints/chessboard_s0.5.pt --steps 1500 --lr 5e-4 --full-views 6000 --threads 1 --camera-look --val-every 500 --out checkpoints/chessboard_s0.5_photos.pt
-    {{bin}}oovpipe export checkpoints/chessboard_s0.5_photos.pt runs/chessboard_s0.5_photos.onnx
+    {{bin}}oovpipe export checkpoints/chessboard_s0.5_photos.pt runs/chessboard_s0.5_photos.onnx --recipe finetune-chessboard
     {{bin}}oovpipe compare s0.5 runs/chessboard_s0.5_photos.onnx --object chessboard --photos {{labels}}-test.json --calib {{calib}} --views 350 --polish --no-references --out runs/compare-chessboard-heldout-photos
+
+# Equal budgets (the paper's findings c and d): a ReNet and an hourglass s0.5 for the chair from
+# scratch with the same recipe, data and steps, side by side on 1 thread each; then s0.33, s0.25
+# and (the control) s0.5 itself, each the same 1000 steps on from that ReNet. Not shipped: compare
+# reads them from runs/eq/.
+eq := "--full-views 6000 --close-fraction 0.6 --threads 1"
+
+train-eq-renet:
+    {{bin}}oovpipe train chair --s 0.5 --steps 2500 {{eq}} --out checkpoints/eq/chair_s0.5_2500.pt
+    {{bin}}oovpipe export checkpoints/eq/chair_s0.5_2500.pt runs/eq/chair_s0.5.onnx --recipe train-eq-renet
+    for s in 0.33 0.25 0.5; do {{bin}}oovpipe train chair --s $s --steps 1000 --lr 1e-3 {{eq}} --init-from checkpoints/eq/chair_s0.5_2500.pt --out checkpoints/eq/chair_s${s}_+1000.pt && {{bin}}oovpipe export checkpoints/eq/chair_s${s}_+1000.pt runs/eq/chair_s${s}_+1000.onnx --recipe train-eq-renet; done
+
+train-eq-hourglass:
+    {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 2500 {{eq}} --out checkpoints/eq/chair_hourglass_s0.5_2500.pt
+    {{bin}}oovpipe export checkpoints/eq/chair_hourglass_s0.5_2500.pt runs/eq/chair_hourglass_s0.5.onnx --recipe train-eq-hourglass

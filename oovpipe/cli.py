@@ -140,16 +140,19 @@ def train(
 def export(
     ckpt: Annotated[Path, typer.Argument(help="Checkpoint from 'oovpipe train'.", exists=True, dir_okay=False)],
     out: Annotated[Path, typer.Argument(help="ONNX file to write, e.g. models/chair_s0.5.onnx.")],
+    recipe: Annotated[str | None, typer.Option(help="The justfile recipe that makes OUT, kept in its provenance.")] = None,
 ) -> None:
-    """Export a checkpoint to ONNX with its metadata (object, keypoints, s, N, M, arch, data, steps).
+    """Export a checkpoint to ONNX with its metadata (object, keypoints, s, N, M, arch, data, and the
+    provenance: every training run behind it, its steps, time and starting checkpoint).
 
     Example: [bold]oovpipe export checkpoints/chair_s0.5.pt models/chair_s0.5.onnx[/bold]
     """
     from oovpipe.nn.export import export as run_export
 
-    info = run_export(ckpt, out)
+    info = run_export(ckpt, out, recipe=recipe)
     typer.echo(f"wrote {out} (ONNX Runtime vs torch max |diff| {info['max_abs_diff']:.1e}; "
-               f"object {info['object']}, s {info['s']}, N {info['N']}, arch {info['arch']}, steps {info['steps']})")
+               f"object {info['object']}, s {info['s']}, N {info['N']}, arch {info['arch']}, "
+               f"steps {info['total_steps']} in all)")
 
 
 @app.command()
@@ -667,10 +670,11 @@ def compare(
                             ("fail", "failure rate (no pose or rotation error > 30 deg)", "{:.2f}")):
         t = Table(title=title)
         t.add_column("model", no_wrap=True, min_width=max(map(len, res["models"])))
+        t.add_column("steps", justify="right")   # the training budget behind the row (all runs)
         for b in res["bins"]:
             t.add_column(b, justify="right")
         for name, m in res["models"].items():
-            t.add_row(name, *(fmt.format(r[key]) for r in m["rows"]))
+            t.add_row(name, m.get("steps", "-"), *(fmt.format(r[key]) for r in m["rows"]))
         con.print(t)
     t = Table(title="ms per view")
     for c in ("model", "network", "pose stage"):

@@ -168,9 +168,9 @@ def test_export_through_the_cli(tiny_checkpoint, tmp_path):
     import onnxruntime as ort
 
     out = tmp_path / "sub" / "chair_s0.5.onnx"
-    r = oovpipe("export", tiny_checkpoint, out)
+    r = oovpipe("export", tiny_checkpoint, out, "--recipe", "train-tiny")
     assert r.returncode == 0, r.stderr[-2000:]
-    assert f"wrote {out}" in r.stdout and "object chair, s 0.5, N 64, arch renet, steps 2" in r.stdout.replace("\n", " ")
+    assert f"wrote {out}" in r.stdout and "object chair, s 0.5, N 64, arch renet, steps 2 in all" in r.stdout.replace("\n", " ")
     meta = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).get_modelmeta().custom_metadata_map
     from oovpipe.objects import load_object
 
@@ -179,6 +179,9 @@ def test_export_through_the_cli(tiny_checkpoint, tmp_path):
         "object": "chair", "s": "0.5", "N": "64", "M": "64", "arch": "renet", "config": "tiny", "data": "synth",
         "steps": "2"}
     assert "val_in_pck05" in json.loads(meta["validation"])
+    prov = json.loads(meta["provenance"])
+    assert (prov["total_steps"], prov["recipe"], prov["init_from"]) == (2, "train-tiny", None) and meta["total_steps"] == "2"
+    assert prov["history"][0]["out"] == tiny_checkpoint.name and prov["wall_s"] >= 0
     assert not list(out.parent.glob("*.part*"))
 
 

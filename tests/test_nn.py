@@ -90,6 +90,15 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path, monkeypatch):
     train(TrainConfig(**{**cfg.__dict__, "object": "keyboard", "steps": 1, "val_every": 1, "init_from": str(ck)}), kb,
           resume=False)
     kbw, chw = load_checkpoint(kb)["model"], first["model"]
+    # its provenance: both runs, the first one's file by hash, 4 + 1 steps in all
+    from oovpipe.nn.provenance import file_sha256, read
+
+    kb_onnx = tmp_path / "kb.onnx"
+    export(kb, kb_onnx, recipe="train-kb")
+    prov = read(OnnxHeatmapper(kb_onnx, threads=1).metadata)
+    assert (prov["total_steps"], prov["runs"], prov["recipe"]) == (5, 2, "train-kb")
+    assert prov["init_from"] == "c.pt" and prov["init_sha256"] == file_sha256(ck)
+    assert [r["steps"] for r in prov["history"]] == [4, 1] and [r["object"] for r in prov["history"]] == ["chair", "keyboard"]
     n_kb = len(load_object("keyboard").keypoints)
     assert kbw["head.weight"].shape[0] == n_kb != 10 and chw["head.weight"].shape[0] == 10
     fresh = build_model("renet", "tiny", n_kb).state_dict()["encoder.0.0.weight"]

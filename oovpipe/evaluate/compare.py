@@ -19,6 +19,7 @@ from oovpipe.geometry import Camera, Pose, apply_affine, in_image, pose_error, p
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.onnx import OnnxHeatmapper
 from oovpipe.models import oracle_name, resolve_model
+from oovpipe.nn.provenance import steps_label
 from oovpipe.objects import ObjectModel, load_object
 from oovpipe.pose.optimiser import OptimiserConfig, refine
 from oovpipe.pose.pnp import PnPConfig, is_planar, other_tilts, pose_from_heatmaps, solve_pnp
@@ -309,6 +310,8 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
            "models": {name: {"s": scale_of[name],
                              "arch": models[name.removesuffix("+corners")].arch
                              if name.removesuffix("+corners") in models else name,
+                             "steps": steps_label(models[name.removesuffix("+corners")].metadata)
+                             if name.removesuffix("+corners") in models else "-",
                              "ms_per_view_network": results[name]["ms_net"],
                              "ms_per_view_stage": results[name]["ms_stage"], "rows": table[name]}
                       for name in results}}

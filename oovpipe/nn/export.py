@@ -11,6 +11,7 @@ import onnx
 import torch
 from torch import nn
 
+from oovpipe.nn import provenance
 from oovpipe.nn.configs import CONFIGS
 from oovpipe.nn.train import load_checkpoint, model_from_checkpoint
 
@@ -26,8 +27,9 @@ class _Export(nn.Module):
         return self.model(image)
 
 
-def export(ckpt_path: Path, out: Path, opset: int = 17) -> dict:
-    """Write ``out`` and check it: onnx.checker, and ONNX Runtime against torch on one batch."""
+def export(ckpt_path: Path, out: Path, opset: int = 17, recipe: str | None = None) -> dict:
+    """Write ``out`` and check it: onnx.checker, and ONNX Runtime against torch on one batch.
+    ``recipe``: the justfile recipe that makes ``out``, kept in its provenance."""
     ckpt = load_checkpoint(ckpt_path)
     model, cfg, obj = model_from_checkpoint(ckpt, ckpt_path)
     N = CONFIGS[cfg.config].N
@@ -36,7 +38,7 @@ def export(ckpt_path: Path, out: Path, opset: int = 17) -> dict:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".part.onnx")
     try:
-        diff, meta = _export_to(tmp, wrapper, x, ckpt, cfg, obj, N, opset)
+        diff, meta = _export_to(tmp, wrapper, x, ckpt, cfg, obj, N, opset, provenance.summary(provenance.runs_of(ckpt, ckpt_path), recipe))
         if diff > 1e-4:
             raise RuntimeError(f"ONNX Runtime and torch disagree by {diff:.2e} on {ckpt_path}")
         tmp.replace(out)
@@ -45,7 +47,7 @@ def export(ckpt_path: Path, out: Path, opset: int = 17) -> dict:
     return {"path": str(out), "max_abs_diff": diff, **meta}
 
 
-def _export_to(tmp: Path, wrapper: nn.Module, x, ckpt: dict, cfg, obj, N: int, opset: int) -> tuple[float, dict]:
+def _export_to(tmp: Path, wrapper: nn.Module, x, ckpt: dict, cfg, obj, N: int, opset: int, prov: dict) -> tuple[float, dict]:
     """Write the checked ONNX file with its metadata to ``tmp``: (max |ONNX Runtime - torch|, metadata)."""
     with warnings.catch_warnings():
         # torch 2.13: the dynamo exporter needs onnxscript; the TorchScript one handles our GRUs
@@ -58,7 +60,8 @@ def _export_to(tmp: Path, wrapper: nn.Module, x, ckpt: dict, cfg, obj, N: int, o
     meta = {"object": obj.name, "keypoint_names": json.dumps(list(obj.keypoint_names)), "s": repr(cfg.s),
             "N": str(N), "M": str(N), "arch": cfg.arch, "config": cfg.config, "data": cfg.data,
             "steps": str(ckpt["step"]), "sigma": repr(cfg.sigma * N / 128),
-            "validation": json.dumps({k: v for k, v in hist[-1].items() if k.startswith("val_")})}
+            "validation": json.dumps({k: v for k, v in hist[-1].items() if k.startswith("val_")}),
+            "total_steps": str(prov["total_steps"]), "provenance": json.dumps(prov)}
     for k, v in meta.items():
         p = m.metadata_props.add()
         p.key, p.value = k, v

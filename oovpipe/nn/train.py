@@ -21,6 +21,7 @@ from oovpipe.evaluate.pck import on_canvas, peak_errors
 from oovpipe.nn.configs import ARCHS, CONFIGS
 from oovpipe.nn.dataset import batch_picture, coco_full_views, make_batch, split, synth_full_views
 from oovpipe.nn.hourglass import StackedHourglass
+from oovpipe.nn.provenance import file_sha256, run_record, runs_of
 from oovpipe.nn.renet import ReNetHeatmaps
 from oovpipe.objects import ObjectModel, load_object
 from oovpipe.synth.camera_look import LookConfig
@@ -220,8 +221,11 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     precision = resolve_precision(cfg.precision, device)
     # channels-last: ~15% faster convolutions on CPU (oneDNN); the state dict is the same
     model = build_model(cfg.arch, cfg.config, len(obj.keypoints)).to(device, memory_format=torch.channels_last)
+    before: list[dict] = []   # the runs that made the starting weights (provenance)
+    init_sha = None
     if cfg.init_from:
-        _init_weights(model, Path(cfg.init_from), obj.keypoint_names)
+        before = _init_weights(model, Path(cfg.init_from), obj.keypoint_names)
+        init_sha = file_sha256(cfg.init_from)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.steps, pct_start=0.15)
     step, history, elapsed = 0, [], 0.0
@@ -263,25 +267,25 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
                 row["precision"] = precision
                 history.append(row)
                 if rank == 0:
-                    _save(out, model, opt, sched, step, history, cfg, obj, time.time() - t0)
+                    _save(out, model, opt, sched, step, history, cfg, obj, time.time() - t0, before, init_sha, precision)
                     saved = step
             if progress and rank == 0:
                 progress(row)
     if stop.signal is not None:
         if step != saved:
-            _save(out, model, opt, sched, step, history, cfg, obj, time.time() - t0)
+            _save(out, model, opt, sched, step, history, cfg, obj, time.time() - t0, before, init_sha, precision)
         return {"history": history, "elapsed_s": time.time() - t0, "step": step, "interrupted": stop.signal}
     if world > 1:
         dist.barrier()
     return {"history": history, "elapsed_s": time.time() - t0, "step": step}
 
 
-def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()) -> None:
+def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()) -> list[dict]:
     """Start from another run's weights where the shapes fit: on a CPU budget this saves most of
     the training. A layer with one slice per keypoint (the output layers' rows, the hourglass's
     `merge_h` columns, which take the heatmaps back in) is copied slice by slice for the keypoints
     both objects name, so a point added to an object starts from random weights, the others from
-    what they had learnt."""
+    what they had learnt. Returns the training runs behind that checkpoint (provenance)."""
     ckpt = load_checkpoint(ckpt_path, need=("model",))
     src = {k: v for k, v in ckpt["model"].items() if isinstance(v, torch.Tensor)}
     own = model.state_dict()
@@ -306,16 +310,19 @@ def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()
         raise UserError(f"{ckpt_path}: no weights fit this network; give a checkpoint of the same arch and config")
     own.update(fit)
     model.load_state_dict(own)
+    return runs_of(ckpt, ckpt_path)
 
 
-def _save(out: Path, model, opt, sched, step, history, cfg, obj, elapsed) -> None:
+def _save(out: Path, model, opt, sched, step, history, cfg, obj, elapsed, before=(), init_sha=None,
+          precision=None) -> None:
+    runs = [*before, run_record(asdict(cfg), step, elapsed, out, precision, init_sha)]
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp, log = out.with_name(out.name + ".part"), out.with_suffix(".json.part")
     try:   # by way of temporary names: a run killed while it saves keeps the last checkpoint whole
         torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                     "step": step, "history": history, "train_config": asdict(cfg),
                     "net_config": CONFIGS[cfg.config].to_dict(), "keypoint_names": list(obj.keypoint_names),
-                    "elapsed_s": elapsed}, tmp)
+                    "elapsed_s": elapsed, "provenance": runs}, tmp)
         log.write_text(json.dumps({"train_config": asdict(cfg), "history": history}, indent=1))
         tmp.replace(out)
         log.replace(out.with_suffix(".json"))
