@@ -8,14 +8,16 @@ import tempfile
 import time
 from pathlib import Path
 
+from oovpipe.evaluate.tracking import summarise
 from oovpipe.heatmaps.onnx import OnnxHeatmapper
 from oovpipe.heatmaps.oracle import OracleHeatmapper
+from oovpipe.heatmaps.switching import SwitchingConfig, SwitchingHeatmapper
 from oovpipe.io.mcap_source import McapSource
 from oovpipe.io.rerun_log import RerunLogger, open_recording
 from oovpipe.objects import load_object
-from oovpipe.pipeline import make_stage
 from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
-from oovpipe.track import run_track, summarise
+from oovpipe.pose.registry import make_stage
+from oovpipe.tracking import run_track
 
 ap = argparse.ArgumentParser()
 ap.add_argument("model", nargs="?", default="models/chair_s0.5.onnx")
@@ -43,10 +45,12 @@ for tracker, refine, crop, second, support in rows:
         with tempfile.TemporaryDirectory() as d:
             if log:
                 logger = RerunLogger(open_recording("save", str(Path(d) / "b.rrd")), obj)
+            composed = SwitchingHeatmapper(hm, obj, second, SwitchingConfig(crop, obj.in_view_points, support))
+            settings = {} if refine is None else {"refine": refine}
             t, c = time.perf_counter(), time.process_time()
             # end to end: MCAP reading and JPEG decoding are inside the timing
-            rs = run_track(McapSource("recordings/chair.mcap", max_frames=a.frames), hm, make_stage(tracker, refine=refine), obj,
-                           logger=logger, crop=crop, in_view=second, support_weight=support)
+            rs = run_track(McapSource("recordings/chair.mcap", max_frames=a.frames), composed, make_stage(tracker, **settings),
+                           obj, sinks=[logger] if logger else [])
             wall, cpu = time.perf_counter() - t, time.process_time() - c
         s = summarise(rs)
         name = tracker + (" --no-refine" if refine is False else "") + (" --crop centre" if crop == "centre" else "")

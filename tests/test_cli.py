@@ -104,7 +104,7 @@ def test_track_with_an_in_view_model(tiny_rec, tmp_path):
         assert r.exit_code == 0, r.output
         res = json.loads(j.read_text())
         assert (0 < res["support_frames"] <= 11 - res["in_view_model_frames"]) == support
-        assert ("beside --model's on" in r.output) == support
+        assert ("beside the main model on" in r.output) == support
     printed = rerun_run("rrd", "print", str(rrd))                   # the Rerun file says which networks ran
     assert printed.returncode == 0 and "/metrics/run/networks" in printed.stdout + printed.stderr
     assert "/metrics/run/heatmap_s" in printed.stdout + printed.stderr

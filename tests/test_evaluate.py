@@ -7,7 +7,8 @@ import numpy as np
 from typer.testing import CliRunner
 
 from oovpipe.cli import app
-from oovpipe.evaluate.views import ViewSet, bin_of, make_test_views
+from oovpipe.evaluate.bins import PAPER
+from oovpipe.evaluate.views import ViewSet, make_test_views
 from oovpipe.objects import load_object
 
 runner = CliRunner()
@@ -18,7 +19,7 @@ def test_views_are_stratified_seeded_and_reload(tmp_path):
     a = make_test_views(obj, 14, 64, seed=3)
     b = make_test_views(obj, 14, 64, seed=3)
     assert np.array_equal(a.images, b.images)
-    counts = np.bincount(bin_of(a.visible)[bin_of(a.visible) >= 0], minlength=7)
+    counts = np.bincount(PAPER.of(a.visible)[PAPER.of(a.visible) >= 0], minlength=7)
     assert counts.sum() == 14 and counts.min() == counts.max() == 2  # the same number per bin
     a.save(tmp_path / "v.npz")
     c = ViewSet.load(tmp_path / "v.npz")
@@ -59,7 +60,7 @@ def test_evaluate_heatmaps_command(tiny_model, tmp_path):
     r = runner.invoke(app, ["evaluate-heatmaps", str(tiny_model), "--views", "14", "--json", str(j)])
     assert r.exit_code == 0, r.output
     res = json.loads(j.read_text())
-    assert [row["bin"] for row in res["rows"]] == [">=0.8", "0.5-0.8", "0.3-0.5", "<0.3"]
+    assert [row["bin"] for row in res["rows"]] == ["0.8-1.0", "0.6-0.8", "0.4-0.6", "0.2-0.4", "0.0-0.2"]
     assert sum(row["views"] for row in res["rows"]) == 14
 
 
@@ -90,3 +91,35 @@ def test_evaluate_heatmaps_on_a_recording(tmp_path):
     assert top["gt_optimum_tracked"] >= 0.9 and res["gt_optimum_tracked"] == top["gt_optimum_tracked"]
     r = runner.invoke(app, ["evaluate-heatmaps", str(ROOT / "models" / "screen_s0.5.onnx"), "--recording", str(short)])
     assert r.exit_code == 2 and "chair" in r.output
+
+
+def test_track_compare_and_evaluate_heatmaps_share_the_tracker_heatmapper(tiny_model, tiny_rec, tmp_path, monkeypatch):
+    """The three commands get their heatmaps from the one composed heatmapper the tracker uses
+    (``SwitchingHeatmapper``): its calls are counted while each command runs, per command."""
+    from oovpipe.heatmaps.switching import SwitchingHeatmapper
+
+    calls = []
+    frame_call, views_call = SwitchingHeatmapper.__call__, SwitchingHeatmapper.run_views
+
+    def on_frame(self, frame, prior=None):
+        calls.append(("frame", self.label))
+        return frame_call(self, frame, prior)
+
+    def on_views(self, images):
+        calls.append(("views", len(images)))
+        return views_call(self, images)
+
+    monkeypatch.setattr(SwitchingHeatmapper, "__call__", on_frame)
+    monkeypatch.setattr(SwitchingHeatmapper, "run_views", on_views)
+    monkeypatch.chdir(tiny_model.parent.parent)   # models/chair_s0.5.onnx is the tiny one
+    seen = {}
+    for name, args in (("track", ["track", str(tiny_rec), "--no-log", "--particles", "100"]),
+                       ("evaluate-heatmaps", ["evaluate-heatmaps", "s0.5", "--recording", str(tiny_rec)]),
+                       ("compare", ["compare", "s0.5", "--views", "7", "--no-references", "--out", str(tmp_path / "c")])):
+        calls.clear()
+        r = runner.invoke(app, args)
+        assert r.exit_code == 0, (name, r.output)
+        seen[name] = list(calls)
+    assert [k for k, _ in seen["track"]] == ["frame"] * 12 and seen["track"][0][1] == "s0.5"   # no tiny s1 there
+    assert [k for k, _ in seen["evaluate-heatmaps"]] == ["frame"] * 12
+    assert seen["compare"] and all(k == "views" for k, _ in seen["compare"]) and sum(n for _, n in seen["compare"]) == 7

@@ -4,16 +4,22 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
+from oovpipe.evaluate.tracking import summarise
 from oovpipe.geometry import Pose, apply_affine, in_image, invert_affine, project
 from oovpipe.heatmaps.base import Heatmaps, input_affine
 from oovpipe.heatmaps.oracle import OracleHeatmapper
 from oovpipe.heatmaps.peaks import find_peaks
+from oovpipe.heatmaps.switching import HeatmapperChoice, SwitchingConfig, SwitchingHeatmapper
 from oovpipe.io.mcap_source import McapSource
 from oovpipe.objects import load_object
-from oovpipe.pipeline import make_stage
-from oovpipe.pose.registry import TRACKERS
+from oovpipe.pose.registry import TRACKERS, make_stage
 from oovpipe.synth.views import gaussian_heatmaps
-from oovpipe.track import run_track, summarise
+from oovpipe.tracking import run_track
+
+
+def composed(main, obj, in_view=None, **cfg):
+    """The tracker's composed heatmapper around ``main`` (and ``in_view``), with ``SwitchingConfig(**cfg)``."""
+    return SwitchingHeatmapper(main, obj, in_view, SwitchingConfig(**cfg))
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +32,7 @@ def clip():
 @pytest.mark.parametrize("name", sorted(TRACKERS))
 def test_stage_tracks_oracle_clip(name, clip):
     obj = load_object("chair")
-    vis = [r for r in run_track(clip, OracleHeatmapper(obj), make_stage(name, particles=600), obj)]
+    vis = [r for r in run_track(clip, OracleHeatmapper(obj), make_stage(name, **({"particles": 600} if name == "particle" else {})), obj)]
     s = summarise(vis)
     assert s["all"]["frames"] == 60
     assert min(r.visible for r in vis) < 0.5  # the clip does reach low visibility
@@ -154,7 +160,7 @@ def test_support_maps_count_beside_the_maps_in_the_particle_weights(clip):
     truth = OracleHeatmapper(obj, s=1.0)(f)
     empty = Heatmaps(np.full_like(truth.maps, 0.5), 0.5, truth.N, truth.A)
     uv = project(f.camera, f.gt, obj.keypoints)[None]
-    both = Heatmaps(empty.maps, 0.5, empty.N, empty.A, support=truth, support_weight=2.0)
+    both = Heatmaps(empty.maps, 0.5, empty.N, empty.A, support=((truth, 2.0),))
     e = both.evidence(uv)
     n = len(obj.keypoints)
     assert e.shape == (1, 2 * n)
@@ -190,7 +196,7 @@ def spy_on(heatmapper, seen: list, what):
         h = heatmapper(frame, A)
         seen.append(what(frame, h))
         return h
-    call.N, call.s = heatmapper.N, heatmapper.s
+    call.N, call.s, call.keypoint_names = heatmapper.N, heatmapper.s, heatmapper.keypoint_names
     return call
 
 
@@ -247,7 +253,7 @@ def test_track_crops_around_the_object_while_it_is_whole():
     assert sum(inside) > sum(inside_centre) + 10               # the corners the centre square cuts off
     assert summarise(rs)["all"]["tracked"] >= 0.99
     seen.clear()
-    run_track(frames[:5], spy, make_stage("particle", particles=600), obj, crop="centre")
+    run_track(frames[:5], composed(spy, obj, crop="centre"), make_stage("particle", particles=600), obj)
     assert all(np.allclose(A, centre) for A, _ in seen)
 
 
@@ -263,8 +269,8 @@ def test_in_view_model_looks_at_the_part_of_the_object_in_the_frame():
     def spy(heatmapper):
         return spy_on(heatmapper, seen, lambda frame, h: (frame.index - 85, h.s, h.A))
 
-    rs = run_track(frames, spy(OracleHeatmapper(obj, s=0.5)), make_stage("particle", particles=600), obj,
-                   in_view=spy(OracleHeatmapper(obj, s=1.0)), in_view_points=6)
+    rs = run_track(frames, composed(spy(OracleHeatmapper(obj, s=0.5)), obj, spy(OracleHeatmapper(obj, s=1.0)),
+                                    in_view_points=6, close_up_weight=0.0), make_stage("particle", particles=600), obj)
     cam = frames[0].camera
     centre = input_affine(cam.width, cam.height, 128)
     crossing = 0
@@ -298,8 +304,8 @@ def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):
     def spy(heatmapper):
         return spy_on(heatmapper, used, lambda frame, h: h.s)
 
-    rs = run_track(clip, spy(OracleHeatmapper(obj, s=0.5)), make_stage("particle", particles=600), obj,
-                   in_view=spy(OracleHeatmapper(obj, s=1.0)), in_view_points=4)
+    rs = run_track(clip, composed(spy(OracleHeatmapper(obj, s=0.5)), obj, spy(OracleHeatmapper(obj, s=1.0)),
+                                  in_view_points=4, close_up_weight=0.0), make_stage("particle", particles=600), obj)
     cam = clip[0].camera
 
     def in_frame(pose):
@@ -316,8 +322,8 @@ def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):
 
     # with a support weight, the close-ups (and only they, after the first frame) run both networks
     used.clear()
-    rs = run_track(clip, spy(OracleHeatmapper(obj, s=0.5)), make_stage("particle", particles=600), obj,
-                   in_view=spy(OracleHeatmapper(obj, s=1.0)), in_view_points=4, support_weight=2.0)
+    rs = run_track(clip, composed(spy(OracleHeatmapper(obj, s=0.5)), obj, spy(OracleHeatmapper(obj, s=1.0)),
+                                  in_view_points=4, close_up_weight=2.0), make_stage("particle", particles=600), obj)
     inside = [None] + [in_frame(r.pose) for r in rs[:-1]]
     assert not rs[0].support and all(r.support == (k < 4) != r.in_view_model for k, r in zip(inside[1:], rs[1:]))
     assert 10 < sum(r.support for r in rs) == summarise(rs)["support_frames"]
@@ -325,28 +331,32 @@ def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):
     assert summarise(rs)["all"]["tracked"] >= 0.99
     # a stage that does not read the support gets none, and the second network does not run for it
     used.clear()
-    rs = run_track(clip, spy(OracleHeatmapper(obj, s=0.5)), make_stage("pnp"), obj,
-                   in_view=spy(OracleHeatmapper(obj, s=1.0)), in_view_points=4, support_weight=2.0)
+    rs = run_track(clip, composed(spy(OracleHeatmapper(obj, s=0.5)), obj, spy(OracleHeatmapper(obj, s=1.0)),
+                                  in_view_points=4, close_up_weight=2.0), make_stage("pnp"), obj)
     assert not any(r.support for r in rs) and len(used) == len(rs)
 
 
-def test_in_view_model_auto_takes_the_shipped_s1_for_shipped_models_below_s1(tmp_path, monkeypatch):
-    """--in-view-model auto (the default): the object's shipped s1 model beside a shipped s0.5 or
-    s0.25 model; nothing beside s1 itself, a model file, an hourglass, --oracle, or where no s1
-    model is shipped; none and a name mean what they say."""
-    from oovpipe.pipeline import TrackOptions, in_view_model_name
-
+def test_presets_compose_the_networks_the_readme_compares(tmp_path, monkeypatch):
+    """--preset default: the object's shipped s1 beside s0.5 (or beside the --model that replaces
+    s0.5); nothing beside an s = 1 model, with oracle heatmaps, or where no s1 model is shipped;
+    s0.5-alone and oracle take none; --in-view-model none and a name mean what they say."""
     models = tmp_path / "models"
     models.mkdir()
     (models / "chair_s1.onnx").write_bytes(b"")
+    chair, keyboard = load_object("chair"), load_object("keyboard")
 
-    def name(**kw):
-        return in_view_model_name(TrackOptions(**kw), "chair", models)
+    def resolve(obj=chair, **kw):
+        return HeatmapperChoice(**kw).resolve(obj, models)
 
-    assert name() == "s1" and name(model="s0.25") == "s1"
-    assert name(model="s1") is None and name(model="hourglass_s0.5") is None and name(oracle=True) is None
-    assert name(model=str(models / "chair_s1.onnx")) is None and name(model="runs/mine_s0.5.onnx") is None
-    assert in_view_model_name(TrackOptions(), "keyboard", models) is None     # no keyboard_s1 there
-    assert name(in_view_model="none") is None and name(in_view_model="s0.33") == "s0.33"
+    assert resolve() == ("s0.5", "s1", False) and resolve(model="s0.25") == ("s0.25", "s1", False)
+    assert resolve(model="s1")[1] is None and resolve(oracle=True)[1] is None
+    assert resolve(preset="s0.5-alone") == ("s0.5", None, False) and resolve(preset="oracle") == ("s0.5", None, True)
+    assert resolve(keyboard) == ("s0.5", None, False)                    # no keyboard_s1 there
+    assert resolve(in_view_model="none")[1] is None and resolve(in_view_model="s0.33")[1] == "s0.33"
+    assert resolve(preset="s0.5-alone", in_view_model="s1")[1] == "s1"
+    from oovpipe.errors import UserError
+
+    with pytest.raises(UserError, match="unknown preset 'fast'"):
+        resolve(preset="fast")
     monkeypatch.chdir(ROOT)   # models/ is relative to where track runs: the repository, for the shipped ones
-    assert in_view_model_name(TrackOptions(), "chair") == "s1"                # the shipped models/
+    assert HeatmapperChoice().resolve(chair) == ("s0.5", "s1", False)   # the shipped models/

@@ -10,7 +10,7 @@ class Block:
         if name == "torch" or name.startswith("torch."):
             raise ImportError("torch is blocked in this test")
 sys.meta_path.insert(0, Block())
-import oovpipe.cli, oovpipe.pipeline, oovpipe.track, oovpipe.heatmaps.onnx, oovpipe.heatmaps.oracle
+import oovpipe.cli, oovpipe.commands.track, oovpipe.tracking, oovpipe.heatmaps.onnx, oovpipe.heatmaps.oracle
 import oovpipe.pose.registry, oovpipe.io.mcap_source, oovpipe.io.rerun_log, oovpipe.evaluate.compare
 from typer.testing import CliRunner
 r = CliRunner().invoke(oovpipe.cli.app, ["track", sys.argv[1], "--model", sys.argv[2], "--no-log", "--tracker", "pnp"])

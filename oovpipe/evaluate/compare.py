@@ -13,12 +13,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from oovpipe.evaluate.bins import PAPER
 from oovpipe.evaluate.heatmap_accuracy import run_network
-from oovpipe.evaluate.views import BIN_EDGES, ViewSet, bin_of, make_photo_views, make_test_views, save_npz
+from oovpipe.evaluate.views import ViewSet, make_photo_views, make_test_views, save_npz
 from oovpipe.geometry import Camera, Pose, apply_affine, in_image, pose_error, project
 from oovpipe.heatmaps.base import Heatmaps
-from oovpipe.heatmaps.onnx import OnnxHeatmapper
-from oovpipe.models import oracle_name, resolve_model
+from oovpipe.heatmaps.switching import single
+from oovpipe.models import oracle_name
 from oovpipe.nn.provenance import steps_label
 from oovpipe.objects import ObjectModel, load_object
 from oovpipe.pose.optimiser import OptimiserConfig, refine
@@ -218,16 +219,16 @@ def metrics(poses: dict, tv: ViewSet, obj: ObjectModel) -> list[dict]:
         proj5[i] = np.linalg.norm(project(cam, est, verts) - project(cam, gt, verts), axis=1).mean()
     fail = ~poses["ok"] | (rot > FAIL_ROT_DEG)
     success = poses["ok"] & (np.nan_to_num(rot, nan=np.inf) < SUCCESS_ROT_DEG) & (np.nan_to_num(tr, nan=np.inf) < SUCCESS_TRANS_PCT)
-    bins = bin_of(tv.visible)
+    bins = PAPER.of(tv.visible)
     rows = []
-    for b in range(len(BIN_EDGES) - 1):
+    for b, label in enumerate(PAPER.labels):
         sel = bins == b
         okb = sel & poses["ok"]
 
         def med(x, okb=okb):
             return float(np.nanmedian(x[okb])) if okb.any() else float("nan")
 
-        rows.append({"visible": f"{BIN_EDGES[b]:.1f}-{BIN_EDGES[b + 1]:.1f}", "views": int(sel.sum()),
+        rows.append({"visible": label, "views": int(sel.sum()),
                      "reproj_px": med(rp), "trans_pct": med(tr), "trans_m": med(tr_m), "rot_deg": med(rot),
                      "add10": float(np.mean(np.nan_to_num(add[sel], nan=np.inf) < 0.1 * obj.diameter)) if sel.any() else float("nan"),
                      "proj5": float(np.mean(np.nan_to_num(proj5[sel], nan=np.inf) < 5.0)) if sel.any() else float("nan"),
@@ -241,9 +242,7 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
     obj = load_object(cfg.object)
     models = {}
     for name in cfg.models:
-        m = OnnxHeatmapper(resolve_model(name, obj.name, cfg.models_dir), threads=cfg.threads)
-        m.check_object(obj, f"--object {obj.name}")
-        models[name] = m
+        models[name] = single(name, obj, cfg.threads, f"--object {obj.name}", cfg.models_dir)
     Ns = {m.N for m in models.values()} or {128}
     if len(Ns) > 1:
         from oovpipe.errors import UserError

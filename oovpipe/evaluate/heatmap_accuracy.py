@@ -8,25 +8,26 @@ import time
 
 import numpy as np
 
-from oovpipe.evaluate.pck import BINS, on_canvas, pck_table, peak_errors
+from oovpipe.evaluate.bins import FRAMES
+from oovpipe.evaluate.pck import on_canvas, pck_table, peak_errors
 from oovpipe.evaluate.views import make_test_views
 from oovpipe.geometry import apply_affine, in_image, project
-from oovpipe.heatmaps.onnx import OnnxHeatmapper, images_to_input
+from oovpipe.heatmaps.switching import SwitchingHeatmapper
 from oovpipe.objects import load_object
 from oovpipe.pose.symmetry import canonical, symmetrized
 
 
-def run_network(model: OnnxHeatmapper, images: np.ndarray, batch: int = 32, progress=None) -> np.ndarray:
+def run_network(model: SwitchingHeatmapper, images: np.ndarray, batch: int = 32, progress=None) -> np.ndarray:
     """[V x N x N x 3] uint8 -> [V x n x M x M] float32, in batches."""
     out = []
     for i in range(0, len(images), batch):
-        out.append(model.run(images_to_input(images[i:i + batch])))
+        out.append(model.run_views(images[i:i + batch]))
         if progress:
             progress(min(i + batch, len(images)))
     return np.concatenate(out)
 
 
-def evaluate_heatmaps(model: OnnxHeatmapper, views: int = 500, seed: int = 0, progress=None, obj=None,
+def evaluate_heatmaps(model: SwitchingHeatmapper, views: int = 500, seed: int = 0, progress=None, obj=None,
                       tv=None) -> dict:
     """PCK on ``views`` test views of ``obj`` (default: the model's built-in object), or on the
     given view set ``tv`` (e.g. views cut from photos)."""
@@ -43,7 +44,7 @@ def evaluate_heatmaps(model: OnnxHeatmapper, views: int = 500, seed: int = 0, pr
     return {"model": str(model.path), "s": model.s, "views": len(tv.images), "ms_per_view": ms, "rows": rows}
 
 
-def _table(model: OnnxHeatmapper, maps: np.ndarray, kp_in: np.ndarray, vis: np.ndarray):
+def _table(model: SwitchingHeatmapper, maps: np.ndarray, kp_in: np.ndarray, vis: np.ndarray):
     """(rows of ``pck_table``, peak values [V x n], on-canvas mask [V x n]) for maps against the
     true input px of their points."""
     err, vals = peak_errors(maps, kp_in, model.s, model.N)
@@ -52,7 +53,7 @@ def _table(model: OnnxHeatmapper, maps: np.ndarray, kp_in: np.ndarray, vis: np.n
     return pck_table(err, vals, inside, canvas, vis, model.N), vals, canvas
 
 
-def evaluate_recording(model: OnnxHeatmapper, src, progress=None, obj=None) -> dict:
+def evaluate_recording(model: SwitchingHeatmapper, src, progress=None, obj=None) -> dict:
     """The same table on every frame of a recording with ground truth (an ``McapSource``); the
     visible fraction is the frame's, "in" means inside the network's input square (the frame's
     centre crop). Per bin also ``gt_optimum_tracked``: the share of frames where minimising the
@@ -63,9 +64,9 @@ def evaluate_recording(model: OnnxHeatmapper, src, progress=None, obj=None) -> d
     keypoints (a keyboard's corners) the cost's minimum slides along the target's tilt, which is why
     the particle filter does not polish there: for those it is no bound."""
     from oovpipe.errors import UserError
+    from oovpipe.evaluate.tracking import TRACKED_ROT_DEG, TRACKED_TRANS_PCT
     from oovpipe.geometry import pose_error, visible_fraction
     from oovpipe.pose.optimiser import OptimiserConfig, refine
-    from oovpipe.track import TRACKED_ROT_DEG, TRACKED_TRANS_PCT
 
     path = src.path
     obj = obj or load_object(model.object_name)
@@ -93,8 +94,7 @@ def evaluate_recording(model: OnnxHeatmapper, src, progress=None, obj=None) -> d
     vis, held = np.array(vis), np.array(held)
     rows, vals, canvas = _table(model, np.stack(maps), np.stack(kp), vis)
     off = ~canvas
-    for row, (lo, hi, _) in zip(rows, BINS):
-        frames = (vis >= lo) & (vis < hi)
+    for row, (_, frames) in zip(rows, FRAMES.rows(vis)):
         sel = frames[:, None] & off
         # an off-canvas point's label is an empty map: how weak the network's map is there
         row["off_points"] = int(sel.sum())

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from oovpipe.evaluate.bins import FRAMES
 from oovpipe.geometry import canvas_to_input, in_image, scale_to_canvas
 from oovpipe.heatmaps.peaks import find_peaks
-
-BINS = ((0.8, 1.01, ">=0.8"), (0.5, 0.8, "0.5-0.8"), (0.3, 0.5, "0.3-0.5"), (0.0, 0.3, "<0.3"))
 
 
 def on_canvas(keypoints_in: np.ndarray, s: float, N: int, M: int) -> np.ndarray:
@@ -28,8 +27,7 @@ def pck_table(err: np.ndarray, vals: np.ndarray, inside: np.ndarray, on_canvas: 
     """Rows per visibility bin: PCK@0.05 / @0.1 of N for in-image points and for out-of-image
     points that lie on the heatmap canvas, and the mean peak value of correct / wrong detections."""
     rows = []
-    for lo, hi, label in BINS:
-        sel = (vis >= lo) & (vis < hi)
+    for label, sel in FRAMES.rows(vis):
         row = {"bin": label, "views": int(sel.sum())}
         for name, mask in (("in", inside), ("out", ~inside & on_canvas)):
             m = mask & sel[:, None]

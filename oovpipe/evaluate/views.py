@@ -11,11 +11,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from oovpipe.evaluate.bins import PAPER
 from oovpipe.geometry import Camera, Pose, apply_affine
 from oovpipe.objects import ObjectModel
 from oovpipe.synth.views import FullView, full_view_camera, make_view, render_full_views, sample_affine
 
-BIN_EDGES = np.round(np.arange(0.3, 1.01, 0.1), 2)  # 0.3, 0.4, ..., 1.0
 TEST_SEED_OFFSET = 100_003                           # full views never rendered for training
 
 
@@ -73,10 +73,10 @@ def make_test_views(obj: ObjectModel, count: int, N: int, seed: int = 0, progres
     full_count = max(8, count // 4)
     fulls = render_full_views(obj, full_count, seed + TEST_SEED_OFFSET)
     rng = np.random.default_rng(seed + TEST_SEED_OFFSET + 1)
-    nb = len(BIN_EDGES) - 1
+    nb = len(PAPER)
     views = []
     for i in range(count):
-        lo = BIN_EDGES[i % nb]
+        lo = PAPER.edges[i % nb]
         # aim at the bin centre and accept only views inside the bin, so that bins fill evenly
         v = make_view(fulls, i % full_count, N, rng, "test", target_vis=float(lo + 0.05), tries=200, tol=0.045)
         views.append(v)
@@ -118,11 +118,11 @@ def make_photo_views(photos, camera: Camera, obj: ObjectModel, count: int, N: in
     visibility bins 0.3-1.0 by ``photo_visible_fraction``; the photos taken in turn."""
     rng = np.random.default_rng(seed + TEST_SEED_OFFSET + 2)
     fulls = [FullView(p.image, np.full(p.image.shape[:2], 255, np.uint8), p.keypoints, p.pose) for p in photos]
-    nb = len(BIN_EDGES) - 1
+    nb = len(PAPER)
     images, As, vis, src = [], [], [], []
     for i in range(count):
         k = i % len(fulls)
-        target = float(BIN_EDGES[i % nb] + 0.05)
+        target = float(PAPER.edges[i % nb] + 0.05)
         best = None
         for _ in range(300):
             A, _ = sample_affine(fulls[k], N, rng)
@@ -142,9 +142,3 @@ def make_photo_views(photos, camera: Camera, obj: ObjectModel, count: int, N: in
                    np.stack([photos[k].pose.t for k in src]), np.array(vis), camera.K, camera.width, camera.height,
                    np.array(src), np.stack([p.image for p in photos]))
 
-
-def bin_of(visible: np.ndarray) -> np.ndarray:
-    """Visibility bin index 0..6 for 0.3-0.4 ... 0.9-1.0 (1.0 goes in the top bin; below 0.3: -1)."""
-    b = np.floor((np.asarray(visible) - 0.3) / 0.1 + 1e-9).astype(int)
-    b[np.asarray(visible) < 0.3] = -1
-    return np.minimum(b, len(BIN_EDGES) - 2)

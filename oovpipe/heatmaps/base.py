@@ -18,16 +18,17 @@ _CORNER_DY = np.array([0, 0, 1, 1])[:, None, None]
 @dataclass(frozen=True)
 class Heatmaps:
     """``maps``: [n x M x M] float32 in [0, 1]; ``s``: label scale; ``N``: input size;
-    ``A``: 2x3 affine from frame px to network-input px. ``support``: a second network's maps of
-    the same frame (the in-view s = 1 network's in the close-ups, see ``run_track``), whose values
-    count ``support_weight`` times in ``evidence``; everything else reads these maps alone."""
+    ``A``: 2x3 affine from frame px to network-input px. ``support``: further evidence terms, each
+    (another network's maps of the same frame, the weight its values count with in ``evidence``),
+    e.g. the in-view s = 1 network's in the close-ups (``SwitchingHeatmapper``); everything else
+    reads these maps alone. ``role``: which of a composed heatmapper's networks made the maps."""
 
     maps: np.ndarray
     s: float
     N: int
     A: np.ndarray
-    support: Heatmaps | None = None
-    support_weight: float = 0.0
+    support: tuple[tuple[Heatmaps, float], ...] = ()
+    role: str = "main"
 
     @property
     def M(self) -> int:
@@ -63,12 +64,12 @@ class Heatmaps:
 
     def evidence(self, pts_frame: np.ndarray, off_canvas: bool = True) -> np.ndarray:
         """What the maps say about the points ``pts_frame`` [P x n x 2]: [P x n] values (an
-        off-canvas point reads ``off_canvas()`` when asked), and with a support the support's
-        values times its weight beside them, [P x 2n]."""
+        off-canvas point reads ``off_canvas()`` when asked), and each support term's values times
+        its weight beside them, [P x (1 + terms) n]."""
         h = self.sample(pts_frame, off=self.off_canvas() if off_canvas else None)
-        if self.support is None:
+        if not self.support:
             return h
-        return np.concatenate([h, self.support_weight * self.support.evidence(pts_frame, off_canvas)], axis=-1)
+        return np.concatenate([h, *(w * m.evidence(pts_frame, off_canvas) for m, w in self.support)], axis=-1)
 
     def off_canvas(self) -> np.ndarray:
         """[n]: how much each map says its point lies off the canvas, 1 - its maximum. The labels

@@ -7,8 +7,10 @@ to a temporary name and renames on success, so a failed run never leaves a half 
 
 from __future__ import annotations
 
-import json
+import contextlib
 import os
+import signal
+import threading
 from pathlib import Path
 
 import cv2
@@ -67,6 +69,20 @@ def pose_msg(pose: Pose, ns: int) -> PoseInFrame:
     return msg
 
 
+@contextlib.contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM wait until the block is done (in the main thread; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 class RecordingWriter:
     """``with RecordingWriter(path, metadata) as w: w.calibration(cam, t); w.image(rgb, t); ...``"""
 
@@ -118,13 +134,23 @@ class RecordingWriter:
         ok, buf = cv2.imencode(ext, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), params)
         if not ok:
             raise RuntimeError("image encoding failed")
-        self._write(TOPIC_IMAGE, CompressedImage(timestamp=_stamp(ns), frame_id=CAMERA_FRAME,
-                                                 data=buf.tobytes(), format=self.image_format), ns)
-        self.count += 1
+        msg = CompressedImage(timestamp=_stamp(ns), frame_id=CAMERA_FRAME, data=buf.tobytes(), format=self.image_format)
+        with _signals_held():   # written and counted together: a Ctrl-C between the two would miscount
+            self._write(TOPIC_IMAGE, msg, ns)
+            self.count += 1
 
     def pose(self, pose: Pose, ns: int, topic: str = TOPIC_GT) -> None:
         self._write(topic, pose_msg(pose, ns), ns)
 
 
-def metadata_json(params: dict) -> str:
-    return json.dumps(params, sort_keys=True)
+class EstimateSink:
+    """A sink: each frame's pose estimate to ``TOPIC_ESTIMATE`` of an open ``RecordingWriter``."""
+
+    name = "write"
+
+    def __init__(self, writer: RecordingWriter):
+        self.writer = writer
+
+    def __call__(self, frame, heat, est) -> None:
+        if est.pose is not None:
+            self.writer.pose(est.pose, frame.timestamp, topic=TOPIC_ESTIMATE)

@@ -13,10 +13,12 @@ import rerun as rr
 import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
+from oovpipe.evaluate.tracking import truth
 from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose, PoseError, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
+from oovpipe.pose.base import Estimate
 
 EST_COLOR = (255, 140, 0)
 GT_COLOR = (0, 220, 90)
@@ -80,6 +82,10 @@ def canvas_image(frame: Frame, heat: Heatmaps) -> np.ndarray:
 
 
 class RerunLogger:
+    """A sink: each frame's image, pose, heatmaps, particles and errors to a Rerun stream."""
+
+    name = "log"
+
     def __init__(self, rec: rr.RecordingStream, obj: ObjectModel, log_heatmaps: bool = True, jpeg_quality: int = 80):
         self.rec, self.obj, self.log_heatmaps, self.q = rec, obj, log_heatmaps, jpeg_quality
         self.edges = obj.mesh.edges()
@@ -102,6 +108,10 @@ class RerunLogger:
         self.rec.log(entity, rr.Pinhole(image_from_camera=camera.K, resolution=[camera.width, camera.height],
                                         camera_xyz=rr.ViewCoordinates.RDF,
                                         image_plane_distance=with_plane or 0.2 * self.obj.diameter))
+
+    def __call__(self, frame: Frame, heat: Heatmaps, est: Estimate) -> None:
+        err, vis = truth(frame, est.pose, self.obj)
+        self.log_frame(frame, heat, est.pose, {**est.extras, "lost": est.lost}, err, vis, est.timings)
 
     def log_frame(self, frame: Frame, heat: Heatmaps | None, est_pose: Pose | None, extras: dict,
                   err: PoseError | None, visible: float | None, timings: dict[str, float]) -> None:
@@ -128,7 +138,7 @@ class RerunLogger:
         if heat is not None:
             # the s of the network whose maps the canvas shows, and how many networks ran (2: s1's support)
             rec.log("metrics/run/heatmap_s", rr.Scalars(heat.s))
-            rec.log("metrics/run/networks", rr.Scalars(1 + (heat.support is not None)))
+            rec.log("metrics/run/networks", rr.Scalars(1 + len(heat.support)))
             peaks, conf = heat.peaks()
             rec.log("world/camera/image/keypoints",
                     rr.Points2D(peaks, radii=4, labels=self.names,

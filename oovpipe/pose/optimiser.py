@@ -192,17 +192,16 @@ class Optimiser:
         if self.last is None:
             self.last, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), image=frame.image)
             if self.last is None:
-                return Estimate(None, 0.0, {"reinit": False})
+                return Estimate(None, 0.0)
             reinit = True
         pose, cost = refine(heat, frame.camera, self.obj, self.last, self.cfg,
                             self.cfg.blur_sigmas if reinit else self.cfg.track_sigmas)
         score = float(heat.sample(project(frame.camera, pose, self.obj.keypoints)[None])[0].mean())
-        extras = {"cost": cost, "reinit": reinit}
         self.weak = self.weak + 1 if score < self.cfg.lost_score else 0
-        if self.weak >= self.cfg.lost_frames:
-            extras["lost"] = True
+        lost = self.weak >= self.cfg.lost_frames
+        if lost:
             self.weak = 0
             again, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), image=frame.image)
             pose = again or pose
         self.last = pose
-        return Estimate(pose, score, extras)
+        return Estimate(pose, score, {"cost": cost}, lost=lost, reinit=reinit)

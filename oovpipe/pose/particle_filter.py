@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from oovpipe.errors import UserError
 from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose, average_quaternions, project_batch, quat_from_rotvec, quat_multiply, quat_to_matrix
 from oovpipe.heatmaps.base import Heatmaps
@@ -48,6 +49,13 @@ class ParticleConfig:
     corners: bool | None = None   # polish on a chessboard target's corners in the frame (None: when the object has one)
     seed: int = 0
 
+    def __post_init__(self):
+        for name, value, choices in (("weighting", self.weighting, WEIGHTINGS), ("motion", self.motion, MOTIONS)):
+            if value not in choices:
+                raise UserError(f"particle tracker: {name} {value!r}; choose one of {', '.join(choices)}")
+        if self.particles < 1:
+            raise UserError(f"particle tracker: particles {self.particles}; give at least 1")
+
 
 def keypoints_span_3d(obj: ObjectModel, ratio: float = 0.1) -> bool:
     """Whether the keypoints are far from coplanar (smallest over largest singular value of the
@@ -77,8 +85,6 @@ class ParticleFilter:
     reads_support = True
 
     def __init__(self, cfg: ParticleConfig = ParticleConfig()):
-        if cfg.weighting not in WEIGHTINGS:
-            raise ValueError(f"weighting must be one of {WEIGHTINGS}")
         self.cfg = cfg
         self.rng = np.random.default_rng(cfg.seed)
 
@@ -193,7 +199,7 @@ class ParticleFilter:
         self.scores[-1:] = [score]
         w = self.w
         return Estimate(pose, score, {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w,
-                                      "ess": float(len(w)), "reinit": True, "collapsed": False})
+                                      "ess": float(len(w))}, reinit=True)
 
     def _score(self, heat: Heatmaps, pose: Pose) -> float:
         """The mean heatmap value at the pose's projected keypoints."""
@@ -212,7 +218,7 @@ class ParticleFilter:
         reinit = False
         if self.t is None:
             if not self._init_from(frame, heat):
-                return Estimate(None, 0.0, {"reinit": False})
+                return Estimate(None, 0.0)
             reinit = True
         else:
             self._move()
@@ -248,8 +254,7 @@ class ParticleFilter:
                 pose, score = found
                 w, ess, jumped, reinit = self.w, float(len(self.w)), True, True
         self.scores = (self.scores + [score])[-self.cfg.score_window:]
-        extras = {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w, "ess": float(ess),
-                  "reinit": reinit, "collapsed": collapsed}
+        extras = {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w, "ess": float(ess)}
         if self.last is not None:
             dR = Rotation.from_matrix(pose.R @ self.last.R.T).as_rotvec()
             self.velocity = (pose.t - self.last.t, dR)
@@ -258,9 +263,9 @@ class ParticleFilter:
             idx = self._resample(w)
             self.t, self.q = self.t[idx], self.q[idx]
         self.weak = self.weak + 1 if score < self.cfg.lost_score else 0
-        if self.weak >= self.cfg.lost_frames:  # lost: re-initialise from this frame's peaks next time
-            extras["lost"] = True
+        lost = self.weak >= self.cfg.lost_frames
+        if lost:  # re-initialise from this frame's peaks, and look at the centre square next frame
             self.weak = 0
             if not self._init_from(frame, heat):
                 self._spread(pose, 4 * self.cfg.init_trans, 4 * self.cfg.init_rot_deg)
-        return Estimate(pose, score, extras)
+        return Estimate(pose, score, extras, lost=lost, reinit=reinit, collapsed=collapsed)

@@ -41,7 +41,7 @@ def symmetrized(heat: Heatmaps, obj: ObjectModel) -> Heatmaps:
     if obj.symmetry is None:
         return heat
     perm = list(obj.symmetry)
-    support = None if heat.support is None else symmetrized(heat.support, obj)
+    support = tuple((symmetrized(m, obj), w) for m, w in heat.support)
     return replace(heat, maps=np.maximum(heat.maps, heat.maps[perm]), support=support)
 
 

@@ -1,0 +1,1 @@
+"""The commands of ``oovpipe``, one module per group; ``oovpipe.cli`` registers them."""

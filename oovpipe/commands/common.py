@@ -1,0 +1,49 @@
+"""What the commands share: the choices of their options, the progress bar, where Rerun output goes."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from pathlib import Path
+
+import typer
+
+
+class Arch(StrEnum):
+    renet = "renet"
+    hourglass = "hourglass"
+
+
+class NetSize(StrEnum):
+    lite = "lite"
+    paper = "paper"
+    tiny = "tiny"
+
+
+class Trajectory(StrEnum):
+    approach = "approach"
+    orbit = "orbit"
+    handheld = "handheld"
+
+
+class Tracker(StrEnum):
+    particle = "particle"
+    optimise = "optimise"
+    pnp = "pnp"
+
+
+def progress():
+    """A rich progress bar: description, bar, done / total, time left, and a free ``info`` field."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                    TextColumn("{task.fields[info]}"))
+
+
+def rerun_target(rrd: Path | None, spawn: bool, connect: bool, default: Path) -> tuple[str, Path | None]:
+    if spawn and connect:
+        raise typer.BadParameter("give --spawn or --connect, not both")
+    if spawn:
+        return "spawn", None
+    if connect:
+        return "connect", None
+    return "save", rrd or default

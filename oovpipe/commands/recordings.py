@@ -1,0 +1,284 @@
+"""The commands that make, read and show recordings: synth, zoom, inspect, replay, record, label."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from oovpipe.commands.common import Trajectory, progress, rerun_target
+from oovpipe.errors import UserError
+
+
+def synth(
+    object: Annotated[str, typer.Argument(help="Built-in object (chair, screen, keyboard, chessboard) or a TOML file.")],
+    out: Annotated[Path, typer.Option(help="MCAP file to write.")],
+    trajectory: Annotated[Trajectory, typer.Option(help="Camera path.")] = Trajectory.approach,
+    frames: Annotated[int, typer.Option(min=1, help="Number of frames (30 fps).")] = 300,
+    seed: Annotated[int, typer.Option(help="Seed of trajectory, background and noise.")] = 0,
+    width: Annotated[int, typer.Option(min=16)] = 640,
+    height: Annotated[int, typer.Option(min=16)] = 480,
+    closest: Annotated[float | None, typer.Option(min=0.05, help="Nearest camera distance, object diameters "
+                                                  "[default: 0.5 approach / handheld, 0.45 orbit].")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+) -> None:
+    """Render a synthetic recording with ground truth (640x480, 30 fps, test backgrounds).
+
+    Example: [bold]oovpipe synth chair --out recordings/chair.mcap --seed 1[/bold]
+    """
+    import numpy as np
+
+    from oovpipe.objects import load_object
+    from oovpipe.synth.sequence import synthesize
+
+    if out.exists() and not overwrite:
+        raise UserError(f"{out} exists; pass --overwrite to replace it")
+    obj = load_object(object)
+    done = [0]
+    try:
+        with progress() as bar:
+            task = bar.add_task(f"render {out.name}", total=frames, info="")
+
+            def show(i):
+                done[0] = i + 1
+                bar.update(task, completed=i + 1)
+
+            vis = synthesize(obj, out, trajectory.value, frames, seed, width, height, progress=show, closest=closest)
+    except KeyboardInterrupt:
+        typer.echo(f"wrote {out}: {done[0]} of {frames} frames (stopped), a finished recording")
+        raise
+    v = np.array(vis)
+    typer.echo(f"wrote {out}: {frames} frames, {out.stat().st_size / 1e6:.1f} MB, visible fraction "
+               f"{v.min():.2f}-{v.max():.2f}, below 0.4 in {100 * (v < 0.4).mean():.0f}% of frames")
+
+def zoom(
+    photo: Annotated[Path, typer.Argument(help="A photo of the object (raw, as the camera took it).")],
+    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took it (OpenCV or ROS YAML).")],
+    out: Annotated[Path, typer.Option(help="MCAP file to write.")],
+    object: Annotated[str, typer.Option(help="Object in the photo (built-in or TOML file).")] = "chessboard",
+    labels: Annotated[Path | None, typer.Option(help="COCO keypoints JSON labelling the photo [default: the "
+                                                     "object's target labels it by its corners].")] = None,
+    frames: Annotated[int, typer.Option(min=2, help="Number of frames (30 fps).")] = 150,
+    seed: Annotated[int, typer.Option(help="Seed of the zoom's target point and turn.")] = 0,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+) -> None:
+    """A real-pixel approach recording from one photo: frames zoom in on the object step by step
+    (each a crop turned about the principal point, an exact pinhole camera with its own K), with
+    exact ground truth, until about a quarter of it is in view.
+
+    Example: [bold]oovpipe zoom photos/photo06.jpg --calib cal.yaml --out runs/zoom06.mcap[/bold]
+    """
+    import numpy as np
+
+    from oovpipe.io.calibration import load_calibration
+    from oovpipe.io.photos import label_photo
+    from oovpipe.objects import load_object
+    from oovpipe.synth.photo_approach import write_zoom_recording
+
+    if out.exists() and not overwrite:
+        raise UserError(f"{out} exists; pass --overwrite to replace it")
+    obj = load_object(object)
+    camera = load_calibration(calib)
+    ph = label_photo(photo, camera, obj, labels)
+    with progress() as bar:
+        task = bar.add_task(f"zoom {out.name}", total=frames, info="")
+        vis = write_zoom_recording(ph, camera, obj, out, frames, seed, progress=lambda i: bar.update(task, completed=i + 1))
+    v = np.array(vis)
+    typer.echo(f"wrote {out}: {frames} frames, {out.stat().st_size / 1e6:.1f} MB, visible fraction {v.min():.2f}-{v.max():.2f}")
+
+def inspect(rec: Annotated[Path, typer.Argument(help="MCAP recording.")]) -> None:
+    """Topics, schemas, message counts, duration, calibration and object of a recording.
+
+    Example: [bold]oovpipe inspect recordings/chair.mcap[/bold]
+    """
+    from rich.console import Console
+    from rich.table import Table
+
+    from oovpipe.io.mcap_source import McapSource
+    from oovpipe.io.undistort import describe
+
+    src = McapSource(rec)
+    t = Table(title=str(rec))
+    for c in ("topic", "schema", "encoding", "messages", "duration s"):
+        t.add_column(c)
+    for info in src.topics:
+        dur = (info.last_ns - info.first_ns) / 1e9 if info.count else 0.0
+        t.add_row(info.topic, info.schema, info.encoding, str(info.count), f"{dur:.2f}")
+    con = Console()
+    con.print(t)
+    cam = src.calibration
+    con.print(f"calibration: {cam.width}x{cam.height}, fx {cam.K[0, 0]:.1f} fy {cam.K[1, 1]:.1f} "
+              f"cx {cam.K[0, 2]:.1f} cy {cam.K[1, 2]:.1f}, distortion {describe(cam)}"
+              + ("; frames are undistorted when read" if cam.distortion is not None else ""), soft_wrap=True)
+    con.print(f"object: {src.object_name or 'not recorded (pass --object)'}; image topic {src.image_info.topic}; "
+              f"ground truth: {'yes' if src.has_ground_truth else 'no'}")
+    for k, v in src.metadata.items():
+        con.print(f"metadata {k}: {v}")
+    if src.truncated:
+        con.print("[yellow]warning: the file is truncated; frames after the break are lost[/yellow]")
+
+def replay(
+    rec: Annotated[Path, typer.Argument(help="MCAP recording.")],
+    rrd: Annotated[Path | None, typer.Option(help="Rerun file to write [default: REC.rrd beside the input's name in runs/].")] = None,
+    realtime: Annotated[bool, typer.Option(help="Pace frames at the recorded rate.")] = False,
+    spawn: Annotated[bool, typer.Option(help="Stream to a new Rerun viewer instead of a file.")] = False,
+    connect: Annotated[bool, typer.Option(help="Stream to a running Rerun viewer.")] = False,
+    image_topic: Annotated[str | None, typer.Option(help="Image topic (default: by schema).")] = None,
+    object: Annotated[str | None, typer.Option(help="Object, when the recording does not name one.")] = None,
+    max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
+) -> None:
+    """Log a recording's frames, camera and ground-truth pose to Rerun.
+
+    Example: [bold]oovpipe replay recordings/chair.mcap --rrd runs/chair-replay.rrd[/bold]; then [bold]rerun runs/chair-replay.rrd[/bold]
+    """
+    import time
+
+    from oovpipe.io.mcap_source import McapSource
+    from oovpipe.io.rerun_log import RerunLogger, open_recording
+    from oovpipe.objects import load_object
+
+    src = McapSource(rec, image_topic=image_topic, max_frames=max_frames)
+    obj = load_object(object or src.object_name or "chair")
+    target, path = rerun_target(rrd, spawn, connect, Path("runs") / f"{rec.stem}-replay.rrd")
+    if path:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    stream = open_recording(target, str(path) if path else None)
+    logger = RerunLogger(stream, obj, log_heatmaps=False)
+    start, t0, n = None, time.monotonic(), 0
+    try:
+        with progress() as bar:
+            task = bar.add_task("replay", total=len(src), info="")
+            for frame in src:
+                if realtime:
+                    start = frame.timestamp if start is None else start
+                    time.sleep(max(0.0, (frame.timestamp - start) / 1e9 - (time.monotonic() - t0)))
+                logger.log_frame(frame, None, None, {}, None, None, {})
+                n += 1
+                bar.advance(task)
+    except KeyboardInterrupt as e:
+        stopped = e
+    else:
+        stopped = None
+    finally:
+        stream.flush()
+        stream.disconnect()
+    where = f"wrote {path}" if path else "sent"
+    typer.echo(f"{where}: {n} of {len(src)} frames" + (" (stopped)" if stopped else "")
+               + (f"; open it with: rerun {path}" if path else ""))
+    if stopped:
+        raise stopped
+
+def record(
+    out: Annotated[Path, typer.Option(help="MCAP file to write.")],
+    calib: Annotated[Path, typer.Option(help="Calibration: OpenCV or ROS camera_info YAML.")],
+    camera: Annotated[int | None, typer.Option(help="Camera index (OpenCV).")] = None,
+    video: Annotated[Path | None, typer.Option(help="A video file instead of a camera.")] = None,
+    images: Annotated[Path | None, typer.Option(help="A folder of images instead of a camera.")] = None,
+    object: Annotated[str | None, typer.Option(help="Object in view, stored in the metadata.")] = None,
+    max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
+    ground_truth: Annotated[bool, typer.Option(help="With an --object whose [target] labels itself (chessboard): "
+                                                    "write each frame's pose from the target's corners where found.")] = False,
+) -> None:
+    """Record a camera, a video file or an image folder to MCAP (images + calibration).
+    The raw images are kept with the calibration's distortion coefficients (plumb_bob or
+    rational_polynomial); readers undistort them. Ctrl-C stops and still leaves a valid, finished file.
+
+    Example: [bold]oovpipe record --camera 0 --calib cam.yaml --out runs/desk.mcap --object screen[/bold]
+    """
+    from oovpipe.io.calibration import load_calibration
+    from oovpipe.io.mcap_sink import RecordingWriter, check_recordable
+
+    cam = load_calibration(calib)
+    check_recordable(cam, str(calib))
+    labeller = None
+    if ground_truth:
+        import cv2
+
+        from oovpipe.io.photos import chessboard_pose
+        from oovpipe.io.undistort import Undistorter
+        from oovpipe.objects import load_object
+
+        target = load_object(object) if object else None
+        if target is None or target.target_corners is None:
+            raise UserError(f"--ground-truth needs an --object with a [target] that labels itself (chessboard), "
+                            f"not {object!r}")
+        und = Undistorter(cam)
+
+        def labeller(image):
+            found = chessboard_pose(cv2.cvtColor(und(image), cv2.COLOR_RGB2GRAY), target, cam.K)
+            return None if found is None else found[0]
+    frames = _live_frames(camera, video, images, cam, max_frames)
+    meta = {"generator": "oovpipe record", "source": str(camera if camera is not None else video or images)}
+    if object:
+        meta["object"] = object
+    n = labelled = 0
+    stopped = False
+    with RecordingWriter(out, meta) as w, progress() as bar:
+        task = bar.add_task(f"record {out.name}", total=max_frames, info="Ctrl-C to stop")
+        w.calibration(cam, 0)
+        try:
+            for f in frames:
+                pose = labeller(f.image) if labeller else None
+                if pose is not None:
+                    w.pose(pose, f.timestamp)
+                    labelled += 1
+                w.image(f.image, f.timestamp)
+                bar.advance(task)
+        except KeyboardInterrupt:   # the way to stop a camera: exit 0 with the file finished
+            stopped = True
+        n = w.count   # the images in the file, counted where they are written
+    typer.echo(f"wrote {out}: {n} frames" + (f", {labelled} with the target's pose" if ground_truth else "")
+               + (" (stopped)" if stopped else ""))
+
+def _live_frames(camera, video, images, cam, max_frames):
+    from oovpipe.io.capture import folder_frames, video_frames
+
+    given = [x is not None for x in (camera, video, images)]
+    if sum(given) != 1:
+        raise typer.BadParameter("give exactly one of --camera, --video, --images")
+    # raw frames: a recording keeps what the camera saw, with the coefficients beside it
+    if images is not None:
+        return folder_frames(images, cam, max_frames=max_frames, undistort=False)
+    return video_frames(camera if camera is not None else str(video), cam, max_frames, undistort=False)
+
+def label(
+    photos: Annotated[Path, typer.Argument(help="Folder of photos of a self-labelling target (a printed chessboard).")],
+    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took them (OpenCV or ROS YAML).")],
+    out: Annotated[Path, typer.Option(help="COCO keypoints JSON to write.")],
+    object: Annotated[str, typer.Option(help="Object with a [target] (built-in chessboard or a TOML file).")] = "chessboard",
+    split: Annotated[float | None, typer.Option(min=0.0, max=1.0, help="Also write OUT-train.json / OUT-test.json "
+                                                                  "with this share of the photos for training.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the split.")] = 0,
+) -> None:
+    """Label photos of a printed target by its own corners: each photo's pose from its inner corners
+    (undistorted, findChessboardCorners, IPPE), then every keypoint of the object projected, in view
+    or not, as COCO keypoints (raw photo px) for 'train --data' and 'compare --photos'.
+
+    Example: [bold]oovpipe label photos/ --calib cal.yaml --out photos/labels.json --split 0.8[/bold]
+    """
+    import numpy as np
+
+    from oovpipe.io.calibration import load_calibration
+    from oovpipe.io.photos import image_files, label_folder, write_coco
+    from oovpipe.objects import load_object
+
+    obj = load_object(object)
+    camera = load_calibration(calib)
+    files = image_files(photos)
+    with progress() as bar:
+        task = bar.add_task("label", total=len(files), info="")
+        labelled, missed = label_folder(photos, camera, obj, lambda i: bar.update(task, completed=i))
+    write_coco(labelled, camera, obj, out)
+    res = np.array([p.residual_px for p in labelled])
+    typer.echo(f"labelled {len(labelled)} of {len(files)} photos (corner residual mean {res.mean():.3f} px, max "
+               f"{res.max():.3f}); wrote {out}")
+    for m in missed:
+        typer.echo(f"  target not found: {m}")
+    if split is not None:
+        perm = np.random.default_rng(seed).permutation(len(labelled))
+        k = int(round(split * len(labelled)))
+        for suffix, idx in (("train", perm[:k]), ("test", perm[k:])):
+            part = out.with_name(f"{out.stem}-{suffix}.json")
+            write_coco([labelled[i] for i in sorted(idx)], camera, obj, part)
+            typer.echo(f"wrote {part}: {len(idx)} photos ({', '.join(labelled[i].path.name for i in sorted(idx))})")

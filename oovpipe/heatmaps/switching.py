@@ -1,0 +1,167 @@
+"""A heatmapper composed of two: the s < 1 network that predicts the points out of view, and an
+optional in-view s = 1 network that places the points it sees more precisely. Given a frame and
+the prior pose (the tracker's last one, None after a loss) it picks the network, the input
+square and the close-up support, and returns the ``Heatmaps``. The presets name the compositions
+the README's tables compare."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from oovpipe.errors import UserError
+from oovpipe.frame import Frame
+from oovpipe.geometry import Pose, in_image, project
+from oovpipe.heatmaps.base import Heatmapper, Heatmaps, input_affine, object_crop
+from oovpipe.models import MODELS_DIR
+from oovpipe.objects import ObjectModel
+
+CROPS = ("object", "centre")
+
+
+@dataclass(frozen=True)
+class SwitchingConfig:
+    """``crop``: the network's input square, ``object`` (around the object under the prior pose, see
+    ``object_crop``) or ``centre`` (the fixed centre square); ``in_view_points``: from this many
+    keypoints in the frame under the prior pose the in-view network runs alone; ``close_up_weight``:
+    below that both run, the in-view maps counting this many times as support (0: the main alone)."""
+
+    crop: str = "object"
+    in_view_points: int = 4
+    close_up_weight: float = 2.0
+
+    def __post_init__(self):
+        if self.crop not in CROPS:
+            raise UserError(f"crop {self.crop!r}: choose one of {', '.join(CROPS)}")
+
+
+class SwitchingHeatmapper:
+    """``main``: the s < 1 network (or any heatmapper); ``in_view``: the s = 1 one, or None (the
+    main alone, with the same crop policy)."""
+
+    def __init__(self, main: Heatmapper, obj: ObjectModel, in_view: Heatmapper | None = None,
+                 cfg: SwitchingConfig = SwitchingConfig(), label: str = ""):
+        self.main, self.obj, self.in_view, self.cfg, self.label = main, obj, in_view, cfg, label
+        self.s, self.N, self.keypoint_names = main.s, main.N, main.keypoint_names
+
+    def __getattr__(self, name):
+        # what a single network tells (path, metadata, arch, object_name, M, check_object) is the main one's
+        if name in ("main", "__setstate__"):
+            raise AttributeError(name)
+        return getattr(self.main, name)
+
+    def without_support(self) -> SwitchingHeatmapper:
+        """The same composition for a pose stage that does not weigh support maps: the close-ups
+        run the main network alone."""
+        return SwitchingHeatmapper(self.main, self.obj, self.in_view, replace(self.cfg, close_up_weight=0.0), self.label)
+
+    def __call__(self, frame: Frame, prior: Pose | None = None) -> Heatmaps:
+        if prior is None or (self.in_view is None and self.cfg.crop == "centre"):
+            return self.main(frame)
+        cam, kp = frame.camera, self.obj.keypoints
+        ahead = prior.apply(kp)[:, 2] > 0   # a point behind the camera is not in view (NaN)
+        uv = np.where(ahead[:, None], project(cam, prior, kp), np.nan)
+        net, role, support = self.main, "main", None
+        if self.in_view is not None and in_image(uv, cam.width, cam.height).sum() >= self.cfg.in_view_points:
+            net, role = self.in_view, "in_view"
+        elif self.in_view is not None and self.cfg.close_up_weight > 0:
+            support = self.in_view
+        A = object_crop(uv, cam.width, cam.height, net.N, part=role == "in_view") if self.cfg.crop == "object" else None
+        heat = replace(net(frame, A), role=role)
+        if support is not None:
+            A_s = A if A is None or support.N == net.N else object_crop(uv, cam.width, cam.height, support.N)
+            heat = replace(heat, support=((support(frame, A_s), self.cfg.close_up_weight),))
+        return heat
+
+    def second_look(self, frame: Frame, heat: Heatmaps) -> Heatmaps | None:
+        """The same network's maps of the centre square, for a stage whose evidence collapsed in the
+        square around the prior pose (the object may have jumped out of it); None if ``heat``
+        already came from the centre square."""
+        net = self.in_view if heat.role == "in_view" else self.main
+        if np.allclose(input_affine(frame.camera.width, frame.camera.height, net.N), heat.A):
+            return None
+        return replace(net(frame), role=heat.role)
+
+    def run_views(self, images: np.ndarray) -> np.ndarray:
+        """The main network on ready-cut N x N views [V x N x N x 3] uint8 (``compare``,
+        ``evaluate-heatmaps``): [V x n x M x M]."""
+        from oovpipe.heatmaps.onnx import images_to_input
+
+        return self.main.run(images_to_input(images))
+
+
+PRESETS = {   # name -> (main model, in-view model or None, oracle)
+    "default": ("s0.5", "s1", False),
+    "s0.5-alone": ("s0.5", None, False),
+    "oracle": ("s0.5", None, True),
+}
+
+
+@dataclass(frozen=True)
+class HeatmapperChoice:
+    """Which networks a run composes: the preset's, with ``model`` / ``in_view_model`` (a name, a
+    path, or ``none``) / ``oracle`` overriding its parts where given."""
+
+    preset: str = "default"
+    model: str | None = None
+    in_view_model: str | None = None
+    oracle: bool | None = None
+    threads: int = 2
+
+    def resolve(self, obj: ObjectModel, models_dir: Path = MODELS_DIR) -> tuple[str, str | None, bool]:
+        """(main model name, in-view model name or None, oracle). The preset's in-view s1 is dropped
+        where the object ships none, with oracle heatmaps, and when the main model is s = 1 itself."""
+        from oovpipe.models import scale_in_name
+
+        if self.preset not in PRESETS:
+            raise UserError(f"unknown preset {self.preset!r}; choose one of {', '.join(PRESETS)}")
+        model, in_view, oracle = PRESETS[self.preset]
+        model = self.model or model
+        oracle = oracle if self.oracle is None else self.oracle
+        explicit = self.in_view_model not in (None, "auto")
+        if explicit:
+            in_view = None if self.in_view_model == "none" else self.in_view_model
+        elif in_view is not None and (oracle or (scale_in_name(model) or 0.0) >= 1
+                                      or not (models_dir / f"{obj.name}_{in_view}.onnx").exists()):
+            in_view = None
+        return model, in_view, oracle
+
+    def build(self, obj: ObjectModel, cfg: SwitchingConfig = SwitchingConfig(), where: str = "the input",
+              models_dir: Path = MODELS_DIR, check: bool = True) -> SwitchingHeatmapper:
+        """The composition for ``obj``; ``check``: that each network's keypoints are the object's
+        (``where`` names the input in the error)."""
+        model, in_view, oracle = self.resolve(obj, models_dir)
+        main, label = _network(model, obj, oracle, 0.5, self.threads, where if check else None, models_dir)
+        second = None
+        if in_view is not None:
+            second, second_label = _network(in_view, obj, oracle, 1.0, self.threads, where if check else None, models_dir)
+            label += "+" + second_label
+        return SwitchingHeatmapper(main, obj, second, cfg, label)
+
+
+def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threads: int, where: str | None,
+             models_dir: Path) -> tuple[Heatmapper, str]:
+    """The network that ``model`` names (with ``oracle``, perfect heatmaps at the s it names) and its label."""
+    from oovpipe.models import oracle_name, resolve_model, scale_in_name
+
+    if oracle:
+        from oovpipe.heatmaps.oracle import OracleHeatmapper
+
+        h = OracleHeatmapper(obj, s=scale_in_name(model) or default_s)
+        return h, oracle_name(h.s)
+    from oovpipe.heatmaps.onnx import OnnxHeatmapper
+
+    path = resolve_model(model, obj.name, models_dir)
+    h = OnnxHeatmapper(path, threads=threads)
+    if where is not None:
+        h.check_object(obj, where)
+    return h, path.stem.removeprefix(obj.name + "_")
+
+
+def single(model: str, obj: ObjectModel, threads: int = 2, where: str = "the input", models_dir: Path = MODELS_DIR,
+           check: bool = True) -> SwitchingHeatmapper:
+    """One network alone, composed as the tracker composes it (``compare`` and ``evaluate-heatmaps``)."""
+    return HeatmapperChoice(model=model, in_view_model="none", oracle=False, threads=threads).build(
+        obj, SwitchingConfig(), where, models_dir, check)
