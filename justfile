@@ -28,22 +28,11 @@ recordings:
     {{bin}}oovpipe synth chessboard --out recordings/chessboard.mcap --trajectory approach --frames 300 --seed 1 --closest 0.2 --overwrite
 
 # The shipped models: one `oovpipe train` command each, then `oovpipe export`, in queues of two
-# side by side on the two cores (1 torch thread each: ~1.2x the steps per second of one 2-thread
-# run), over 6000 cached full views, 60% of them from close range. --precision auto picks bf16
-# autocast on CPUs with AVX512-BF16 / AMX (0.34-0.36 s per step each, side by side) and fp32
-# elsewhere (0.47-0.51 s on the 2-core Xeon without it). Chair s0.5 from scratch, 10000 steps, alone
-# on 2 threads, then 6000 more twice (train-chair-s05: 53 + 30 + 56 min in fp32);
-# chair s1 from scratch, 7000
-# steps (56.4 min in fp32); the hourglass from scratch, 1800 steps (41 min with bf16; 52.7 min in fp32,
-# where it came out at in-view PCK@0.05 0.79 instead of 0.82, so the bf16 one stays); chair s0.25
-# and s0.33 3000 steps (19-22 min) from chair s0.5's weights (--init-from).
-# Screen s0.5 from scratch at close fraction 0.3 (11 keypoints), 6000 steps (52.3 min in fp32, side
-# by side), its s0.25 (21.0 min) and s1 (16.9 min) from it; keyboard (9 points) s0.5 from scratch,
-# 6000 steps (46.4 min in fp32), then 6000 more alone on 2 threads (30.1 min), its s1 (6000 steps
-# alone on 2 threads: 28.5 min in fp32, then 5000 more: 40.7 min on 1 thread) from the s1 of its 4
-# corners (47 + 15 min). `just train-all`
-# runs all four queues, two at a time, with the chair s0.5 before them and the keyboard's last
-# stages after them, each alone.
+# side by side on the two cores (1 torch thread each), over 6000 cached full views, 60% of them
+# from close range. --precision auto picks bf16 autocast where the CPU has AVX512-BF16 / AMX, fp32
+# elsewhere. `just train-all` runs all four queues, two at a time, with the chair s0.5 before them
+# and the keyboard's last stages after them, each alone. Each model's metadata says the steps and
+# time of every run behind it (provenance); the figures of the runs are in docs/experiments.md.
 views := "--full-views 6000 --close-fraction 0.6 --threads 1"
 tune := views + " --steps 3000 --lr 1e-3"
 views3 := "--full-views 6000 --close-fraction 0.3 --threads 1"
@@ -55,14 +44,8 @@ train-all:
     just train-q3 & just train-q4 & wait
     just train-keyboard
 
-# chair s0.5 in three runs of the same recipe: 10000 steps from scratch alone on both cores (53.1 min
-# in fp32 on the 2-core Xeon without bf16, ~47 of it uncontended: 0.27 s per step), then 6000 more at
-# lr 1e-3 (30.5 min): test in-view PCK@0.05 0.93 -> 0.95 at vis >= 0.8, out-of-view PCK@0.1 0.54 ->
-# 0.62 at 0.3-0.5, the chair recording tracked 94.3-94.7% by default (3 seeds) against 85.7-87.0%
-# with the shipped 10000-step bf16 run before it; then 6000 more on 1 thread beside the keyboard s1's
-# third run (55.9 min): the chair recording 94.3-96.3% -> 96.3-97.0% by default (6 seeds, this
-# session's code). The shipped chair s0.25 / s0.33 were fine-tuned from that bf16 run (train-q1 now
-# starts them from this one).
+# chair s0.5 in three runs of the same recipe: 10000 steps from scratch alone on both cores, then
+# 6000 more at lr 1e-3 twice (the last on 1 thread)
 train-chair-s05:
     {{bin}}oovpipe train chair --s 0.5 --steps 10000 --full-views 6000 --close-fraction 0.6 --threads 2 --out checkpoints/chair_s0.5_10k.pt
     {{bin}}oovpipe train chair --s 0.5 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/chair_s0.5_10k.pt --out checkpoints/chair_s0.5_16k.pt
@@ -81,8 +64,7 @@ train-q2:
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 1800 {{views}} --out checkpoints/chair_hourglass_s0.5.pt
     {{bin}}oovpipe export checkpoints/chair_hourglass_s0.5.pt models/chair_hourglass_s0.5.onnx --recipe train-q2
 
-# screen: close fraction 0.3 (more views of the whole screen than 0.6: its 4-corner s0.5 tracked
-# 47-50% of the recording at 0.3, 39-41% at 0.6)
+# screen: close fraction 0.3 (more views of the whole screen than 0.6)
 train-q3:
     {{bin}}oovpipe train screen --s 0.5 --steps 6000 {{views3}} --out checkpoints/screen_s0.5.pt
     {{bin}}oovpipe export checkpoints/screen_s0.5.pt models/screen_s0.5.onnx --recipe train-q3
@@ -92,21 +74,15 @@ train-q3:
     {{bin}}oovpipe export checkpoints/screen_s1.pt models/screen_s1.onnx --recipe train-q3
 
 # keyboard (9 points): s0.5's first 6000 steps from scratch, and the first two stages of its s1
-# (both finished by train-keyboard), the s1 model of its 4 corners (recipes/keyboard_corners.toml),
-# from which the keyboard's s1 tracks
-# the keyboard recordings better than an s1 fine-tuned from the 9-point s0.5 (held-out recording by
-# default 81-82% against 75%, the shipped one 34-47% against 14-19%, 2000 steps each)
+# (both finished by train-keyboard): the s1 model of its 4 corners (recipes/keyboard_corners.toml),
+# from which the keyboard's s1 tracks the keyboard recordings better than from the 9-point s0.5
 train-q4:
     {{bin}}oovpipe train keyboard --s 0.5 --steps 6000 {{views}} --out checkpoints/keyboard_s0.5_6k.pt
     {{bin}}oovpipe train recipes/keyboard_corners.toml --s 0.5 --steps 6000 {{views}} --out checkpoints/keyboard_corners_s0.5.pt
     {{bin}}oovpipe train recipes/keyboard_corners.toml --s 1 --steps 2000 --lr 1e-3 {{views}} --init-from checkpoints/keyboard_corners_s0.5.pt --out checkpoints/keyboard_corners_s1.pt
 
-# the keyboard's last stages, each alone on both cores after train-q4 (fp32, 0.27 s per step):
-# s0.5 another 6000 steps from its first 6000 (30.1 min; test in-view PCK@0.05 0.84 -> 0.92 at vis >=
-# 0.8, out-of-view PCK@0.1 0.49 -> 0.59 at 0.3-0.5; the recording tracked alone 23-27% -> 67-75%),
-# s1 6000 steps from its corners' s1 (28.5 min; 0.90 -> 0.97 against the 2000-step one at 1 thread),
-# then 5000 more on 1 thread beside the chair s0.5's third run (40.7 min): the keyboard recording
-# by default 93.3-95.0% -> 95.7-98.7% (6 seeds), the held-out one 91.3-93.7% -> 89.7-95.3%
+# the keyboard's last stages after train-q4: s0.5 another 6000 steps from its first 6000, s1 6000
+# steps from its corners' s1, then 5000 more on 1 thread
 train-keyboard:
     {{bin}}oovpipe train keyboard --s 0.5 --steps 6000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 2 --init-from checkpoints/keyboard_s0.5_6k.pt --out checkpoints/keyboard_s0.5.pt
     {{bin}}oovpipe export checkpoints/keyboard_s0.5.pt models/keyboard_s0.5.onnx --recipe train-keyboard

@@ -31,11 +31,6 @@ class Camera:
         K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]], dtype=np.float64)
         return Camera(K, width, height)
 
-    def scaled(self, A: np.ndarray, width: int, height: int) -> Camera:
-        """The camera seen through the 2x3 pixel affine ``A`` (a similarity, no shear)."""
-        A3 = np.vstack([A, [0, 0, 1]])
-        return Camera(A3 @ self.K, width, height, self.distortion)
-
 
 @dataclass(frozen=True)
 class Pose:
@@ -143,14 +138,6 @@ def crop_affine(center: np.ndarray, size: float, N: int, angle_deg: float = 0.0)
     scale = N / size
     A = cv2.getRotationMatrix2D((float(center[0]), float(center[1])), angle_deg, scale)
     A[:, 2] += (N - 1) / 2 - np.asarray(center, float)
-    return A
-
-
-def letterbox_affine(width: int, height: int, N: int) -> np.ndarray:
-    """2x3 affine that fits a whole width x height frame into N x N (centred, aspect kept)."""
-    scale = N / max(width, height)
-    A = np.array([[scale, 0.0, 0.0], [0.0, scale, 0.0]])
-    A[:, 2] = (N - 1) / 2 - scale * np.array([(width - 1) / 2, (height - 1) / 2])
     return A
 
 

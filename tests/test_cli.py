@@ -249,3 +249,21 @@ def test_record_from_image_folder(tmp_path):
     r = runner.invoke(app, ["record", "--images", str(d), "--calib", str(wrong), "--out", str(tmp_path / "w.mcap")])
     assert r.exit_code == 2 and "calibration is 640x480" in r.output
     assert not (tmp_path / "w.mcap").exists()
+
+
+def test_track_sets_stage_config_fields_by_name(tiny_rec, tmp_path):
+    """--set FIELD=VALUE reaches every pose stage's config (not only the particle filter's); a bad
+    field or value is one line naming it, exit 2."""
+    j = tmp_path / "s.json"
+    r = runner.invoke(app, ["track", str(tiny_rec), "--preset", "oracle", "--no-log", "--tracker", "optimise",
+                            "--set", "iterations=3", "--set", "track_sigmas=2,1", "--summary-json", str(j)])
+    assert r.exit_code == 0, r.output
+    assert json.loads(j.read_text())["model"] == "oracle_s0.5" and json.loads(j.read_text())["tracker"] == "optimise"
+    for args, message in ((["--tracker", "optimise", "--set", "iterations=many"], "--set iterations=many: not a valid int"),
+                          (["--tracker", "pnp", "--set", "power=8"], "power: the pnp tracker has no such option"),
+                          (["--tracker", "pnp", "--particles", "10"], "particles: the pnp tracker has no such option"),
+                          (["--set", "weighting=max"], "weighting 'max'; choose one of sum, loglik"),
+                          (["--set", "power"], "give FIELD=VALUE"),
+                          (["--preset", "fast"], "unknown preset 'fast'")):
+        r = runner.invoke(app, ["track", str(tiny_rec), "--preset", "oracle", "--no-log", *args])
+        assert r.exit_code == 2 and message in r.output and "Traceback" not in r.output, (args, r.output)

@@ -27,7 +27,6 @@ from oovpipe.pose.pnp import PnPConfig, is_planar, other_tilts, pose_from_heatma
 from oovpipe.pose.target import corner_polish
 from oovpipe.synth.views import FULL_HFOV, gaussian_heatmaps
 
-STAGES = ("optimise", "pnp", "particle")
 FAIL_ROT_DEG = 30.0
 SUCCESS_ROT_DEG, SUCCESS_TRANS_PCT = 5.0, 5.0   # a view's pose "succeeds" within both
 

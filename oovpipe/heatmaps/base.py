@@ -97,16 +97,9 @@ def object_crop(pts_frame: np.ndarray, width: int, height: int, N: int, fill: fl
     most the frame's shorter side, kept inside the frame. A far object is seen larger than in the
     fixed centre square, and a wide one (a screen or keyboard at arm's length) whole instead of cut
     at the square's edges. Otherwise (a close-up) the centre square, as training's close-ups are.
-    On the shipped recordings (s0.5 models, particle, 3 seeds): keyboard 12-13% -> 27-28% of frames
-    tracked, chair 42-44% and screen 44-49% either way (the screen's previous model: 34-39% -> 43-45%);
-    centring on the part in the frame during close-ups as well cost the screen 5-10 points.
     ``part``: with the object partly out of the frame, the same square around its points in the
     frame instead (none in it: the centre square), for the in-view s = 1 network, which places only
-    what it sees. Default tracking (particle at power 8, s0.5 + s1, 3 seeds): keyboard recording
-    83.3-89.3% -> 89.7-93.7% of frames tracked, held-out keyboard (synth --seed 7) 86.0-88.3% ->
-    88.0-95.7%, held-out screen (seed 7) 60.3-61.3% -> 70.3-95.3%, screen 97.3-100% -> 98.7-100%,
-    chair 94.3-94.7% -> 93.3-94.0%. Why so much is not clear: the keyboard's s1 peaks err by
-    1-13 px on its points in the frame in either square (its edge midpoints the most).
+    what it sees (what each choice tracked is in docs/experiments.md).
     Points behind the camera count as out of the frame (NaN)."""
     S = min(width, height)
     p = np.asarray(pts_frame, float)

@@ -32,8 +32,7 @@ def to_input(image: np.ndarray, A: np.ndarray, N: int) -> np.ndarray:
 def session_options(threads: int):
     """ONNX Runtime options for one network: ``threads`` intra-op threads (0: its default) and no
     spin-waiting between runs: a second session's spinning threads (the in-view model's, or this
-    one's while numpy works) took the cores from the running one (chair frames, 2 threads: one
-    network 4.6 -> 4.1 ms per frame, two in turn 16.4 -> 8.4 ms)."""
+    one's while numpy works) take the cores from the running one."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()

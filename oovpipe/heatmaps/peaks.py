@@ -12,8 +12,7 @@ def find_peaks(maps: np.ndarray, radius: int = RADIUS) -> tuple[np.ndarray, np.n
 
     Sub-pixel: the centroid of the map's top half (values above half the maximum, less that half)
     in a (2 radius + 1)^2 window round the maximum. On a network's blurry, slightly skewed blobs it
-    is steadier than a 3 x 3 quadratic fit (shipped chair s0.25: in-view PCK@0.05 at visibility
-    >= 0.8 0.72 -> 0.81; s0.5 0.94 -> 0.96), and exact to ~0.01 px on a clean Gaussian."""
+    is steadier than a 3 x 3 quadratic fit, and exact to ~0.01 px on a clean Gaussian."""
     *lead, M, W = maps.shape
     m3 = maps.reshape(-1, M, W)
     flat = m3.reshape(len(m3), -1)

@@ -1,4 +1,4 @@
-"""Writing recordings: Foxglove protobuf schemas in MCAP (see DESIGN.md, Formats).
+"""Writing recordings: Foxglove protobuf schemas in MCAP (docs/design.md, Formats).
 
 The writer always finishes the file (footer, summary) when its ``with`` block ends, also on
 Ctrl-C or an error, so a recording cut short is still a valid MCAP file. ``atomic=True`` writes

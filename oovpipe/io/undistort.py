@@ -1,5 +1,5 @@
 """Lens distortion: frames are undistorted once, in the source, and the rest of the pipeline sees a
-pinhole ``Camera`` (DESIGN.md, "Real cameras and real photos").
+pinhole ``Camera`` (docs/design.md, "Data flow").
 
 The undistorted image keeps the calibration's K and size (OpenCV's ``newCameraMatrix = K``), so a
 pose is the same in either image and every stage keeps its pinhole ``project``. Coefficients are in

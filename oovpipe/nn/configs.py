@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 ARCHS = ("renet", "hourglass")
 
@@ -21,13 +21,6 @@ class NetConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-    @staticmethod
-    def from_dict(d: dict) -> NetConfig:
-        unknown = set(d) - {f.name for f in fields(NetConfig)}
-        if unknown:
-            raise ValueError(f"unknown network config keys: {sorted(unknown)}")
-        return NetConfig(**d)
 
 
 CONFIGS = {

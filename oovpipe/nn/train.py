@@ -219,7 +219,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     val_batch = make_batch(full, np.resize(val_idx, cfg.val_views), np.random.default_rng(cfg.seed + 1), cfg.s,
                            N, M, sigma, pool="train", jitter=False, symmetry=obj.symmetry)
     precision = resolve_precision(cfg.precision, device)
-    # channels-last: ~15% faster convolutions on CPU (oneDNN); the state dict is the same
+    # channels-last: faster convolutions on CPU (oneDNN, benchmarks/train_step.py); the state dict is the same
     model = build_model(cfg.arch, cfg.config, len(obj.keypoints)).to(device, memory_format=torch.channels_last)
     before: list[dict] = []   # the runs that made the starting weights (provenance)
     init_sha = None

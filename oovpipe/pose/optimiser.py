@@ -3,9 +3,7 @@ heatmaps; Phi(R, t) = sum_i C_i(p^s_i) minimised from the previous pose (first f
 peaks) with damped Newton steps on analytic derivatives (cost-image derivatives times the
 projection Jacobian), coarse to fine: heavy smoothing first for long-range support, then less.
 The eps added before the log is about a map's peak, so that no point costs much more than
-log 2 above a perfect hit: one wrong or missing mode cannot drag the pose (on the chair
-recording, s0.5 + particle: 39% of frames tracked with eps 1e-6, 43-44% with 1e-3 to 1e-2;
-s1: 50% -> 67%)."""
+log 2 above a perfect hit: one wrong or missing mode cannot drag the pose."""
 
 from __future__ import annotations
 

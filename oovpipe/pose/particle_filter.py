@@ -61,10 +61,8 @@ def keypoints_span_3d(obj: ObjectModel, ratio: float = 0.1) -> bool:
     """Whether the keypoints are far from coplanar (smallest over largest singular value of the
     centred points above ``ratio``). For four coplanar points (a keyboard's corners) the heatmap
     cost has a flat valley along the target's tilt, the planar pose ambiguity: polishing the
-    filter's estimate there follows the heatmaps' noise, and the filter's own mean is better
-    (measured on the screen when it had only its four corners: 46% of frames tracked without the
-    polish, 27% with it; chair 29% without, 41% with). The screen's two points on its stand lie
-    close to its display's plane (ratio 0.06), so it counts as coplanar too."""
+    filter's estimate there follows the heatmaps' noise, and the filter's own mean is better. The
+    screen's two points on its stand lie close to its display's plane, so it counts as coplanar too."""
     k = obj.keypoints - obj.keypoints.mean(0)
     sv = np.linalg.svd(k, compute_uv=False)
     return bool(len(k) >= 6 and sv[-1] > ratio * sv[0])
@@ -73,14 +71,7 @@ def keypoints_span_3d(obj: ObjectModel, ratio: float = 0.1) -> bool:
 class ParticleFilter:
     """The paper's tracker. The weight of a particle is its summed heatmap evidence to the power
     ``power``: the sharper the weights, the nearer the weighted mean comes to the best particles,
-    and the fewer survive resampling. The keyboard's translation error while it crosses the frame's
-    edge (5-8%) came from too soft weights: with perfect heatmaps and s1 there, the mean was off by
-    3.6% (median), at 12 by 2.3%, Newton-polished by 0.1%. Default tracking (s0.5 + s1, the
-    models shipped before the chair s0.5's and keyboard s1's third runs; keyboard / held-out
-    keyboard / chair): power 8 89.7-93.7 / 88.0-95.7 / 93.3-94.0% (3 seeds); 12: 93.3-95.0 /
-    90.7-93.7 / 94.3-96.3% (6 seeds); 16: 93.3-97.0 / 83.0-90.0 / 95.0-97.0% (6 seeds); 32:
-    96.0-97.7 / 67.3-74.0 / 81.7-97.7% (3 seeds). The screens and held-out chairs: 98.7-100% at 12
-    and 16."""
+    and the fewer survive resampling (the power sweep is in docs/experiments.md)."""
 
     reads_support = True
 

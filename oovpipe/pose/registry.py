@@ -32,7 +32,7 @@ def stage_config(name: str, options: dict):
     values = {}
     for key, value in options.items():
         if key not in fields:
-            raise UserError(f"--set {key}: the {name} tracker has no such option; it has {', '.join(fields)}")
+            raise UserError(f"{key}: the {name} tracker has no such option; its fields (--set FIELD=VALUE): {', '.join(fields)}")
         values[key] = _parse(value, hints[key], f"--set {key}={value}") if isinstance(value, str) else value
     return config(**values)
 
@@ -66,5 +66,5 @@ def _parse(text: str, hint, where: str):
         if hint in (int, float, str):
             return hint(text)
     except ValueError:
-        raise UserError(f"{where}: not a {getattr(hint, '__name__', hint)}") from None
+        raise UserError(f"{where}: not a valid {getattr(hint, '__name__', hint)}") from None
     raise UserError(f"{where}: this option cannot be set from the command line")

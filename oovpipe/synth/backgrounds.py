@@ -17,7 +17,6 @@ PHOTOS = {
              "shepp_logan_phantom"),
 }
 PROCEDURAL_SEEDS = {"train": range(0, 24), "test": range(1000, 1012)}
-POOLS = tuple(PHOTOS)
 
 
 def _to_rgb(img: np.ndarray) -> np.ndarray:

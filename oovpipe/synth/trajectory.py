@@ -12,8 +12,6 @@ from scipy.spatial.transform import Rotation
 from oovpipe.geometry import Pose
 from oovpipe.objects import ObjectModel
 
-TRAJECTORIES = ("approach", "orbit", "handheld")
-
 
 def _smooth_noise(rng: np.random.Generator, n: int, dims: int, period: float) -> np.ndarray:
     """Band-limited noise in [-1, 1]-ish: a sum of random sines with periods around ``period`` frames."""
