@@ -360,3 +360,61 @@ def test_presets_compose_the_networks_the_readme_compares(tmp_path, monkeypatch)
         resolve(preset="fast")
     monkeypatch.chdir(ROOT)   # models/ is relative to where track runs: the repository, for the shipped ones
     assert HeatmapperChoice().resolve(chair) == ("s0.5", "s1", False)   # the shipped models/
+
+
+def test_overlap_runs_the_next_frames_networks_beside_the_stage(clip):
+    """With ``overlap`` the heatmaps of frame k + 1 are made in a second thread while the stage
+    works on frame k, under the pose of frame k - 1 (one frame older than without overlap);
+    tracking on oracle maps stays exact, and every frame is scored once, in order."""
+    import threading
+
+    obj = load_object("chair")
+    seen = []
+
+    class Spy(SwitchingHeatmapper):
+        def __call__(self, frame, prior=None):
+            seen.append((frame.index, prior, threading.current_thread() is threading.main_thread()))
+            return super().__call__(frame, prior)
+
+    frames = clip[:20]
+    for overlap in (False, True):
+        seen.clear()
+        spy = Spy(OracleHeatmapper(obj), obj)   # the particle filter reads support: run_track keeps this one
+        rs = run_track(frames, spy, make_stage("particle", particles=300), obj, overlap=overlap)
+        assert [r.index for r in rs] == [f.index for f in frames]
+        assert summarise(rs)["all"]["tracked"] >= 0.95
+        assert all(main != overlap for _, _, main in seen)           # the worker thread makes them
+        lag = 2 if overlap else 1
+        for k, (index, prior, _) in enumerate(seen):
+            if k < lag:
+                assert prior is None
+            else:
+                assert np.allclose(prior.t, rs[k - lag].pose.t)       # the pose of frame k - lag
+        assert all(r.timings["frame"] > 0 for r in rs)
+
+
+def test_background_sink_handles_every_frame_and_reports_its_error(clip):
+    from oovpipe.tracking import Background
+
+    obj = load_object("chair")
+    got = []
+
+    class Sink:
+        name = "log"
+
+        def __call__(self, frame, heat, est):
+            got.append(frame.index)
+
+    bg = Background(Sink())
+    rs = run_track(clip[:8], OracleHeatmapper(obj), make_stage("pnp"), obj, sinks=[bg], overlap=True)
+    bg.close()
+    assert got == [r.index for r in rs] and all("log" in r.timings for r in rs)
+
+    class Broken(Sink):
+        def __call__(self, frame, heat, est):
+            raise RuntimeError("disk full")
+
+    bg = Background(Broken())
+    with pytest.raises(RuntimeError, match="disk full"):
+        run_track(clip[:8], OracleHeatmapper(obj), make_stage("pnp"), obj, sinks=[bg])
+        bg.close()

@@ -51,6 +51,7 @@ class StageOptions:
     tracker: str = "particle"
     settings: dict = field(default_factory=dict)
     init: str = "pnp"
+    overlap: bool = True      # the next frame's networks (and the logging) in threads beside the stage
 
 
 @dataclass(frozen=True)
@@ -121,6 +122,9 @@ def track(
         min=0.0, help="Particle tracker, close-ups (fewer than --in-view-points keypoints in the frame): both models "
                       "run, and the in-view model's heatmap values count this many times beside the main one's in the "
                       "particle weights; 0: the main model alone there.")] = 2.0,
+    overlap: Annotated[bool, typer.Option(help="Read the next frame and run its networks, and log to Rerun, in threads "
+                                               "beside the pose stage (the next frame's square then comes from the pose "
+                                               "one frame older); --no-overlap: one thing at a time.")] = True,
     summary_json: Annotated[Path | None, typer.Option(help="Write the summary as JSON here.")] = None,
 ) -> None:
     """Track the camera pose through a recording (or a live camera) and log every step to Rerun.
@@ -145,7 +149,7 @@ def track(
         SourceOptions(rec, camera, video, calib, object, record_to, image_topic, max_frames),
         HeatmapperChoice(preset, model, in_view_model, oracle, threads),
         SwitchingOptions(crop, in_view_points, close_up_weight),
-        StageOptions(tracker.value, settings, init),
+        StageOptions(tracker.value, settings, init, overlap),
         SinkOptions(rrd, log, heatmaps, spawn, connect, out_mcap))
     summary = run_track_command(opts, progress)
     if summary_json:
@@ -206,13 +210,21 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
             rrd_path = o.sinks.rrd or Path("runs") / f"{label}-{o.stage.tracker}-{heatmapper.label}.rrd"
             rrd_path.parent.mkdir(parents=True, exist_ok=True)
             stream = open_recording("save", str(rrd_path) + ".part")
+    background = None
     try:
         if stream is not None:
-            sinks.append(RerunLogger(stream, obj, log_heatmaps=o.sinks.log_heatmaps))
+            logger = RerunLogger(stream, obj, log_heatmaps=o.sinks.log_heatmaps)
+            if o.stage.overlap:
+                from oovpipe.tracking import Background
+
+                logger = background = Background(logger)
+            sinks.append(logger)
         stopped = _track_frames(o, frames, heatmapper, stage, obj, sinks, label, total, progress_factory, done)
     except KeyboardInterrupt as e:   # before the first frame or after the loop: the files are finished all the same
         stopped = e
     finally:
+        if background is not None:
+            _close(background)
         if stream is not None:
             stream.flush()
             stream.disconnect()
@@ -263,7 +275,8 @@ def _track_frames(o: TrackOptions, frames, heatmapper, stage, obj, sinks: list, 
             bar.update(task, advance=1, info=f"rot {r.error.rot_deg:.1f} deg" if r.error else "")
 
         try:
-            run_track(frames, heatmapper, stage, obj, init=o.stage.init, sinks=sinks, on_result=on_result)
+            run_track(frames, heatmapper, stage, obj, init=o.stage.init, sinks=sinks, on_result=on_result,
+                      overlap=o.stage.overlap)
         except KeyboardInterrupt as e:
             stopped = e
     return stopped
@@ -293,6 +306,16 @@ def _print_summary(con: Console, s: dict, label: str) -> None:
     if s.get("in_view_model_frames"):
         con.print(f"in-view model on {s['in_view_model_frames']} of {s['all']['frames']} frames"
                   + (f", beside the main model on {s['support_frames']}" if s.get("support_frames") else ""))
+
+
+def _close(background) -> None:
+    """Wait for the logging thread to log every frame handed to it, also after a second Ctrl-C."""
+    while True:
+        try:
+            background.close()
+            return
+        except KeyboardInterrupt:
+            continue
 
 
 def _recording(frames, writer):

@@ -90,11 +90,13 @@ def summarise(results: list[FrameResult]) -> dict:
     share of frames tracked, overall and per visible-fraction bin (``bins.FRAMES``)."""
     parts = ("heatmaps", "pose", "log")
     total = {k: sum(r.timings.get(k, 0.0) for r in results) for k in parts}
-    wall = sum(total.values())
+    # the loop's own clock where it kept one (its parts may overlap in threads), else the parts' sum
+    timed = all("frame" in r.timings for r in results) and results
+    wall = sum(r.timings["frame"] for r in results) if timed else sum(total.values())
     n = max(len(results), 1)
     out = {"all": _stats(results),
            "fps": {**{k: n / total[k] if total[k] else None for k in parts}, "total": n / wall if wall else None},
-           "ms_per_frame": {k: 1000 * v / n for k, v in total.items()},
+           "ms_per_frame": {**{k: 1000 * v / n for k, v in total.items()}, "frame": 1000 * wall / n},
            "reinits": int(sum(r.reinit for r in results)), "lost": int(sum(r.lost for r in results)),
            "in_view_model_frames": int(sum(r.in_view_model for r in results)),
            "support_frames": int(sum(r.support for r in results)),

@@ -96,6 +96,7 @@ class RecordingWriter:
         self.chunk_size = chunk_size  # small chunks: a file cut short loses at most one chunk
         self._channels: dict[str, int] = {}
         self.count = 0
+        self._lock = threading.Lock()
 
     def __enter__(self) -> RecordingWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -118,6 +119,10 @@ class RecordingWriter:
                 self._target.unlink(missing_ok=True)
 
     def _write(self, topic: str, msg, ns: int) -> None:
+        with self._lock:   # the recording tap and the estimate sink may write from two threads
+            self._write_locked(topic, msg, ns)
+
+    def _write_locked(self, topic: str, msg, ns: int) -> None:
         if topic not in self._channels:
             schema_id = register_schema(self._writer, type(msg))
             self._channels[topic] = self._writer.register_channel(
