@@ -386,6 +386,7 @@ def test_overlap_runs_the_next_frames_networks_beside_the_stage(clip):
         assert all(main != overlap for _, _, main in seen)           # the worker thread makes them
         lag = 2 if overlap else 1
         for k, (index, prior, _) in enumerate(seen):
+            assert index == frames[k].index
             if k < lag:
                 assert prior is None
             else:
