@@ -108,10 +108,17 @@ def project_batch(K: np.ndarray, R: np.ndarray, t: np.ndarray, pts_obj: np.ndarr
                   return_depth: bool = False):
     """Vectorised projection of P poses. R: [P x 3 x 3], t: [P x 3], pts: [n x 3] -> [P x n x 2]
     (and the camera-frame depths [P x n] with ``return_depth``)."""
-    pc = pts_obj @ R.transpose(0, 2, 1) + t[:, None, :]      # matmul: ~2x an einsum here
-    z = np.maximum(pc[..., 2:3], 1e-6)
-    uv = (pc[..., :2] / z) @ K[:2, :2].T + K[:2, 2]
-    return (uv, pc[..., 2]) if return_depth else uv
+    P, n = len(R), len(pts_obj)
+    # one [3P x 3] @ [3 x n] product instead of P small ones: rows x, y, z of every pose's points
+    pc = (R.reshape(3 * P, 3) @ pts_obj.T).reshape(P, 3, n) + t[:, :, None]
+    z = np.maximum(pc[:, 2], 1e-6)
+    uv = np.empty((P, n, 2))
+    np.multiply(pc[:, 0] / z, K[0, 0], out=uv[..., 0])
+    np.multiply(pc[:, 1] / z, K[1, 1], out=uv[..., 1])
+    if K[0, 1] != 0:   # skew
+        uv[..., 0] += K[0, 1] * pc[:, 1] / z
+    uv += K[:2, 2]
+    return (uv, pc[:, 2]) if return_depth else uv
 
 
 # ---- eq. 2 label scaling, between network-input pixels (N x N) and heatmap pixels (M x M) ----
@@ -142,7 +149,12 @@ def crop_affine(center: np.ndarray, size: float, N: int, angle_deg: float = 0.0)
 
 
 def apply_affine(A: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    return np.asarray(pts, float) @ A[:, :2].T + A[:, 2]
+    p = np.asarray(pts, float)
+    out = np.empty(p.shape)
+    x, y = p[..., 0], p[..., 1]
+    out[..., 0] = A[0, 0] * x + A[0, 1] * y + A[0, 2]   # written out: a matmul by 2 x 2 is slow on many points
+    out[..., 1] = A[1, 0] * x + A[1, 1] * y + A[1, 2]
+    return out
 
 
 def invert_affine(A: np.ndarray) -> np.ndarray:
@@ -207,13 +219,28 @@ def quat_from_rotvec(v: np.ndarray) -> np.ndarray:
     return np.concatenate([v * k, np.cos(half)], axis=-1)
 
 
+def rotvec_from_matrix(R: np.ndarray) -> np.ndarray:
+    """One rotation matrix -> its rotation vector (rad), without scipy's per-call overhead."""
+    cos = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
+    angle = np.arccos(cos)
+    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-6:
+        return axis / 2
+    if np.pi - angle < 1e-3:   # near a half turn the skew part vanishes
+        return Rotation.from_matrix(R).as_rotvec()
+    return axis * (angle / (2 * np.sin(angle)))
+
+
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """xyzw quaternions [..., 4] (normalised here) -> rotation matrices [..., 3, 3]."""
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     x, y, z, w = np.moveaxis(q, -1, 0)
-    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-                     np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-                     np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)
+    xx, yy, zz, xy, xz, yz, xw, yw, zw = x * x, y * y, z * z, x * y, x * z, y * z, x * w, y * w, z * w
+    R = np.empty(q.shape[:-1] + (3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 0, 2] = 1 - 2 * (yy + zz), 2 * (xy - zw), 2 * (xz + yw)
+    R[..., 1, 0], R[..., 1, 1], R[..., 1, 2] = 2 * (xy + zw), 1 - 2 * (xx + zz), 2 * (yz - xw)
+    R[..., 2, 0], R[..., 2, 1], R[..., 2, 2] = 2 * (xz - yw), 2 * (yz + xw), 1 - 2 * (xx + yy)
+    return R
 
 
 def average_quaternions(q_xyzw: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -11,8 +12,31 @@ from oovpipe.frame import Frame
 from oovpipe.geometry import apply_affine, canvas_to_input, crop_affine, in_image, invert_affine, scale_to_canvas
 from oovpipe.heatmaps.peaks import find_peaks
 
-_CORNER_DX = np.array([0, 1, 0, 1])[:, None, None]   # a point's four bilinear neighbours
-_CORNER_DY = np.array([0, 0, 1, 1])[:, None, None]
+
+def padded_maps(maps: np.ndarray, off: np.ndarray | None = None) -> np.ndarray:
+    """[n x M x M] -> [n x (M + 2) x (M + 2)]: each map framed by one pixel of ``off[i]`` (0 without),
+    what ``bilinear`` reads for a point off the map."""
+    n, M = maps.shape[0], maps.shape[-1]
+    out = np.empty((n, M + 2, M + 2), np.float64 if maps.dtype == np.float64 else np.float32)
+    out[:] = 0.0 if off is None else np.asarray(off, out.dtype)[:, None, None]
+    out[:, 1:-1, 1:-1] = maps
+    return out
+
+
+def bilinear(padded: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear values of framed map i (``padded_maps``) at heatmap px (x, y) [..., n]: a point off
+    the map (or NaN) reads the frame, and one within a pixel of its edge a blend of both."""
+    n, Mp = padded.shape[0], padded.shape[-1]
+    x = np.fmax(np.fmin(x + 1.0, Mp - 1.0), 0.0)   # in framed px; fmin/fmax send NaN to the frame
+    y = np.fmax(np.fmin(y + 1.0, Mp - 1.0), 0.0)
+    x0 = np.minimum(x.astype(np.intp), Mp - 2)
+    y0 = np.minimum(y.astype(np.intp), Mp - 2)
+    fx, fy = x - x0, y - y0
+    idx = y0 * Mp + x0 + np.arange(n) * (Mp * Mp)
+    flat = padded.reshape(-1)
+    v00, v01, v10, v11 = flat[idx], flat[idx + 1], flat[idx + Mp], flat[idx + Mp + 1]
+    top = v00 + fx * (v01 - v00)
+    return top + fy * (v10 + fx * (v11 - v10) - top)
 
 
 @dataclass(frozen=True)
@@ -46,27 +70,32 @@ class Heatmaps:
         """Bilinear values of map i at point i. ``pts_frame``: [P x n x 2] -> [P x n]; off-map
         points read 0, or ``off[i]`` for map i when given ([n]: what an off-canvas point is worth).
         ``maps``: other images on the same grid [n x M x M] (e.g. cost images) instead of the heatmaps."""
-        maps = self.maps if maps is None else maps
-        n, M = maps.shape[0], maps.shape[-1]
-        h = self.to_heatmap(pts_frame).reshape(-1, n, 2)
-        x, y = h[..., 0], h[..., 1]
-        x0, y0 = np.floor(x), np.floor(y)
-        fx, fy = x - x0, y - y0
-        xi = x0.astype(np.int64) + _CORNER_DX          # the four neighbours at once: [4 x P x n]
-        yi = y0.astype(np.int64) + _CORNER_DY
-        ok = (xi >= 0) & (xi < M) & (yi >= 0) & (yi < M)
-        w = np.stack([1 - fx, fx])[_CORNER_DX[:, 0, 0]] * np.stack([1 - fy, fy])[_CORNER_DY[:, 0, 0]]
-        idx = np.arange(n) * (M * M) + np.clip(yi, 0, M - 1) * M + np.clip(xi, 0, M - 1)
-        out = (maps.reshape(-1)[idx] * np.where(ok, w, 0.0)).sum(0)
-        if off is not None:
-            out += np.where(ok, 0.0, w).sum(0) * off
-        return out.reshape(np.shape(pts_frame)[:-1])
+        if maps is None:
+            padded = self._padded_off if off is not None and off is self._off else (
+                self._padded_zero if off is None else padded_maps(self.maps, off))
+        else:
+            padded = padded_maps(maps, off)
+        return self.sample_padded(pts_frame, padded)
+
+    def sample_padded(self, pts_frame: np.ndarray, padded: np.ndarray) -> np.ndarray:
+        """``sample`` on maps already framed by ``padded_maps`` (for many samples of one cost)."""
+        p = np.asarray(pts_frame, float)
+        (a, b, c), (d, e, f) = self._frame_to_heatmap
+        x, y = p[..., 0], p[..., 1]
+        return bilinear(padded, a * x + b * y + c, d * x + e * y + f)
+
+    @cached_property
+    def _frame_to_heatmap(self) -> np.ndarray:
+        """``to_heatmap`` as one 2x3 affine (eq. 2 is affine too)."""
+        o = self.to_heatmap(np.zeros((1, 2)))[0]
+        L = self.s * self.M / self.N * np.asarray(self.A, float)[:, :2]
+        return np.c_[L, o]
 
     def evidence(self, pts_frame: np.ndarray, off_canvas: bool = True) -> np.ndarray:
         """What the maps say about the points ``pts_frame`` [P x n x 2]: [P x n] values (an
         off-canvas point reads ``off_canvas()`` when asked), and each support term's values times
         its weight beside them, [P x (1 + terms) n]."""
-        h = self.sample(pts_frame, off=self.off_canvas() if off_canvas else None)
+        h = self.sample_padded(pts_frame, self._padded_off if off_canvas else self._padded_zero)
         if not self.support:
             return h
         return np.concatenate([h, *(w * m.evidence(pts_frame, off_canvas) for m, w in self.support)], axis=-1)
@@ -75,7 +104,19 @@ class Heatmaps:
         """[n]: how much each map says its point lies off the canvas, 1 - its maximum. The labels
         of an off-canvas point are an empty map, so a network that sees nothing of a point
         outputs a weak one; an off-canvas projection then agrees with it, instead of reading 0."""
+        return self._off
+
+    @cached_property
+    def _off(self) -> np.ndarray:
         return np.clip(1.0 - self.maps.reshape(len(self.maps), -1).max(1), 0.0, 1.0)
+
+    @cached_property
+    def _padded_zero(self) -> np.ndarray:
+        return padded_maps(self.maps, None)
+
+    @cached_property
+    def _padded_off(self) -> np.ndarray:
+        return padded_maps(self.maps, self._off)
 
     def peaks(self) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel peaks of every map in frame px [n x 2], and the peak values [n]."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import tomllib
 from dataclasses import dataclass
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -93,15 +94,17 @@ class ObjectModel:
         return np.array([[(c - (cols - 1) / 2) * q, ((rows - 1) / 2 - r) * q, 0.0]
                          for r in range(rows) for c in range(cols)])
 
-    @property
+    @cached_property
     def diameter(self) -> float:
         v = self.mesh.vertices
         return float(np.linalg.norm(v.max(0) - v.min(0)))
 
-    @property
+    @cached_property
     def centre(self) -> np.ndarray:
         v = self.mesh.vertices
-        return (v.max(0) + v.min(0)) / 2
+        c = (v.max(0) + v.min(0)) / 2
+        c.flags.writeable = False   # computed once and shared: nobody may change it in place
+        return c
 
 
 def mip_pyramid(rgb: np.ndarray) -> tuple[np.ndarray, ...]:

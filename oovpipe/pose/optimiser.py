@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose, project
-from oovpipe.heatmaps.base import Heatmaps
+from oovpipe.heatmaps.base import Heatmaps, padded_maps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
@@ -75,6 +75,7 @@ class PoseCost:
         # over one canvas area instead (a weak map: cheap off the canvas)
         self.C = C - self.cmax[:, None, None]
         self.off = None if p_off is None else -np.log(p_off / heat.M**2 + eps) - self.cmax
+        self.Cp = padded_maps(self.C, self.off)   # framed once for the many samples of this cost
         self.G = heat.s * heat.M / heat.N * heat.A[:, :2]  # d(heatmap px) / d(frame px)
         # the derivative stencil: heatmap-px offsets, as frame-px offsets for Heatmaps.sample
         self.offsets = _STENCIL @ np.linalg.inv(self.G).T
@@ -95,7 +96,7 @@ class PoseCost:
 
     def cost(self, pose: Pose) -> float:
         _, _, uv = self._project(pose)
-        return float((self.heat.sample(uv[None], self.C, self.off)[0] + self.cmax).sum())
+        return float((self.heat.sample_padded(uv[None], self.Cp)[0] + self.cmax).sum())
 
     def derivatives(self, pose: Pose) -> tuple[float, np.ndarray, np.ndarray]:
         """(Phi, gradient [6], PSD Hessian approximation [6 x 6]) at ``pose`` (x = 0)."""
@@ -103,7 +104,7 @@ class PoseCost:
         # Bilinear interpolation commutes with shifts, so central differences of the sampled cost
         # at +-1 and +-2 heatmap px are exactly the sampled np.gradient images (first and
         # second derivatives), without differentiating whole maps.
-        v = self.heat.sample(uv[None] + self.offsets[:, None], self.C, self.off)   # [13 x n]
+        v = self.heat.sample_padded(uv[None] + self.offsets[:, None], self.Cp)   # [13 x n]
         c0 = v[0]
         gx, gy = (v[1] - v[2]) / 2, (v[3] - v[4]) / 2
         gxx, gyy = (v[5] - 2 * c0 + v[6]) / 4, (v[7] - 2 * c0 + v[8]) / 4

@@ -8,11 +8,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from oovpipe.errors import UserError
 from oovpipe.frame import Frame
-from oovpipe.geometry import Camera, Pose, average_quaternions, project_batch, quat_from_rotvec, quat_multiply, quat_to_matrix
+from oovpipe.geometry import (
+    Camera,
+    Pose,
+    average_quaternions,
+    project_batch,
+    quat_from_rotvec,
+    quat_multiply,
+    quat_to_matrix,
+    rotvec_from_matrix,
+)
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
@@ -86,6 +94,7 @@ class ParticleFilter:
         self.planar = is_planar(obj.keypoints)
         self.corners = (obj.target_corners is not None) if self.cfg.corners is None else self.cfg.corners
         self.t = self.q = None
+        self._R, self._R_of = None, None   # rotation matrices of the particles, for the q they are of
         self.velocity = (np.zeros(3), np.zeros(3))
         self.weak = 0
         self.scores: list[float] = []
@@ -100,20 +109,26 @@ class ParticleFilter:
         self.w = np.full(P, 1.0 / P)
         self.last = pose
 
+    def _rotations(self) -> np.ndarray:
+        """The particles' rotation matrices [P x 3 x 3], computed once per set of quaternions."""
+        if self._R_of is not self.q:
+            self._R, self._R_of = quat_to_matrix(self.q), self.q
+        return self._R
+
     def _move(self) -> None:
         """Random walk (or constant velocity plus noise), rotations about the object centre."""
         P, d, c = len(self.t), self.obj.diameter, self.obj.centre
-        R = quat_to_matrix(self.q)
+        R = self._rotations()
         dv, dw = self.velocity if self.cfg.motion == "constant_velocity" else (np.zeros(3), np.zeros(3))
         qn = quat_multiply(quat_from_rotvec(dw + self.rng.normal(0, np.radians(self.cfg.rot_noise_deg), (P, 3))), self.q)
         Rn = quat_to_matrix(qn)
         # keep the object centre fixed under the rotation noise: t' = t + R c - R' c
         self.t = self.t + (R - Rn) @ c + dv + self.rng.normal(0, self.cfg.trans_noise * d, (P, 3))
         self.q = qn
+        self._R, self._R_of = Rn, qn
 
     def _weights(self, heat: Heatmaps) -> np.ndarray:
-        Rm = quat_to_matrix(self.q)
-        uv, depth = project_batch(self.camera.K, Rm, self.t, self.obj.keypoints, return_depth=True)  # [P x n x 2]
+        uv, depth = project_batch(self.camera.K, self._rotations(), self.t, self.obj.keypoints, return_depth=True)  # [P x n x 2]
         h = heat.evidence(uv, self.cfg.off_canvas)   # [P x n], or [P x 2n] with a support
         behind = (depth <= 0).any(1)
         if self.cfg.weighting == "sum":
@@ -247,12 +262,15 @@ class ParticleFilter:
         self.scores = (self.scores + [score])[-self.cfg.score_window:]
         extras = {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w, "ess": float(ess)}
         if self.last is not None:
-            dR = Rotation.from_matrix(pose.R @ self.last.R.T).as_rotvec()
+            dR = rotvec_from_matrix(pose.R @ self.last.R.T)
             self.velocity = (pose.t - self.last.t, dR)
         self.last = pose
         if not jumped:
             idx = self._resample(w)
+            cached = self._R_of is self.q
             self.t, self.q = self.t[idx], self.q[idx]
+            if cached:
+                self._R, self._R_of = self._R[idx], self.q
         self.weak = self.weak + 1 if score < self.cfg.lost_score else 0
         lost = self.weak >= self.cfg.lost_frames
         if lost:  # re-initialise from this frame's peaks, and look at the centre square next frame
