@@ -129,10 +129,13 @@ class Background:
         self.queue.put((frame, heat, est))
 
     def close(self) -> None:
+        """Wait for the frames handed over, then close the sink itself where it has a ``close``."""
         self.queue.put(None)
         self.thread.join()
         if self.error is not None:
             raise self.error
+        if hasattr(self.sink, "close"):
+            self.sink.close()
 
 
 def _estimate(frame: Frame, heat: Heatmaps, heatmapper: SwitchingHeatmapper, stage: PoseStage) -> tuple[Heatmaps, Estimate]:

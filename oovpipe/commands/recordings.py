@@ -161,6 +161,7 @@ def replay(
     else:
         stopped = None
     finally:
+        logger.close()
         stream.flush()
         stream.disconnect()
     where = f"wrote {path}" if path else "sent"

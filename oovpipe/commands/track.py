@@ -210,7 +210,7 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
             rrd_path = o.sinks.rrd or Path("runs") / f"{label}-{o.stage.tracker}-{heatmapper.label}.rrd"
             rrd_path.parent.mkdir(parents=True, exist_ok=True)
             stream = open_recording("save", str(rrd_path) + ".part")
-    background = None
+    background = logger = None
     try:
         if stream is not None:
             logger = RerunLogger(stream, obj, log_heatmaps=o.sinks.log_heatmaps)
@@ -225,6 +225,8 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
     finally:
         if background is not None:
             _close(background)
+        elif logger is not None:
+            logger.close()
         if stream is not None:
             stream.flush()
             stream.disconnect()

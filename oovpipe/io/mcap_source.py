@@ -293,7 +293,8 @@ class McapSource:
                 if self.max_frames is not None and index >= self.max_frames:
                     return
                 try:
-                    image = _image_from(self.image_info.schema, decoder(rec.data))
+                    msg = decoder(rec.data)
+                    image = _image_from(self.image_info.schema, msg)
                 except Exception as e:
                     raise UserError(f"{self.path}: corrupt image message #{index} on {self.image_info.topic} "
                                     f"at {rec.log_time} ns ({e}); re-record the file") from None
@@ -301,5 +302,6 @@ class McapSource:
                 if (image.shape[1], image.shape[0]) != (cam.width, cam.height):
                     raise UserError(f"{self.path}: image #{index} is {image.shape[1]}x{image.shape[0]} but the "
                                     f"calibration is {cam.width}x{cam.height}; pass a matching --calib")
-                yield Frame(index, rec.log_time, image, cam, self._gt_at(rec.log_time))
+                jpeg = bytes(msg.data) if str(getattr(msg, "format", "")).lower() in ("jpeg", "jpg") else None
+                yield Frame(index, rec.log_time, image, cam, self._gt_at(rec.log_time), jpeg)
                 index += 1

@@ -86,6 +86,8 @@ class RerunLogger:
 
     name = "log"
 
+    scalar_batch = 30   # frames between two sends of the scalar series (a live viewer lags by at most this)
+
     def __init__(self, rec: rr.RecordingStream, obj: ObjectModel, log_heatmaps: bool = True, jpeg_quality: int = 80):
         self.rec, self.obj, self.log_heatmaps, self.q = rec, obj, log_heatmaps, jpeg_quality
         self.edges = obj.mesh.edges()
@@ -98,6 +100,28 @@ class RerunLogger:
         rec.log("world/object/keypoints", rr.Points3D(obj.keypoints, radii=0.012, colors=(255, 255, 0),
                                                      labels=self.names), static=True)
         self._camera_logged = None
+        self.cmap = matplotlib.colormaps["viridis"]   # a copy per lookup: looked up once
+        self._series: dict[str, list] = {}   # scalars per entity: (frame, capture ns, value), sent in batches
+        self._flushed_at, self._now = 0, (0, 0)
+
+    def _scalar(self, entity: str, value: float) -> None:
+        self._series.setdefault(entity, []).append((*self._now, float(value)))
+
+    def flush(self) -> None:
+        """Send the scalar series kept since the last flush, as one column batch per entity (one
+        message each instead of one per frame and series); ``log_frame`` does it every
+        ``scalar_batch`` frames, the owner of the logger once at the end."""
+        for entity, rows in self._series.items():
+            if rows:
+                f, ns, v = zip(*rows, strict=True)
+                self.rec.send_columns(entity, indexes=[rr.TimeColumn("frame", sequence=f),
+                                                       rr.TimeColumn("capture_time", timestamp=np.array(ns, "datetime64[ns]"))],
+                                      columns=rr.Scalars.columns(scalars=v))
+        self._series = {}
+        self._flushed_at = self._now[0]
+
+    def close(self) -> None:
+        self.flush()
 
     def _jpeg(self, rgb: np.ndarray) -> rr.EncodedImage:
         # OpenCV's encoder is ~3x faster than the PIL path behind rr.Image(...).compress() (rerun 0.41)
@@ -118,13 +142,15 @@ class RerunLogger:
         rec = self.rec
         rec.set_time("frame", sequence=frame.index)
         rec.set_time("capture_time", timestamp=np.datetime64(int(frame.timestamp), "ns"))
+        self._now = (frame.index, int(frame.timestamp))
         cam = frame.camera
         if self._camera_logged is not cam:
             self._pinhole("world/camera/image", cam)
             if frame.gt is not None:
                 self._pinhole("world/gt_camera/image", cam, 0.1 * self.obj.diameter)
             self._camera_logged = cam
-        rec.log("world/camera/image", self._jpeg(frame.image))
+        rec.log("world/camera/image", rr.EncodedImage(contents=frame.jpeg, media_type="image/jpeg")
+                if frame.jpeg is not None else self._jpeg(frame.image))
         if est_pose is not None:
             T = est_pose.inverse()  # camera in the object (world) frame
             rec.log("world/camera", rr.Transform3D(translation=T.t, mat3x3=T.R))
@@ -137,8 +163,8 @@ class RerunLogger:
                     rr.LineStrips2D(project_edges(cam, frame.gt, self.obj, self.edges), colors=GT_COLOR, radii=1.0))
         if heat is not None:
             # the s of the network whose maps the canvas shows, and how many networks ran (2: s1's support)
-            rec.log("metrics/run/heatmap_s", rr.Scalars(heat.s))
-            rec.log("metrics/run/networks", rr.Scalars(1 + len(heat.support)))
+            self._scalar("metrics/run/heatmap_s", heat.s)
+            self._scalar("metrics/run/networks", 1 + len(heat.support))
             peaks, conf = heat.peaks()
             rec.log("world/camera/image/keypoints",
                     rr.Points2D(peaks, radii=4, labels=self.names,
@@ -159,18 +185,20 @@ class RerunLogger:
             R = Rotation.from_quat(q[sel]).as_matrix()
             centres = -np.einsum("pji,pj->pi", R, t[sel])              # camera centres, object frame
             ww = w[sel] / max(w[sel].max(), 1e-12)
-            colors = (matplotlib.colormaps["viridis"](ww)[:, :3] * 255).astype(np.uint8)
+            colors = (self.cmap(ww)[:, :3] * 255).astype(np.uint8)
             rec.log("world/particles", rr.Points3D(centres, colors=colors, radii=0.004))
         if err is not None:
-            rec.log("metrics/error/rotation_deg", rr.Scalars(err.rot_deg))
-            rec.log("metrics/error/translation_pct", rr.Scalars(err.trans_pct))
-            rec.log("metrics/error/reprojection_px", rr.Scalars(min(err.reproj_px, 1000.0)))
+            self._scalar("metrics/error/rotation_deg", err.rot_deg)
+            self._scalar("metrics/error/translation_pct", err.trans_pct)
+            self._scalar("metrics/error/reprojection_px", min(err.reproj_px, 1000.0))
         if visible is not None:
-            rec.log("metrics/run/visible_fraction", rr.Scalars(visible))
+            self._scalar("metrics/run/visible_fraction", visible)
         if "ess" in extras:
-            rec.log("metrics/run/ess_fraction", rr.Scalars(extras["ess"] / len(extras["weights"])))
-        total = sum(timings.values())
+            self._scalar("metrics/run/ess_fraction", extras["ess"] / len(extras["weights"]))
+        total = timings.get("frame") or timings.get("heatmaps", 0.0) + timings.get("pose", 0.0)
         if total > 0:
-            rec.log("metrics/fps/pipeline", rr.Scalars(1.0 / total))
+            self._scalar("metrics/fps/pipeline", 1.0 / total)
+        if frame.index - self._flushed_at >= self.scalar_batch:
+            self.flush()
         if extras.get("lost"):
             rec.log("events", rr.TextLog(f"frame {frame.index}: track lost, re-initialising", level="WARN"))

@@ -122,7 +122,7 @@ class Undistorter:
 
     def frame(self, frame: Frame) -> Frame:
         """The frame with its image undistorted and the pinhole camera (index, time, truth kept)."""
-        return replace(frame, image=self(frame.image), camera=self.camera)
+        return replace(frame, image=self(frame.image), camera=self.camera, jpeg=None)
 
 
 def undistort_points(camera: Camera, px: np.ndarray) -> np.ndarray:
