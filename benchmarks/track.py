@@ -67,7 +67,8 @@ for tracker, refine, crop, second, support, overlap in rows:
                 sinks[0].close()
             wall, cpu = time.perf_counter() - t, time.process_time() - c
         for net in (hm, second):
-            net.__dict__.pop("run", None)
+            if net is not None:
+                net.__dict__.pop("run", None)
         s = summarise(rs)
         name = tracker + (" --no-refine" if refine is False else "") + (" --crop centre" if crop == "centre" else "")
         if second is not None:
