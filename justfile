@@ -152,3 +152,10 @@ train-eq-renet:
 train-eq-hourglass:
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 2500 {{eq}} --out checkpoints/eq/chair_hourglass_s0.5_2500.pt
     {{bin}}oovpipe export checkpoints/eq/chair_hourglass_s0.5_2500.pt runs/eq/chair_hourglass_s0.5.onnx --recipe train-eq-hourglass
+
+# The paper's 4-corner screen at the s that keeps its corners on the canvas in the recording's
+# closest frames (perfect heatmaps track it there at s0.25, not at s0.5): from scratch, 1 thread.
+# Not shipped: the 11-point screen stays the built-in.
+train-screen-corners:
+    {{bin}}oovpipe train recipes/screen_corners.toml --s 0.25 --steps 6000 {{views3}} --out checkpoints/eq/screen_corners_s0.25.pt
+    {{bin}}oovpipe export checkpoints/eq/screen_corners_s0.25.pt runs/corners/screen_corners_s0.25.onnx --recipe train-screen-corners

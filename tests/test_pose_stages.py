@@ -419,3 +419,21 @@ def test_background_sink_handles_every_frame_and_reports_its_error(clip):
     with pytest.raises(RuntimeError, match="disk full"):
         run_track(clip[:8], OracleHeatmapper(obj), make_stage("pnp"), obj, sinks=[bg])
         bg.close()
+
+
+def test_the_presets_s1_steps_aside_where_it_is_of_another_object(tiny_model, tiny_chessboard_model, tmp_path):
+    """An object of a user's own (a TOML) may share a built-in's name: the preset's s1 then does not
+    fit its keypoints and the main network runs alone; an s1 asked for by name still fails loudly."""
+    import shutil
+
+    from oovpipe.errors import UserError
+
+    models = tmp_path / "models"
+    models.mkdir()
+    shutil.copy(tiny_model, models / "chair_s0.5.onnx")
+    shutil.copy(tiny_chessboard_model, models / "chair_s1.onnx")   # 9 chessboard points, not the chair's 10
+    chair = load_object("chair")
+    h = HeatmapperChoice().build(chair, SwitchingConfig(), models_dir=models)
+    assert h.in_view is None and h.label == "s0.5"
+    with pytest.raises(UserError, match="keypoints"):
+        HeatmapperChoice(in_view_model="s1").build(chair, SwitchingConfig(), models_dir=models)

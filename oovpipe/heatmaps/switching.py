@@ -136,8 +136,14 @@ class HeatmapperChoice:
         main, label = _network(model, obj, oracle, 0.5, self.threads, where if check else None, models_dir)
         second = None
         if in_view is not None:
-            second, second_label = _network(in_view, obj, oracle, 1.0, self.threads, where if check else None, models_dir)
-            label += "+" + second_label
+            try:
+                second, second_label = _network(in_view, obj, oracle, 1.0, self.threads, where if check else None,
+                                                models_dir)
+                label += "+" + second_label
+            except UserError:
+                if self.in_view_model not in (None, "auto"):
+                    raise
+                second = None   # the preset's s1 is of another object of that name (a user's TOML): main alone
         return SwitchingHeatmapper(main, obj, second, cfg, label)
 
 
