@@ -33,13 +33,23 @@ class OptimiserConfig:
     off_canvas: bool = True    # weak maps say "off the canvas": cost an off-canvas point by that
 
 
+def per_map(op, maps: np.ndarray) -> np.ndarray:
+    """An OpenCV image operation on every map of [n x M x M] at once, the maps as the channels of
+    one image (half the time of one call per map); more channels than OpenCV takes in turns."""
+    out = []
+    for i in range(0, len(maps), 512):
+        x = op(np.ascontiguousarray(maps[i:i + 512].transpose(1, 2, 0)))
+        out.append(x.reshape(x.shape[:2] + (-1,)).transpose(2, 0, 1))
+    return np.ascontiguousarray(np.concatenate(out))
+
+
 def cost_images(maps: np.ndarray, sigma: float, eps: float, on: np.ndarray | None = None) -> np.ndarray:
     """[n x M x M] heatmaps -> cost images [n x M x M] (their derivatives come from samples, see
     ``PoseCost.derivatives``). ``on``: [n] probability that each point lies on the canvas (the maps
     are scaled by it)."""
     m = maps.astype(np.float32)
     if sigma > 0:
-        m = np.stack([cv2.GaussianBlur(h, (0, 0), sigma) for h in m])
+        m = per_map(lambda x: cv2.GaussianBlur(x, (0, 0), sigma), m)
     m = m / np.maximum(m.sum((1, 2), keepdims=True), 1e-12)
     if on is not None:
         m = m * on[:, None, None].astype(np.float32)
@@ -52,7 +62,7 @@ def downsampled(heat: Heatmaps, factor: int) -> Heatmaps:
     if factor <= 1:
         return heat
     M = heat.M // factor
-    small = np.stack([cv2.resize(h, (M, M), interpolation=cv2.INTER_AREA) for h in heat.maps])
+    small = per_map(lambda x: cv2.resize(x, (M, M), interpolation=cv2.INTER_AREA), heat.maps)
     return Heatmaps(small, heat.s, heat.N, heat.A)
 
 
