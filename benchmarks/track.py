@@ -33,6 +33,9 @@ obj = load_object("chair")
 REC = "recordings/chair.mcap"
 hm = OnnxHeatmapper(a.model, threads=2) if Path(a.model).exists() else OracleHeatmapper(obj)
 in_view = OnnxHeatmapper(a.in_view_model, threads=2) if Path(a.in_view_model).exists() else None
+# with --overlap track runs each network on 1 thread (the pose stage has the other core)
+hm1 = OnnxHeatmapper(a.model, threads=1) if Path(a.model).exists() else hm
+in_view1 = OnnxHeatmapper(a.in_view_model, threads=1) if in_view is not None else None
 out = {"model": a.model if Path(a.model).exists() else "oracle (model not found)", "frames": a.frames, "runs": []}
 # warm-up (ONNX Runtime's first runs, the page cache), so that the first timed row is not penalised
 run_track(McapSource(REC, max_frames=60), SwitchingHeatmapper(hm, obj, in_view), make_stage("particle"), obj)
@@ -49,10 +52,11 @@ for tracker, refine, crop, second, support, overlap in rows:
         if (refine is False or crop == "centre" or tracker != "particle") and log:
             continue
         spy = not overlap and second is not None and support and not log
-        for net in (hm, second):
+        for net in (hm, second if not overlap else None):
             if spy and isinstance(net, OnnxHeatmapper):
                 net.run = (lambda run, net: lambda x: (inputs.append((net, x.copy())), run(x))[1])(net.run, net)
-        composed = SwitchingHeatmapper(hm, obj, second, SwitchingConfig(crop, obj.in_view_points, support))
+        main, second = (hm1, in_view1 if second is not None else None) if overlap else (hm, second)
+        composed = SwitchingHeatmapper(main, obj, second, SwitchingConfig(crop, obj.in_view_points, support))
         settings = {} if refine is None else {"refine": refine}
         with tempfile.TemporaryDirectory() as d:
             sinks = []
