@@ -14,7 +14,7 @@ test:
     {{bin}}pytest
 
 lint:
-    {{bin}}ruff check oovpipe tests benchmarks
+    {{bin}}ruff check oovpipe tests benchmarks scripts
 
 # track the shipped chair recording and write runs/chair-particle-s0.5+s1.rrd
 demo:
