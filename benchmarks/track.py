@@ -33,7 +33,7 @@ obj = load_object("chair")
 REC = "recordings/chair.mcap"
 hm = OnnxHeatmapper(a.model, threads=2) if Path(a.model).exists() else OracleHeatmapper(obj)
 in_view = OnnxHeatmapper(a.in_view_model, threads=2) if Path(a.in_view_model).exists() else None
-# with --overlap track runs each network on 1 thread (the pose stage has the other core)
+# with --overlap and logging track runs each network on 1 thread (the stage and the logger need the other core)
 hm1 = OnnxHeatmapper(a.model, threads=1) if Path(a.model).exists() else hm
 in_view1 = OnnxHeatmapper(a.in_view_model, threads=1) if in_view is not None else None
 out = {"model": a.model if Path(a.model).exists() else "oracle (model not found)", "frames": a.frames, "runs": []}
@@ -55,7 +55,8 @@ for tracker, refine, crop, second, support, overlap in rows:
         for net in (hm, second if not overlap else None):
             if spy and isinstance(net, OnnxHeatmapper):
                 net.run = (lambda run, net: lambda x: (inputs.append((net, x.copy())), run(x))[1])(net.run, net)
-        main, second = (hm1, in_view1 if second is not None else None) if overlap else (hm, second)
+        # as track chooses: 1 thread per network with --overlap and logging, else 2
+        main, second = (hm1, in_view1 if second is not None else None) if overlap and log else (hm, in_view if second is not None else None)
         composed = SwitchingHeatmapper(main, obj, second, SwitchingConfig(crop, obj.in_view_points, support))
         settings = {} if refine is None else {"refine": refine}
         with tempfile.TemporaryDirectory() as d:

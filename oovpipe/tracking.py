@@ -59,29 +59,18 @@ class _Ahead:
 
     def __init__(self, frames: Iterable[Frame], heatmapper: SwitchingHeatmapper, overlap: bool):
         self.frames, self.heatmapper, self.overlap = iter(frames), heatmapper, overlap
-        self.prior, self.pool, self.reader, self.last_tick = None, None, None, None
+        self.prior, self.pool, self.last_tick = None, None, None
 
     def __enter__(self) -> _Ahead:
-        if self.overlap:
+        if self.overlap:   # (reading ahead in a third thread as well measured slower on 2 cores)
             from concurrent.futures import ThreadPoolExecutor
 
-            # one thread reads and decodes the frames ahead, one makes their heatmaps
-            self.reader = ThreadPoolExecutor(1, thread_name_prefix="oovpipe-read")
             self.pool = ThreadPoolExecutor(1, thread_name_prefix="oovpipe-heatmaps")
-            self.frames = self._read_ahead(self.frames)
         return self
 
     def __exit__(self, *exc) -> None:
-        for pool in (self.pool, self.reader):   # each finishes what it is on; nothing new starts
-            if pool is not None:
-                pool.shutdown(wait=True, cancel_futures=True)
-
-    def _read_ahead(self, frames):
-        """The frames, each read (and decoded) in the reader thread while the one before is worked on."""
-        pending = self.reader.submit(next, frames, None)
-        while (frame := pending.result()) is not None:
-            pending = self.reader.submit(next, frames, None)
-            yield frame
+        if self.pool is not None:   # the worker finishes the frame it is on; nothing new starts
+            self.pool.shutdown(wait=True, cancel_futures=True)
 
     def _next(self, prior):
         frame = next(self.frames, None)

@@ -112,8 +112,8 @@ def track(
     image_topic: Annotated[str | None, typer.Option(help="Image topic (default: by schema).")] = None,
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
     threads: Annotated[int | None, typer.Option(min=1, help="ONNX Runtime threads per network [default: 1 with "
-                                                             "--overlap, where the pose stage has the other core; 2 "
-                                                             "without].")] = None,
+                                                             "--overlap and logging, where the pose stage and the "
+                                                             "logger need the other core; 2 otherwise].")] = None,
     seed: Annotated[int | None, typer.Option(help="Particle filter seed [default: 0].")] = None,
     crop: Annotated[str, typer.Option(
         help="Network input: object (a square around the object under the previous pose) or centre (the fixed centre square).")] = "object",
@@ -149,7 +149,7 @@ def track(
     settings.update(parse_settings(set_ or []))
     opts = TrackOptions(
         SourceOptions(rec, camera, video, calib, object, record_to, image_topic, max_frames),
-        HeatmapperChoice(preset, model, in_view_model, oracle, threads or (1 if overlap else 2)),
+        HeatmapperChoice(preset, model, in_view_model, oracle, threads or (1 if overlap and log else 2)),
         SwitchingOptions(crop, in_view_points, close_up_weight),
         StageOptions(tracker.value, settings, init, overlap),
         SinkOptions(rrd, log, heatmaps, spawn, connect, out_mcap))
