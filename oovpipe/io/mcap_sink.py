@@ -71,16 +71,25 @@ def pose_msg(pose: Pose, ns: int) -> PoseInFrame:
 
 @contextlib.contextmanager
 def _signals_held():
-    """SIGINT and SIGTERM wait until the block is done (in the main thread; elsewhere a no-op)."""
+    """A SIGINT or SIGTERM during the block takes effect after it (in the main thread; elsewhere a
+    no-op). Masking the signal would not do: the kernel may hand it to another thread, and Python
+    raises it in the main thread all the same, so the handlers are swapped for a recorder."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    held = {signal.SIGINT, signal.SIGTERM}
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    got: list[int] = []
+    old = {sig: signal.signal(sig, lambda n, _frame: got.append(n)) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        if got:
+            handler = old[got[0]]
+            if callable(handler):
+                handler(got[0], None)          # e.g. KeyboardInterrupt, or the CLI's SIGTERM one
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), got[0])
 
 
 class RecordingWriter:
