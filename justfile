@@ -149,6 +149,11 @@ train-eq-renet:
     {{bin}}oovpipe export checkpoints/eq/chair_s0.5_2500.pt runs/eq/chair_s0.5.onnx --recipe train-eq-renet
     for s in 0.33 0.25 0.5; do {{bin}}oovpipe train chair --s $s --steps 1000 --lr 1e-3 {{eq}} --init-from checkpoints/eq/chair_s0.5_2500.pt --out checkpoints/eq/chair_s${s}_+1000.pt && {{bin}}oovpipe export checkpoints/eq/chair_s${s}_+1000.pt runs/eq/chair_s${s}_+1000.onnx --recipe train-eq-renet; done
 
+# the s1 of finding (a) and (b): the ReNet s0.5 recipe and budget at s = 1
+train-eq-s1:
+    {{bin}}oovpipe train chair --s 1 --steps 2500 {{eq}} --out checkpoints/eq/chair_s1_2500.pt
+    {{bin}}oovpipe export checkpoints/eq/chair_s1_2500.pt runs/eq/chair_s1.onnx --recipe train-eq-s1
+
 train-eq-hourglass:
     {{bin}}oovpipe train chair --s 0.5 --arch hourglass --steps 2500 {{eq}} --out checkpoints/eq/chair_hourglass_s0.5_2500.pt
     {{bin}}oovpipe export checkpoints/eq/chair_hourglass_s0.5_2500.pt runs/eq/chair_hourglass_s0.5.onnx --recipe train-eq-hourglass
