@@ -44,8 +44,7 @@ def run_track(frames: Iterable[Frame], heatmapper: SwitchingHeatmapper | Heatmap
             for sink in (*sinks, scorer):
                 t = time.perf_counter()
                 sink(frame, heat, est)
-                timings.setdefault(sink.name, 0.0)
-                timings[sink.name] += time.perf_counter() - t
+                timings[sink.name] = time.perf_counter() - t
             last = est.pose
             ahead.prior = None if est.lost else last   # after a loss: the centre square
             timings["frame"] = ahead.tick()

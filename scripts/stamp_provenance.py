@@ -14,9 +14,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(object, arch, s, steps, minutes, out, init=None, lr=2e-3, threads=1, precision="fp32"):
-    return {"out": out, "object": object, "arch": arch, "s": s, "data": "synth", "steps": steps,
-            "wall_s": None if minutes is None else round(minutes * 60, 1), "lr": lr, "threads": threads, "precision": precision,
-            "init_from": init, "init_sha256": None}
+    """One run as the justfile and the commits record it, in ``provenance.run_record``'s form."""
+    config = {"object": object, "arch": arch, "s": s, "data": "synth", "lr": lr, "threads": threads, "init_from": init}
+    return provenance.run_record(config, steps, None if minutes is None else minutes * 60, out, precision)
 
 
 chair10k = run("chair", "renet", 0.5, 10000, 53.1, "chair_s0.5_10k.pt", threads=2)

@@ -17,12 +17,13 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()[:16]
 
 
-def run_record(train_config: dict, steps: int, wall_s: float, out: str | Path, precision: str | None = None,
+def run_record(train_config: dict, steps: int, wall_s: float | None, out: str | Path, precision: str | None = None,
                init_sha256: str | None = None) -> dict:
-    """One training run: what it trained, how long, and from what."""
+    """One training run: what it trained, how long (None: not known), and from what."""
     c = train_config
     return {"out": Path(out).name, "object": Path(str(c.get("object", "?"))).stem, "arch": c.get("arch"),
-            "s": c.get("s"), "data": c.get("data"), "steps": int(steps), "wall_s": round(float(wall_s), 1),
+            "s": c.get("s"), "data": c.get("data"), "steps": int(steps),
+            "wall_s": None if wall_s is None else round(float(wall_s), 1),
             "lr": c.get("lr"), "threads": c.get("threads"), "precision": precision or c.get("precision"),
             "init_from": Path(c["init_from"]).name if c.get("init_from") else None, "init_sha256": init_sha256}
 

@@ -20,8 +20,7 @@ def make_stage(name: str, **options):
     fields' types, or strings to parse, as from the command line)."""
     if name not in TRACKERS:
         raise UserError(f"unknown tracker {name!r}; choose one of {', '.join(TRACKERS)}")
-    cls, config = TRACKERS[name]
-    return cls(stage_config(name, options))
+    return TRACKERS[name][0](stage_config(name, options))
 
 
 def stage_config(name: str, options: dict):
