@@ -164,3 +164,8 @@ train-eq-hourglass:
 train-screen-corners:
     {{bin}}oovpipe train recipes/screen_corners.toml --s 0.25 --steps 6000 {{views3}} --out checkpoints/eq/screen_corners_s0.25.pt
     {{bin}}oovpipe export checkpoints/eq/screen_corners_s0.25.pt runs/corners/screen_corners_s0.25.onnx --recipe train-screen-corners
+
+# the provenance of the models shipped before export kept it, written into their metadata
+# (reconstructed from the recipes above and the commits; the chessboard's from its checkpoints)
+stamp-provenance:
+    {{bin}}python scripts/stamp_provenance.py
