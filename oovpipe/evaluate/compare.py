@@ -172,7 +172,7 @@ def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: i
             i = i0 + j
             pose, prior[i] = _solve(Heatmaps(m, s, N, tv.A[i]), cam, obj, stage, tv.images[i])
             if pose is not None and polish:
-                pose = corner_polish(*_pixels_and_camera(tv, i, N, cam, obj, pose))
+                pose, _ = corner_polish(*_pixels_and_camera(tv, i, N, cam, obj, pose))
             if pose is not None:
                 R[i], t[i], ok[i] = pose.R, pose.t, True
         t_net += b - a

@@ -27,7 +27,7 @@ from oovpipe.pose.base import Estimate
 from oovpipe.pose.optimiser import OptimiserConfig, refine
 from oovpipe.pose.pnp import PnPConfig, is_planar, other_tilts, pose_from_heatmaps
 from oovpipe.pose.symmetry import symmetrized
-from oovpipe.pose.target import corner_polish
+from oovpipe.pose.target import MIN_CORNERS, corner_follow, corner_polish
 
 WEIGHTINGS = ("sum", "loglik")
 MOTIONS = ("random_walk", "constant_velocity")
@@ -99,8 +99,10 @@ class ParticleFilter:
         self.weak = 0
         self.scores: list[float] = []
         self.last: Pose | None = None
+        self.locked = False   # the last pose rested on a target's corners (a given start counts)
         if init is not None:
             self._spread(init, self.cfg.init_trans, self.cfg.init_rot_deg)
+            self.locked = self.corners
 
     def _spread(self, pose: Pose, trans: float, rot_deg: float) -> None:
         P, d = self.cfg.particles, self.obj.diameter
@@ -186,12 +188,15 @@ class ParticleFilter:
     def _redetect(self, frame: Frame, heat: Heatmaps, pose: Pose | None, score: float) -> tuple[Pose, float] | None:
         """PnP on the peaks of ``heat``; when its pose scores at least twice ``score`` (and above
         ``lost_score``), the particles are spread around it: (pose, score), else None."""
-        cand, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), prefer=pose, image=frame.image)
-        if cand is None or self._score(heat, cand) < max(2 * score, self.cfg.lost_score):
+        cand, extras = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), prefer=pose, image=frame.image)
+        on_corners = extras.get("corners", 0) >= MIN_CORNERS
+        if cand is None or (self.corners and not on_corners):   # a target in view shows its corners
+            return None
+        if self._score(heat, cand) < max(2 * score, self.cfg.lost_score):
             return None
         self._spread(cand, self.cfg.init_trans, self.cfg.init_rot_deg)
-        cand = self._refine(heat, cand) if self.refine else cand
-        self.velocity, self.last = (np.zeros(3), np.zeros(3)), cand
+        cand = self._refine(heat, cand) if self.refine and not on_corners else cand
+        self.velocity, self.last, self.locked = (np.zeros(3), np.zeros(3)), cand, on_corners
         return cand, self._score(heat, cand)
 
     def redetect(self, frame: Frame, heat: Heatmaps, previous: Estimate) -> Estimate | None:
@@ -206,6 +211,17 @@ class ParticleFilter:
         w = self.w
         return Estimate(pose, score, {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w,
                                       "ess": float(len(w))}, reinit=True)
+
+    def _on_corners(self, frame: Frame, pose: Pose, reinit: bool) -> tuple[Pose, bool]:
+        """(the estimate polished on a chessboard target's corners, whether it rests on them).
+        After a frame that rested on them, the polish starts from that frame's pose: the
+        heatmaps of a periodic pattern in a close-up can put the estimate a square off."""
+        if self.locked and not reinit and self.last is not None:
+            followed, used = corner_follow(frame.image, self.camera, self.obj, self.last)
+            if used >= MIN_CORNERS:
+                return followed, True
+        polished, used = corner_polish(frame.image, self.camera, self.obj, pose, twins=False)
+        return polished, used >= MIN_CORNERS
 
     def _score(self, heat: Heatmaps, pose: Pose) -> float:
         """The mean heatmap value at the pose's projected keypoints."""
@@ -242,15 +258,17 @@ class ParticleFilter:
             pose = self._refine(heat, pose)
             if self.planar:
                 pose = self._other_tilt(heat, pose)
+        locked = False
         if self.corners:
-            polished = corner_polish(frame.image, self.camera, self.obj, pose, twins=False)
+            polished, locked = self._on_corners(frame, pose, reinit)
             if polished is not pose:
                 self._shift_cloud(pose, polished)
                 pose = polished
         score = self._score(heat, pose)
         jumped = collapsed = False
         recent = np.median(self.scores) if self.scores else None
-        if not reinit and (score < self.cfg.lost_score or (recent is not None and score < self.cfg.collapse * recent)):
+        # a pose on the target's own corners stands, however the heatmaps score it
+        if not reinit and ((score < self.cfg.lost_score and not locked) or (recent is not None and score < self.cfg.collapse * recent)):
             # the score collapsed: the camera may have jumped (a cut, the next photo); PnP on this
             # frame's peaks re-detects the object, taken when it explains the heatmaps clearly better
             found = self._redetect(frame, heat, pose, score)
@@ -271,7 +289,9 @@ class ParticleFilter:
             self.t, self.q = self.t[idx], self.q[idx]
             if cached:
                 self._R, self._R_of = self._R[idx], self.q
-        self.weak = self.weak + 1 if score < self.cfg.lost_score else 0
+        if not jumped:   # (a re-detection set it)
+            self.locked = locked
+        self.weak = self.weak + 1 if score < self.cfg.lost_score and not locked else 0
         lost = self.weak >= self.cfg.lost_frames
         if lost:  # re-initialise from this frame's peaks, and look at the centre square next frame
             self.weak = 0

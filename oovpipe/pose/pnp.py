@@ -250,7 +250,8 @@ def other_tilts(camera: Camera, obj: ObjectModel, pose: Pose) -> list[Pose]:
 def pose_from_heatmaps(heat: Heatmaps, camera: Camera, obj: ObjectModel, cfg: PnPConfig = PnPConfig(),
                        guess: Pose | None = None, prefer: Pose | None = None, image: np.ndarray | None = None,
                        image_affine: np.ndarray | None = None) -> tuple[Pose | None, dict]:
-    """PnP on the confident peaks; returns (pose or None, extras with peaks, confidence, inliers).
+    """PnP on the confident peaks; returns (pose or None, extras with peaks, confidence, inliers,
+    and with an ``image`` of a target, the corners the pose rests on: ``pose.target``).
     ``guess`` and ``prefer``: see ``solve_pnp_ransac``. For an object with a symmetry, ``image``
     (``camera``'s, or its crop by ``image_affine``) tells the pose from its twin, else ``prefer``."""
     from oovpipe.pose.symmetry import nearer, pose_from_pairs, resolve_twin, symmetrized
@@ -275,7 +276,7 @@ def pose_from_heatmaps(heat: Heatmaps, camera: Camera, obj: ObjectModel, cfg: Pn
             # the pixels tell the twins apart only at a precise pose: a target's corners give one first
             from oovpipe.pose.target import corner_polish
 
-            polished = corner_polish(image, camera, obj, pose, image_affine)
+            polished, extras["corners"] = corner_polish(image, camera, obj, pose, image_affine)
             pose = resolve_twin(image, camera, obj, pose, image_affine) if polished is pose else polished
         elif pose is not None and prefer is not None:
             pose = nearer(pose, obj, prefer)
@@ -288,6 +289,10 @@ def pose_from_heatmaps(heat: Heatmaps, camera: Camera, obj: ObjectModel, cfg: Pn
         return None, extras
     pose, inl = found
     extras["inliers"] = np.flatnonzero(ok)[inl]
+    if image is not None and obj.target_corners is not None:
+        from oovpipe.pose.target import corner_polish
+
+        pose, extras["corners"] = corner_polish(image, camera, obj, pose, image_affine)
     return pose, extras
 
 

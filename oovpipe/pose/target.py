@@ -15,26 +15,28 @@ from oovpipe.pose.pnp import other_tilts, solve_pnp
 
 CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
 MIN_CORNERS = 6
+FOUND_SHARE = 0.5   # a pose rests on the corners when this share of those it puts in the image is found
 
 
 def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose | None,
-                  A: np.ndarray | None = None, rounds: int = 3, twins: bool = True) -> Pose | None:
-    """``pose`` refined on the target's inner corners found in ``image`` (``camera``'s frame, or
-    its crop by the affine ``A``); ``pose`` itself when the object has no target or too few
-    corners are found. ``twins`` (a single view): its twin is polished too, and of the result, its
+                  A: np.ndarray | None = None, rounds: int = 3, twins: bool = True) -> tuple[Pose | None, int]:
+    """(``pose`` refined on the target's inner corners found in ``image`` (``camera``'s frame, or
+    its crop by the affine ``A``), how many corners it rests on); (``pose``, 0) when the object has
+    no target or too few corners are found. ``twins`` (a single view): its twin is polished too, and of the result, its
     twin and both shifted by a square (which rest on the same corners) the pixels pick one
     (``appearance_match``); a tracker, whose estimate knows where it is, passes False."""
     if pose is None or obj.target_corners is None:
-        return pose
+        return pose, 0
     tries = [pose] + other_tilts(camera, obj, pose)   # a board's tilt is what nine peaks fix worst
     if obj.symmetry is not None and twins:
         from oovpipe.pose.symmetry import twin
 
         tries += [twin(p, obj) for p in tries]
     polished = [_polish(image, camera, obj, p, A, rounds) for p in tries]
-    best, used = max(polished, key=lambda r: r[1])
+    best, used, inside = max(polished, key=lambda r: r[1])
     if used < MIN_CORNERS:
-        return pose
+        return pose, 0
+    used = used if used >= FOUND_SHARE * inside else 0
     if not twins and obj.symmetry is not None:
         from oovpipe.pose.symmetry import nearer
 
@@ -47,7 +49,16 @@ def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
         if obj.symmetry is not None:
             cands += [twin(c, obj) for c in cands]
         best = max(cands, key=lambda c: appearance_match(image, camera, obj, c, A))
-    return best
+    return best, used
+
+
+def corner_follow(image: np.ndarray, camera: Camera, obj: ObjectModel, previous: Pose,
+                  rounds: int = 3) -> tuple[Pose, int]:
+    """A tracker's polish from the previous frame's pose, which rested on the corners: (the pose
+    on this frame's corners, how many). A board cannot move by a square between frames, while an
+    estimate from heatmaps of a periodic pattern seen in part can sit a square off."""
+    pose, used, inside = _polish(image, camera, obj, previous, None, rounds, afresh=False)
+    return pose, used if used >= max(MIN_CORNERS, FOUND_SHARE * inside) else 0
 
 
 def native_view(photo: np.ndarray, A: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
@@ -59,8 +70,10 @@ def native_view(photo: np.ndarray, A: np.ndarray, N: int) -> tuple[np.ndarray, n
 
 
 def _polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, A: np.ndarray | None,
-            rounds: int) -> tuple[Pose, int]:
-    """(the polished pose, how many corners it rests on)."""
+            rounds: int, afresh: bool = True) -> tuple[Pose, int, int]:
+    """(the polished pose, how many corners it rests on, how many it puts in the image).
+    ``afresh``: each round from IPPE on the corners; else by LM from ``pose``, whose tilt is known
+    (a few corners close up fit either tilt about equally)."""
     gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
     gray = gray.astype(np.float32)
     h, w = gray.shape
@@ -68,41 +81,43 @@ def _polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, A: 
     step = np.array([obj.target_square, 0.0, 0.0])
     to_img = (lambda p: apply_affine(A, p)) if A is not None else (lambda p: p)
     from_img = (lambda p: apply_affine(invert_affine(A), p)) if A is not None else (lambda p: p)
-    best, used = pose, 0
+    best, used, inside = pose, 0, 0
     for _ in range(rounds):
         ahead = best.apply(grid)[:, 2] > 0
         uv = to_img(project(camera, best, grid))
         side = np.linalg.norm(to_img(project(camera, best, grid + step)) - uv, axis=1)  # a square, image px
-        win = int(np.clip(np.median(side[ahead]) / 3, 2, 12)) if ahead.any() else 2
+        win = int(np.clip(np.median(side[ahead]) / 3, 2, 40)) if ahead.any() else 2
         inside = ahead & (uv[:, 0] > win + 1) & (uv[:, 0] < w - win - 2) & (uv[:, 1] > win + 1) & (uv[:, 1] < h - win - 2)
         if inside.sum() < MIN_CORNERS:
-            return best, used
+            return best, used, int(inside.sum())
         # the image's own corners (not the predictions refined in place: where cornerSubPix finds
         # no saddle it leaves a prediction where it was, which would only confirm the pose)
-        feats = cv2.goodFeaturesToTrack(gray, 4 * len(grid), 0.02, max(3.0, 0.4 * float(np.median(side[ahead]))))
+        feats = cv2.goodFeaturesToTrack(gray, 4 * len(grid), 0.02, max(3.0, 0.4 * float(np.median(side[ahead]))),
+                                        blockSize=2 * (win // 2) + 3)   # a window that grows with the squares: blurred corners count too
         if feats is None or len(feats) < MIN_CORNERS:
-            return best, used
+            return best, used, int(inside.sum())
         feats = cv2.cornerSubPix(gray, feats.astype(np.float32), (win, win), (-1, -1), CRITERIA).reshape(-1, 2)
         d = np.linalg.norm(uv[inside][:, None, :] - feats[None], axis=2)
         nearest = d.argmin(1)
         near = d[np.arange(len(nearest)), nearest] < 0.4 * side[inside]
         found = feats[nearest]
         if near.sum() < MIN_CORNERS:
-            return best, used
+            return best, used, int(inside.sum())
         pts3 = grid[inside][near].astype(np.float64)
         pts2 = from_img(found[near].astype(np.float64))
         # a corner that snapped to its neighbour breaks the plane's homography: keep its inliers
-        _, inl = cv2.findHomography(pts3[:, :2], pts2, cv2.RANSAC, 1.5)
+        # (the tolerance grows with the squares: a close-up's corners are blurred over more pixels)
+        _, inl = cv2.findHomography(pts3[:, :2], pts2, cv2.RANSAC, max(1.5, float(np.median(side[inside])) / 60))
         if inl is None or inl.sum() < MIN_CORNERS:
-            return best, used
+            return best, used, int(inside.sum())
         keep = inl.ravel() > 0
         pts3, pts2 = pts3[keep], pts2[keep]
         # IPPE afresh (not LM from the pose: a wrong tilt is the local minimum LM would keep), then LM
-        start = solve_pnp(pts3, pts2, camera.K) or best
+        start = (solve_pnp(pts3, pts2, camera.K) or best) if afresh else best
         rvec, tvec = cv2.solvePnPRefineLM(pts3, pts2, camera.K, None, cv2.Rodrigues(start.R)[0],
                                           start.t.reshape(3, 1).astype(np.float64).copy())
         polished = Pose.from_rotvec(rvec.ravel(), tvec.ravel())
         if not np.isfinite(polished.t).all() or (polished.apply(grid)[:, 2] <= 0).any():
-            return best, used
+            return best, used, int(inside.sum())
         best, used = polished, len(pts3)
-    return best, used
+    return best, used, int(inside.sum())
