@@ -1,6 +1,6 @@
 """The real-photo measurements of the chessboard, through the CLI as a user runs it, printed as JSON:
 
-1. ``oovpipe compare MODELS --photos DIR --calib CAL`` (views cut from the labelled photos; the
+1. ``oovpipe compare MODELS --photos DIR --calib CAL --polish`` (views cut from the labelled photos; the
    findchessboard-pnp, oracle and epnp-gt rows beside the models): success per visibility bin;
 2. ``oovpipe record --images DIR --ground-truth`` then ``oovpipe track`` by default: the photos as
    one sequence, every photo a jump;
@@ -41,7 +41,7 @@ def main() -> None:
 
     cmp_out = a.out / "compare"
     oovpipe("compare", *a.models, "--object", a.object, "--photos", a.photos, "--calib", a.calib,
-            "--views", a.views, "--out", cmp_out)
+            "--views", a.views, "--polish", "--out", cmp_out)
     res = json.loads((cmp_out / "results.json").read_text())
     report["compare"] = {name: {r["visible"]: {"success": r["success"], "rot_deg": r["rot_deg"],
                                                "trans_pct": r["trans_pct"], "views": r["views"]} for r in m["rows"]}

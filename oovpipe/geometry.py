@@ -45,11 +45,11 @@ class Pose:
 
     @staticmethod
     def from_quat(q_xyzw: np.ndarray, t: np.ndarray) -> Pose:
-        return Pose(Rotation.from_quat(np.asarray(q_xyzw, float)).as_matrix(), np.asarray(t, float))
+        return Pose(quat_to_matrix(np.asarray(q_xyzw, float)), np.asarray(t, float))
 
     @staticmethod
     def from_rotvec(rvec: np.ndarray, t: np.ndarray) -> Pose:
-        return Pose(Rotation.from_rotvec(np.asarray(rvec, float).reshape(3)).as_matrix(),
+        return Pose(quat_to_matrix(quat_from_rotvec(np.asarray(rvec, float).reshape(3))),
                     np.asarray(t, float).reshape(3))
 
     @staticmethod
@@ -68,7 +68,7 @@ class Pose:
 
     def quat(self) -> np.ndarray:
         """Rotation as a unit quaternion, xyzw, with w >= 0."""
-        q = Rotation.from_matrix(self.R).as_quat()
+        q = quat_from_matrix(self.R)
         return q if q[3] >= 0 else -q
 
     def rotvec(self) -> np.ndarray:
@@ -111,12 +111,13 @@ def project_batch(K: np.ndarray, R: np.ndarray, t: np.ndarray, pts_obj: np.ndarr
     P, n = len(R), len(pts_obj)
     # one [3P x 3] @ [3 x n] product instead of P small ones: rows x, y, z of every pose's points
     pc = (R.reshape(3 * P, 3) @ pts_obj.T).reshape(P, 3, n) + t[:, :, None]
-    z = np.maximum(pc[:, 2], 1e-6)
+    iz = 1.0 / np.maximum(pc[:, 2], 1e-6)
     uv = np.empty((P, n, 2))
-    np.multiply(pc[:, 0] / z, K[0, 0], out=uv[..., 0])
-    np.multiply(pc[:, 1] / z, K[1, 1], out=uv[..., 1])
+    np.multiply(pc[:, 0], iz, out=uv[..., 0])
+    np.multiply(pc[:, 1], iz, out=uv[..., 1])
     if K[0, 1] != 0:   # skew
-        uv[..., 0] += K[0, 1] * pc[:, 1] / z
+        uv[..., 0] += (K[0, 1] / K[0, 0]) * uv[..., 1]
+    uv *= (K[0, 0], K[1, 1])
     uv += K[:2, 2]
     return (uv, pc[:, 2]) if return_depth else uv
 
@@ -212,11 +213,26 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def quat_from_rotvec(v: np.ndarray) -> np.ndarray:
     """Rotation vectors [..., 3] -> xyzw quaternions [..., 4]."""
-    angle = np.linalg.norm(v, axis=-1, keepdims=True)
-    half = 0.5 * angle
-    # sin(x/2)/x -> 1/2 - x^2/48 near 0
-    k = np.where(angle > 1e-8, np.sin(half) / np.maximum(angle, 1e-300), 0.5 - angle**2 / 48)
-    return np.concatenate([v * k, np.cos(half)], axis=-1)
+    angle = np.sqrt(np.einsum("...i,...i->...", v, v))[..., None]
+    # sin(a/2) / a = sinc(a / 2 pi) / 2, which numpy takes to 1/2 at 0
+    return np.concatenate([v * (0.5 * np.sinc(angle / (2 * np.pi))), np.cos(0.5 * angle)], axis=-1)
+
+
+def quat_from_matrix(R: np.ndarray) -> np.ndarray:
+    """One rotation matrix -> a unit xyzw quaternion (Shepperd's method: from the largest of the
+    four squared components, so that no division is by a small number)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    i = int(np.argmax([R[0, 0], R[1, 1], R[2, 2], tr]))
+    if i == 3:
+        q = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1], 1.0 + tr])
+    else:
+        j, k = (i + 1) % 3, (i + 2) % 3
+        q = np.empty(4)
+        q[i] = 1.0 + 2 * R[i, i] - tr
+        q[j] = R[j, i] + R[i, j]
+        q[k] = R[k, i] + R[i, k]
+        q[3] = R[k, j] - R[j, k]
+    return q / np.linalg.norm(q)
 
 
 def rotvec_from_matrix(R: np.ndarray) -> np.ndarray:

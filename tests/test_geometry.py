@@ -34,6 +34,21 @@ def test_quaternion_and_rotvec_round_trip(q, t):
     assert p.quat()[3] >= 0
 
 
+@given(quats)
+def test_own_rotation_conversions_match_scipy(q):
+    """The numpy conversions the tracker uses (no scipy call per frame) agree with scipy's, also at
+    the half turns, where Shepperd's method picks another component to divide by."""
+    q = np.array(q) / np.linalg.norm(q)
+    R = Rotation.from_quat(q).as_matrix()
+    assert np.allclose(Pose.from_quat(q, np.zeros(3)).R, R, atol=1e-12)
+    ours, theirs = Pose(R, np.zeros(3)).quat(), Rotation.from_matrix(R).as_quat()
+    assert np.allclose(ours, theirs if theirs[3] >= 0 else -theirs, atol=1e-9)
+    v = Rotation.from_quat(q).as_rotvec()
+    assert np.allclose(Pose.from_rotvec(v, np.zeros(3)).R, R, atol=1e-9)
+    for half_turn in (np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])):
+        assert np.allclose(Pose.from_quat(Pose(half_turn, np.zeros(3)).quat(), np.zeros(3)).R, half_turn)
+
+
 @given(quats, vec3, quats, vec3)
 def test_compose_inverse(q1, t1, q2, t2):
     a, b = pose_of(q1, t1), pose_of(q2, t2)

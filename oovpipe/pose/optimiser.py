@@ -11,10 +11,9 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from oovpipe.frame import Frame
-from oovpipe.geometry import Camera, Pose, project
+from oovpipe.geometry import Camera, Pose, project, quat_from_rotvec, quat_to_matrix
 from oovpipe.heatmaps.base import Heatmaps, padded_maps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
@@ -47,7 +46,7 @@ def cost_images(maps: np.ndarray, sigma: float, eps: float, on: np.ndarray | Non
     """[n x M x M] heatmaps -> cost images [n x M x M] (their derivatives come from samples, see
     ``PoseCost.derivatives``). ``on``: [n] probability that each point lies on the canvas (the maps
     are scaled by it)."""
-    m = maps.astype(np.float32)
+    m = maps.astype(np.float32, copy=False)
     if sigma > 0:
         m = per_map(lambda x: cv2.GaussianBlur(x, (0, 0), sigma), m)
     m = m / np.maximum(m.sum((1, 2), keepdims=True), 1e-12)
@@ -90,10 +89,11 @@ class PoseCost:
         # the derivative stencil: heatmap-px offsets, as frame-px offsets for Heatmaps.sample
         self.offsets = _STENCIL @ np.linalg.inv(self.G).T
         self.lever = obj.keypoints - obj.centre
+        self._dt = np.eye(3) * obj.diameter                       # d(X)/d(translation in diameters)
 
     def pose_at(self, base: Pose, x: np.ndarray) -> Pose:
         c, d = self.obj.centre, self.obj.diameter
-        dR = Rotation.from_rotvec(x[:3]).as_matrix()
+        dR = quat_to_matrix(quat_from_rotvec(x[:3]))
         R = dR @ base.R
         t = base.R @ c + base.t - R @ c + d * x[3:]
         return Pose(R, t)
@@ -125,16 +125,16 @@ class PoseCost:
         P[:, 0, 0], P[:, 0, 2] = fx / Z, -fx * X[:, 0] / Z**2
         P[:, 1, 1], P[:, 1, 2] = fy / Z, -fy * X[:, 1] / Z**2
         v = self.lever @ pose.R.T                                 # R (X_obj - c): the lever of the rotation
-        dX = np.zeros((n, 3, 6))
+        dX = np.empty((n, 3, 6))
         dX[:, :, :3] = -_skew(v)                                  # d(dR v)/d(omega) at 0 = -[v]x
-        dX[:, :, 3:] = np.eye(3) * self.obj.diameter
-        J = np.einsum("ij,njk,nkl->nil", self.G, P, dX)           # d(heatmap px) / dx   [n x 2 x 6]
-        gh = np.stack([gx, gy], 1)
-        grad = np.einsum("nil,ni->l", J, gh)
+        dX[:, :, 3:] = self._dt
+        J = self.G @ (P @ dX)                                     # d(heatmap px) / dx   [n x 2 x 6]
+        grad = gx @ J[:, 0] + gy @ J[:, 1]
         Hc = np.stack([np.stack([gxx, gxy], 1), np.stack([gxy, gyy], 1)], 1)   # [n x 2 x 2]
         w, V = np.linalg.eigh(Hc)
-        Hc = np.einsum("nij,nj,nkj->nik", V, np.maximum(w, 1e-3), V)  # keep it positive definite
-        H = np.einsum("nil,nij,njm->lm", J, Hc, J)
+        Hc = (V * np.maximum(w, 1e-3)[:, None, :]) @ V.transpose(0, 2, 1)   # keep it positive definite
+        JT = J.transpose(0, 2, 1)
+        H = (JT @ Hc @ J).sum(0)
         return float((c0 + self.cmax).sum()), grad, H
 
 

@@ -92,15 +92,18 @@ def _polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, A: 
             return best, used, int(inside.sum())
         # the image's own corners (not the predictions refined in place: where cornerSubPix finds
         # no saddle it leaves a prediction where it was, which would only confirm the pose)
-        feats = cv2.goodFeaturesToTrack(gray, 4 * len(grid), 0.02, max(3.0, 0.4 * float(np.median(side[ahead]))),
-                                        blockSize=2 * (win // 2) + 3)   # a window that grows with the squares: blurred corners count too
+        feats = cv2.goodFeaturesToTrack(gray, 4 * len(grid), 0.02, max(3.0, 0.4 * float(np.median(side[ahead]))))
         if feats is None or len(feats) < MIN_CORNERS:
             return best, used, int(inside.sum())
-        feats = cv2.cornerSubPix(gray, feats.astype(np.float32), (win, win), (-1, -1), CRITERIA).reshape(-1, 2)
-        d = np.linalg.norm(uv[inside][:, None, :] - feats[None], axis=2)
-        nearest = d.argmin(1)
-        near = d[np.arange(len(nearest)), nearest] < 0.4 * side[inside]
+        feats = feats.reshape(-1, 2)
+        nearest = np.linalg.norm(uv[inside][:, None, :] - feats[None], axis=2).argmin(1)
+        # to sub-pixel only the features next to a predicted corner (a window of a third of a
+        # square is costly over every feature of the image)
+        picked = np.unique(nearest)
+        feats[picked] = cv2.cornerSubPix(gray, feats[picked].reshape(-1, 1, 2).astype(np.float32), (win, win), (-1, -1),
+                                         CRITERIA).reshape(-1, 2)
         found = feats[nearest]
+        near = np.linalg.norm(uv[inside] - found, axis=1) < 0.4 * side[inside]
         if near.sum() < MIN_CORNERS:
             return best, used, int(inside.sum())
         pts3 = grid[inside][near].astype(np.float64)
