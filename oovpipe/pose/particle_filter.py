@@ -122,11 +122,10 @@ class ParticleFilter:
         P, d, c = len(self.t), self.obj.diameter, self.obj.centre
         R = self._rotations()
         dv, dw = self.velocity if self.cfg.motion == "constant_velocity" else (np.zeros(3), np.zeros(3))
-        noise = self.rng.standard_normal((P, 6))
-        qn = quat_multiply(quat_from_rotvec(dw + np.radians(self.cfg.rot_noise_deg) * noise[:, :3]), self.q)
+        qn = quat_multiply(quat_from_rotvec(dw + self.rng.normal(0, np.radians(self.cfg.rot_noise_deg), (P, 3))), self.q)
         Rn = quat_to_matrix(qn)
         # keep the object centre fixed under the rotation noise: t' = t + R c - R' c
-        self.t = self.t + ((R - Rn).reshape(3 * P, 3) @ c).reshape(P, 3) + dv + (self.cfg.trans_noise * d) * noise[:, 3:]
+        self.t = self.t + ((R - Rn).reshape(3 * P, 3) @ c).reshape(P, 3) + dv + self.rng.normal(0, self.cfg.trans_noise * d, (P, 3))
         self.q = qn
         self._R, self._R_of = Rn, qn
 
