@@ -187,7 +187,8 @@ class ParticleFilter:
 
     def _redetect(self, frame: Frame, heat: Heatmaps, pose: Pose | None, score: float) -> tuple[Pose, float] | None:
         """PnP on the peaks of ``heat``; when its pose scores at least twice ``score`` (and above
-        ``lost_score``), the particles are spread around it: (pose, score), else None."""
+        ``lost_score``), and for a target rests on its corners, the particles are spread around
+        it: (pose, score), else None."""
         cand, extras = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), prefer=pose, image=frame.image)
         on_corners = extras.get("corners", 0) >= MIN_CORNERS
         if cand is None or (self.corners and not on_corners):   # a target in view shows its corners

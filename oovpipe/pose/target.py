@@ -2,7 +2,8 @@
 pose puts in the image are found there to sub-pixel (``cv2.cornerSubPix``, a window of a third of
 a square, so that a corner cannot jump to its neighbour), and the pose is solved again on them (IPPE, then LM),
 twice. Nine heatmap peaks fix a board's tilt poorly; its corners in view fix it well, also when
-most of the board is out of the image."""
+most of the board is out of the image. A tracker follows them from frame to frame
+(``corner_follow``)."""
 
 from __future__ import annotations
 
@@ -21,9 +22,10 @@ FOUND_SHARE = 0.5   # a pose rests on the corners when this share of those it pu
 def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose | None,
                   A: np.ndarray | None = None, rounds: int = 3, twins: bool = True) -> tuple[Pose | None, int]:
     """(``pose`` refined on the target's inner corners found in ``image`` (``camera``'s frame, or
-    its crop by the affine ``A``), how many corners it rests on); (``pose``, 0) when the object has
-    no target or too few corners are found. ``twins`` (a single view): its twin is polished too, and of the result, its
-    twin and both shifted by a square (which rest on the same corners) the pixels pick one
+    its crop by the affine ``A``), how many corners it rests on: 0 unless ``FOUND_SHARE`` of those
+    it puts in the image are found); (``pose``, 0) when the object has no target or too few
+    corners are found. ``twins`` (a single view): its twin is polished too, and of the result,
+    its twin and both shifted by a square (which rest on the same corners) the pixels pick one
     (``appearance_match``); a tracker, whose estimate knows where it is, passes False."""
     if pose is None or obj.target_corners is None:
         return pose, 0
@@ -115,7 +117,7 @@ def _polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, A: 
             return best, used, int(inside.sum())
         keep = inl.ravel() > 0
         pts3, pts2 = pts3[keep], pts2[keep]
-        # IPPE afresh (not LM from the pose: a wrong tilt is the local minimum LM would keep), then LM
+        # IPPE afresh unless the pose's tilt is known (LM from a wrong tilt would keep it), then LM
         start = (solve_pnp(pts3, pts2, camera.K) or best) if afresh else best
         rvec, tvec = cv2.solvePnPRefineLM(pts3, pts2, camera.K, None, cv2.Rodrigues(start.R)[0],
                                           start.t.reshape(3, 1).astype(np.float64).copy())
