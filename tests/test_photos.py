@@ -151,7 +151,8 @@ def test_label_cli_writes_coco_and_split(photo_dir, tmp_path):
 
 def test_zoom_recording_has_exact_ground_truth_and_is_tracked(photo_dir, tmp_path):
     """A zoom into a photo: the corners found in its frames lie where each frame's own camera and
-    pose put them, the visible fraction falls to about a quarter, and perfect heatmaps track it."""
+    pose put them, the visible fraction falls to about a quarter, and perfect heatmaps and the
+    default networks track it."""
     from oovpipe.io.mcap_source import McapSource
 
     rec = tmp_path / "zoom.mcap"
@@ -177,6 +178,11 @@ def test_zoom_recording_has_exact_ground_truth_and_is_tracked(photo_dir, tmp_pat
     assert checked >= 2
     out = tmp_path / "summary.json"
     r = run_cli("track", rec, "--oracle", "--no-log", "--summary-json", out)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(out.read_text())
+    assert summary["all"]["tracked"] >= 0.95, summary["all"]
+    # and by default, the shipped networks: into the close-up the board's own corners carry it
+    r = run_cli("track", rec, "--no-log", "--summary-json", out)
     assert r.returncode == 0, r.stderr
     summary = json.loads(out.read_text())
     assert summary["all"]["tracked"] >= 0.95, summary["all"]

@@ -26,7 +26,7 @@ from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
 from oovpipe.pose.optimiser import OptimiserConfig, refine
 from oovpipe.pose.pnp import PnPConfig, is_planar, other_tilts, pose_from_heatmaps
-from oovpipe.pose.symmetry import symmetrized
+from oovpipe.pose.symmetry import appearance_match, symmetrized
 from oovpipe.pose.target import MIN_CORNERS, corner_follow, corner_polish
 
 WEIGHTINGS = ("sum", "loglik")
@@ -185,15 +185,21 @@ class ParticleFilter:
             self._shift_cloud(pose, best)
         return best
 
-    def _redetect(self, frame: Frame, heat: Heatmaps, pose: Pose | None, score: float) -> tuple[Pose, float] | None:
+    def _redetect(self, frame: Frame, heat: Heatmaps, pose: Pose | None, score: float,
+                  on_corners_now: bool = False) -> tuple[Pose, float] | None:
         """PnP on the peaks of ``heat``; when its pose scores at least twice ``score`` (and above
         ``lost_score``), and for a target rests on its corners, the particles are spread around
-        it: (pose, score), else None."""
+        it: (pose, score), else None. ``on_corners_now``: ``pose`` rests on the corners too (the
+        heatmaps fade in an approach, or the frame jumped to another view): the image must then
+        look more like the candidate (a lattice turned or shifted also rests on corners)."""
         cand, extras = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), prefer=pose, image=frame.image)
         on_corners = extras.get("corners", 0) >= MIN_CORNERS
         if cand is None or (self.corners and not on_corners):   # a target in view shows its corners
             return None
         if self._score(heat, cand) < max(2 * score, self.cfg.lost_score):
+            return None
+        if on_corners_now and pose is not None and (appearance_match(frame.image, self.camera, self.obj, cand)
+                                                    <= appearance_match(frame.image, self.camera, self.obj, pose)):
             return None
         self._spread(cand, self.cfg.init_trans, self.cfg.init_rot_deg)
         cand = self._refine(heat, cand) if self.refine and not on_corners else cand
@@ -216,12 +222,14 @@ class ParticleFilter:
     def _on_corners(self, frame: Frame, pose: Pose, reinit: bool) -> tuple[Pose, bool]:
         """(the estimate polished on a chessboard target's corners, whether it rests on them).
         After a frame that rested on them, the polish starts from that frame's pose: the
-        heatmaps of a periodic pattern in a close-up can put the estimate a square off."""
+        heatmaps of a periodic pattern in a close-up can put the estimate a square off. Else the
+        pixels pick among the polished pose, its twin and their shifts by a square, which rest
+        on the same corners (once: the next frames follow)."""
         if self.locked and not reinit and self.last is not None:
             followed, used = corner_follow(frame.image, self.camera, self.obj, self.last)
             if used >= MIN_CORNERS:
                 return followed, True
-        polished, used = corner_polish(frame.image, self.camera, self.obj, pose, twins=False)
+        polished, used = corner_polish(frame.image, self.camera, self.obj, pose)
         return polished, used >= MIN_CORNERS
 
     def _score(self, heat: Heatmaps, pose: Pose) -> float:
@@ -272,7 +280,7 @@ class ParticleFilter:
         if not reinit and ((score < self.cfg.lost_score and not locked) or (recent is not None and score < self.cfg.collapse * recent)):
             # the score collapsed: the camera may have jumped (a cut, the next photo); PnP on this
             # frame's peaks re-detects the object, taken when it explains the heatmaps clearly better
-            found = self._redetect(frame, heat, pose, score)
+            found = self._redetect(frame, heat, pose, score, locked)
             if found is None:
                 collapsed = True
             else:
