@@ -276,8 +276,11 @@ class ParticleFilter:
         score = self._score(heat, pose)
         jumped = collapsed = False
         recent = np.median(self.scores) if self.scores else None
-        # a pose on the target's own corners stands, however the heatmaps score it
-        if not reinit and ((score < self.cfg.lost_score and not locked) or (recent is not None and score < self.cfg.collapse * recent)):
+        # a pose on the target's own corners stands while the heatmaps fade (an approach), and is
+        # questioned only when they no longer see the object there at all (a jump to another view)
+        weak = score < self.cfg.lost_score
+        fell = recent is not None and score < self.cfg.collapse * recent
+        if not reinit and (weak or fell) and (not locked or weak):
             # the score collapsed: the camera may have jumped (a cut, the next photo); PnP on this
             # frame's peaks re-detects the object, taken when it explains the heatmaps clearly better
             found = self._redetect(frame, heat, pose, score, locked)
