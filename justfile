@@ -117,6 +117,11 @@ bench:
     {{bin}}python benchmarks/track.py
     {{bin}}python benchmarks/train_step.py
 
+# the chessboard on real photos (not in the repository): compare --photos --polish, the photos as one
+# recording, and an approach zoomed into each photo, all tracked by default; prints JSON
+bench-real-photos photos calib:
+    {{bin}}python benchmarks/real_photos.py --photos {{photos}} --calib {{calib}} --models s0.5 --zooms 13
+
 # chessboard (9 points, a planar printed target): s0.5 and s1 from scratch side by side on the 2
 # cores, on synthetic renders only, with a real camera's look on every sample (--camera-look)
 chess := "--full-views 6000 --close-fraction 0.5 --threads 1 --camera-look --val-every 500"
