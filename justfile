@@ -117,8 +117,8 @@ bench:
     {{bin}}python benchmarks/track.py
     {{bin}}python benchmarks/train_step.py
 
-# the chessboard on real photos (not in the repository): compare --photos --polish, the photos as one
-# recording, and an approach zoomed into each photo, all tracked by default; prints JSON
+# (compare --photos --polish, the photos as one recording, and a zoom into each photo tracked by default)
+# the chessboard's real-photo figures as JSON, from photos that are not in the repository
 bench-real-photos photos calib:
     {{bin}}python benchmarks/real_photos.py --photos {{photos}} --calib {{calib}} --models s0.5 --zooms 13
 
