@@ -186,17 +186,17 @@ class ParticleFilter:
         return best
 
     def _redetect(self, frame: Frame, heat: Heatmaps, pose: Pose | None, score: float,
-                  on_corners_now: bool = False) -> tuple[Pose, float] | None:
-        """PnP on the peaks of ``heat``; when its pose scores at least twice ``score`` (and above
-        ``lost_score``), and for a target rests on its corners, the particles are spread around
-        it: (pose, score), else None. ``on_corners_now``: ``pose`` rests on the corners too (the
+                  on_corners_now: bool = False, margin: float = 2.0) -> tuple[Pose, float] | None:
+        """PnP on the peaks of ``heat``; when its pose scores at least ``margin`` times ``score``
+        (and above ``lost_score``), and for a target rests on its corners, the particles are
+        spread around it: (pose, score), else None. ``on_corners_now``: ``pose`` rests on the corners too (the
         heatmaps fade in an approach, or the frame jumped to another view): the image must then
         look more like the candidate (a lattice turned or shifted also rests on corners)."""
         cand, extras = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), prefer=pose, image=frame.image)
         on_corners = extras.get("corners", 0) >= MIN_CORNERS
         if cand is None or (self.corners and not on_corners):   # a target in view shows its corners
             return None
-        if self._score(heat, cand) < max(2 * score, self.cfg.lost_score):
+        if self._score(heat, cand) < max(margin * score, self.cfg.lost_score):
             return None
         if on_corners_now and pose is not None and (appearance_match(frame.image, self.camera, self.obj, cand)
                                                     <= appearance_match(frame.image, self.camera, self.obj, pose)):
@@ -280,10 +280,11 @@ class ParticleFilter:
         # questioned only when they no longer see the object there at all (a jump to another view)
         weak = score < self.cfg.lost_score
         fell = recent is not None and score < self.cfg.collapse * recent
-        if not reinit and (weak or fell) and (not locked or weak):
+        unlocked = self.locked and not locked   # the corners followed so far are not there: a jump?
+        if not reinit and ((weak or fell) and (not locked or weak) or unlocked):
             # the score collapsed: the camera may have jumped (a cut, the next photo); PnP on this
             # frame's peaks re-detects the object, taken when it explains the heatmaps clearly better
-            found = self._redetect(frame, heat, pose, score, locked)
+            found = self._redetect(frame, heat, pose, score, locked, margin=1.0 if unlocked else 2.0)
             if found is None:
                 collapsed = True
             else:
