@@ -281,7 +281,7 @@ class ParticleFilter:
         weak = score < self.cfg.lost_score
         fell = recent is not None and score < self.cfg.collapse * recent
         unlocked = self.locked and not locked   # the corners followed so far are not there: a jump?
-        if not reinit and ((weak or fell) and (not locked or weak) or unlocked):
+        if not reinit and (weak or unlocked or (fell and not locked)):
             # the score collapsed: the camera may have jumped (a cut, the next photo); PnP on this
             # frame's peaks re-detects the object, taken when it explains the heatmaps clearly better
             found = self._redetect(frame, heat, pose, score, locked, margin=1.0 if unlocked else 2.0)

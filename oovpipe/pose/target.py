@@ -20,17 +20,16 @@ FOUND_SHARE = 0.5   # a pose rests on the corners when this share of those it pu
 
 
 def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose | None,
-                  A: np.ndarray | None = None, rounds: int = 3, twins: bool = True) -> tuple[Pose | None, int]:
+                  A: np.ndarray | None = None, rounds: int = 3) -> tuple[Pose | None, int]:
     """(``pose`` refined on the target's inner corners found in ``image`` (``camera``'s frame, or
-    its crop by the affine ``A``), how many corners it rests on: 0 unless ``FOUND_SHARE`` of those
-    it puts in the image are found); (``pose``, 0) when the object has no target or too few
-    corners are found. ``twins`` (a single view): its twin is polished too, and of the result,
-    its twin and both shifted by a square (which rest on the same corners) the pixels pick one
-    (``appearance_match``); a tracker, whose estimate knows where it is, passes False."""
+    its crop by the affine ``A``), how many corners it rests on (``_resting``)); (``pose``, 0)
+    when the object has no target or too few corners are found. Its twin is polished too, and of
+    the result, its twin and both shifted by a square (which rest on the same corners) the pixels
+    pick one (``appearance_match``)."""
     if pose is None or obj.target_corners is None:
         return pose, 0
     tries = [pose] + other_tilts(camera, obj, pose)   # a board's tilt is what nine peaks fix worst
-    if obj.symmetry is not None and twins:
+    if obj.symmetry is not None:
         from oovpipe.pose.symmetry import twin
 
         tries += [twin(p, obj) for p in tries]
@@ -38,29 +37,31 @@ def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
     best, used, inside = max(polished, key=lambda r: r[1])
     if used < MIN_CORNERS:
         return pose, 0
-    used = used if used >= FOUND_SHARE * inside else 0
-    if not twins and obj.symmetry is not None:
-        from oovpipe.pose.symmetry import nearer
+    # the grid shifted by a square, and the twin, rest on the same corners: the pixels decide
+    from oovpipe.pose.symmetry import appearance_match, twin
 
-        best = nearer(best, obj, pose)
-    if twins:   # the grid shifted by a square, and the twin, rest on the same corners: the pixels decide
-        from oovpipe.pose.symmetry import appearance_match, twin
-
-        q = obj.target_square
-        cands = [best.compose(Pose(np.eye(3), np.array([dx * q, dy * q, 0.0]))) for dx in (-1, 0, 1) for dy in (-1, 0, 1)]
-        if obj.symmetry is not None:
-            cands += [twin(c, obj) for c in cands]
-        best = max(cands, key=lambda c: appearance_match(image, camera, obj, c, A))
-    return best, used
+    q = obj.target_square
+    cands = [best.compose(Pose(np.eye(3), np.array([dx * q, dy * q, 0.0]))) for dx in (-1, 0, 1) for dy in (-1, 0, 1)]
+    if obj.symmetry is not None:
+        cands += [twin(c, obj) for c in cands]
+    best = max(cands, key=lambda c: appearance_match(image, camera, obj, c, A))
+    return best, _resting(used, inside)
 
 
 def corner_follow(image: np.ndarray, camera: Camera, obj: ObjectModel, previous: Pose,
                   rounds: int = 3) -> tuple[Pose, int]:
     """A tracker's polish from the previous frame's pose, which rested on the corners: (the pose
-    on this frame's corners, how many). A board cannot move by a square between frames, while an
-    estimate from heatmaps of a periodic pattern seen in part can sit a square off."""
+    on this frame's corners, how many it rests on (``_resting``)). A board cannot move by a
+    square between frames, while an estimate from heatmaps of a periodic pattern seen in part can
+    sit a square off."""
     pose, used, inside = _polish(image, camera, obj, previous, None, rounds, afresh=False)
-    return pose, used if used >= max(MIN_CORNERS, FOUND_SHARE * inside) else 0
+    return pose, _resting(used, inside)
+
+
+def _resting(used: int, inside: int) -> int:
+    """``used`` corners when a pose rests on them (at least ``MIN_CORNERS``, and ``FOUND_SHARE`` of
+    the ``inside`` ones it puts in the image), else 0."""
+    return used if used >= max(MIN_CORNERS, FOUND_SHARE * inside) else 0
 
 
 def native_view(photo: np.ndarray, A: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
