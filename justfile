@@ -115,7 +115,13 @@ bench:
     {{bin}}python benchmarks/render.py
     {{bin}}python benchmarks/inference.py
     {{bin}}python benchmarks/track.py
+    {{bin}}python benchmarks/pose_stage.py
     {{bin}}python benchmarks/train_step.py
+
+# the pose stage against another checkout's (e.g. `git worktree add /tmp/before COMMIT`), pass for pass in one process
+bench-pose-against dir:
+    {{bin}}python benchmarks/pose_stage.py --against {{dir}}
+    {{bin}}python benchmarks/pose_stage.py --against {{dir}} --no-refine
 
 # (compare --photos --polish, the photos as one recording, and a zoom into each photo tracked by default)
 # the chessboard's real-photo figures as JSON, from photos that are not in the repository

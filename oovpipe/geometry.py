@@ -104,22 +104,25 @@ def project(camera: Camera, pose: Pose, pts_obj: np.ndarray) -> np.ndarray:
     return uv @ camera.K[:2, :2].T + camera.K[:2, 2]
 
 
-def project_batch(K: np.ndarray, R: np.ndarray, t: np.ndarray, pts_obj: np.ndarray,
-                  return_depth: bool = False):
-    """Vectorised projection of P poses. R: [P x 3 x 3], t: [P x 3], pts: [n x 3] -> [P x n x 2]
-    (and the camera-frame depths [P x n] with ``return_depth``)."""
+def rays_batch(R: np.ndarray, t: np.ndarray, pts_obj: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The points of P poses on the normalised image plane: (X/Z, Y/Z, Z), each [P x n], for
+    R [P x 3 x 3], t [P x 3], pts [n x 3] (the depth kept away from 0)."""
     P, n = len(R), len(pts_obj)
     # one [3P x 3] @ [3 x n] product instead of P small ones: rows x, y, z of every pose's points
     pc = (R.reshape(3 * P, 3) @ pts_obj.T).reshape(P, 3, n) + t[:, :, None]
     iz = 1.0 / np.maximum(pc[:, 2], 1e-6)
-    uv = np.empty((P, n, 2))
-    np.multiply(pc[:, 0], iz, out=uv[..., 0])
-    np.multiply(pc[:, 1], iz, out=uv[..., 1])
-    if K[0, 1] != 0:   # skew
-        uv[..., 0] += (K[0, 1] / K[0, 0]) * uv[..., 1]
-    uv *= (K[0, 0], K[1, 1])
-    uv += K[:2, 2]
-    return (uv, pc[:, 2]) if return_depth else uv
+    return pc[:, 0] * iz, pc[:, 1] * iz, pc[:, 2]
+
+
+def project_batch(K: np.ndarray, R: np.ndarray, t: np.ndarray, pts_obj: np.ndarray,
+                  return_depth: bool = False):
+    """Vectorised projection of P poses. R: [P x 3 x 3], t: [P x 3], pts: [n x 3] -> [P x n x 2]
+    (and the camera-frame depths [P x n] with ``return_depth``)."""
+    x, y, z = rays_batch(R, t, pts_obj)
+    uv = np.empty(x.shape + (2,))
+    uv[..., 0] = K[0, 0] * x + K[0, 1] * y + K[0, 2]
+    uv[..., 1] = K[1, 1] * y + K[1, 2]
+    return (uv, z) if return_depth else uv
 
 
 # ---- eq. 2 label scaling, between network-input pixels (N x N) and heatmap pixels (M x M) ----
@@ -203,12 +206,14 @@ def pose_error(est: Pose, gt: Pose, camera: Camera, pts_obj: np.ndarray) -> Pose
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton products a * b of xyzw quaternions [..., 4] (the rotation b, then a)."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 1] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 2] = aw * bz + ax * by - ay * bx + az * bw
+    out[..., 3] = aw * bw - ax * bx - ay * by - az * bz
+    return out
 
 
 def quat_from_rotvec(v: np.ndarray) -> np.ndarray:
@@ -250,7 +255,7 @@ def rotvec_from_matrix(R: np.ndarray) -> np.ndarray:
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """xyzw quaternions [..., 4] (normalised here) -> rotation matrices [..., 3, 3]."""
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = np.moveaxis(q, -1, 0)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     xx, yy, zz, xy, xz, yz, xw, yw, zw = x * x, y * y, z * z, x * y, x * z, y * z, x * w, y * w, z * w
     R = np.empty(q.shape[:-1] + (3, 3))
     R[..., 0, 0], R[..., 0, 1], R[..., 0, 2] = 1 - 2 * (yy + zz), 2 * (xy - zw), 2 * (xz + yw)

@@ -437,3 +437,31 @@ def test_the_presets_s1_steps_aside_where_it_is_of_another_object(tiny_model, ti
     assert h.in_view is None and h.label == "s0.5"
     with pytest.raises(UserError, match="keypoints"):
         HeatmapperChoice(in_view_model="s1").build(chair, SwitchingConfig(), models_dir=models)
+
+
+def test_windowed_cost_is_the_whole_maps_cost(clip):
+    """A refine's cost images made only around the keypoints (``around``) give the cost, gradient
+    and Hessian of the whole maps' cost images, on blurred and unblurred maps, with points on and
+    off the canvas; a pose whose projections leave the windows falls back to the whole maps."""
+    from oovpipe.pose.optimiser import PoseCost
+
+    obj = load_object("chair")
+    rng = np.random.default_rng(3)
+    for f in clip[::15]:
+        heat = OracleHeatmapper(obj)(f)
+        heat = Heatmaps(heat.maps * rng.uniform(0.3, 1.0, (len(heat.maps), 1, 1)).astype(np.float32)
+                        + rng.uniform(0, 0.02, heat.maps.shape).astype(np.float32), heat.s, heat.N, heat.A)
+        for sigma in (0.0, 1.0, 1.5):
+            whole = PoseCost(heat, f.camera, obj, sigma, 1e-2)
+            windows = PoseCost(heat, f.camera, obj, sigma, 1e-2, around=f.gt)
+            assert windows.origin is not None
+            for _ in range(3):
+                p = whole.pose_at(f.gt, rng.normal(0, [0.01] * 3 + [0.005] * 3))
+                (c0, g0, H0), (c1, g1, H1) = whole.derivatives(p), windows.derivatives(p)
+                assert abs(c0 - c1) < 1e-4 * abs(c0)
+                assert np.allclose(g1, g0, rtol=1e-3, atol=1e-3 * np.abs(g0).max())
+                assert np.allclose(H1, H0, rtol=1e-3, atol=1e-3 * np.abs(H0).max())
+            assert windows.origin is not None   # nearby poses stay in the windows
+            far = whole.pose_at(f.gt, np.r_[0.3, 0, 0, 0.4, 0, 0])
+            assert abs(windows.cost(far) - whole.cost(far)) < 1e-4 * abs(whole.cost(far))
+            assert windows.origin is None       # ... and a far one takes the whole maps

@@ -27,16 +27,31 @@ def bilinear(padded: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Bilinear values of framed map i (``padded_maps``) at heatmap px (x, y) [..., n]: a point off
     the map (or NaN) reads the frame, and one within a pixel of its edge a blend of both."""
     n, Mp = padded.shape[0], padded.shape[-1]
-    x = np.fmax(np.fmin(x + 1.0, Mp - 1.0), 0.0)   # in framed px; fmin/fmax send NaN to the frame
-    y = np.fmax(np.fmin(y + 1.0, Mp - 1.0), 0.0)
+    # in place where it can be: on a thousand particles the temporaries are most of the time
+    x = np.add(x, 1.0, dtype=np.float64)   # in framed px; fmin/fmax send NaN to the frame
+    np.fmax(np.fmin(x, Mp - 1.0, out=x), 0.0, out=x)
+    y = np.add(y, 1.0, dtype=np.float64)
+    np.fmax(np.fmin(y, Mp - 1.0, out=y), 0.0, out=y)
     x0 = np.minimum(x.astype(np.intp), Mp - 2)
     y0 = np.minimum(y.astype(np.intp), Mp - 2)
-    fx, fy = x - x0, y - y0
-    idx = y0 * Mp + x0 + np.arange(n) * (Mp * Mp)
+    fx, fy = np.subtract(x, x0, out=x), np.subtract(y, y0, out=y)
+    idx = y0
+    idx *= Mp
+    idx += x0 + np.arange(n) * (Mp * Mp)
     flat = padded.reshape(-1)
-    v00, v01, v10, v11 = flat[idx], flat[idx + 1], flat[idx + Mp], flat[idx + Mp + 1]
-    top = v00 + fx * (v01 - v00)
-    return top + fy * (v10 + fx * (v11 - v10) - top)
+    v00, v01 = flat[idx], flat[idx + 1]
+    idx += Mp
+    v10, v11 = flat[idx], flat[idx + 1]
+    v01 -= v00
+    top = fx * v01
+    top += v00
+    v11 -= v10
+    out = fx * v11
+    out += v10
+    out -= top
+    out *= fy
+    out += top
+    return out
 
 
 @dataclass(frozen=True)
@@ -70,12 +85,33 @@ class Heatmaps:
         """Bilinear values of map i at point i. ``pts_frame``: [P x n x 2] -> [P x n]; off-map
         points read 0, or ``off[i]`` for map i when given ([n]: what an off-canvas point is worth).
         ``maps``: other images on the same grid [n x M x M] (e.g. cost images) instead of the heatmaps."""
+        if maps is None and off is None and "_padded_zero" not in self.__dict__ and np.size(pts_frame) <= 128:
+            return self._sample_few(np.asarray(pts_frame, float))   # a pose's score: no framed copy of the maps
         if maps is None:
             padded = self._padded_off if off is not None and off is self._off else (
                 self._padded_zero if off is None else padded_maps(self.maps, off))
         else:
             padded = padded_maps(maps, off)
         return self.sample_padded(pts_frame, padded)
+
+    def _sample_few(self, p: np.ndarray) -> np.ndarray:
+        """``sample`` of a few points off a map reading 0, from the maps themselves: the values
+        ``bilinear`` reads from ``_padded_zero``, without framing every map for them."""
+        (a, b, c), (d, e, f) = self._frame_to_heatmap
+        n, M = self.maps.shape[0], self.M
+        x = np.fmax(np.fmin(a * p[..., 0] + b * p[..., 1] + c + 1.0, M + 1.0), 0.0)
+        y = np.fmax(np.fmin(d * p[..., 0] + e * p[..., 1] + f + 1.0, M + 1.0), 0.0)
+        x0, y0 = np.minimum(x.astype(np.intp), M), np.minimum(y.astype(np.intp), M)
+        fx, fy = x - x0, y - y0
+        i = np.broadcast_to(np.arange(n), x0.shape)
+
+        def at(cx, cy):   # framed cell (cx, cy): map pixel (cx - 1, cy - 1), 0 in the frame
+            inside = (cx >= 1) & (cx <= M) & (cy >= 1) & (cy <= M)
+            return np.where(inside, self.maps[i, np.clip(cy - 1, 0, M - 1), np.clip(cx - 1, 0, M - 1)], np.float32(0))
+
+        v00, v01, v10, v11 = at(x0, y0), at(x0 + 1, y0), at(x0, y0 + 1), at(x0 + 1, y0 + 1)
+        top = v00 + fx * (v01 - v00)
+        return top + fy * (v10 + fx * (v11 - v10) - top)
 
     def sample_padded(self, pts_frame: np.ndarray, padded: np.ndarray) -> np.ndarray:
         """``sample`` on maps already framed by ``padded_maps`` (for many samples of one cost)."""
@@ -99,6 +135,18 @@ class Heatmaps:
         if not self.support:
             return h
         return np.concatenate([h, *(w * m.evidence(pts_frame, off_canvas) for m, w in self.support)], axis=-1)
+
+    def evidence_of_rays(self, K: np.ndarray, x: np.ndarray, y: np.ndarray, off_canvas: bool = True) -> np.ndarray:
+        """``evidence`` of the points K (x, y, 1) [P x n] given on the normalised image plane
+        (``geometry.rays_batch``): the camera and the frame-to-heatmap affine applied as one."""
+        L = self._frame_to_heatmap
+        H = L[:, :2] @ K[:2, :2]
+        o = L[:, :2] @ K[:2, 2] + L[:, 2]
+        h = bilinear(self._padded_off if off_canvas else self._padded_zero,
+                     H[0, 0] * x + H[0, 1] * y + o[0], H[1, 0] * x + H[1, 1] * y + o[1])
+        if not self.support:
+            return h
+        return np.concatenate([h, *(w * m.evidence_of_rays(K, x, y, off_canvas) for m, w in self.support)], axis=-1)
 
     def off_canvas(self) -> np.ndarray:
         """[n]: how much each map says its point lies off the canvas, 1 - its maximum. The labels

@@ -7,6 +7,7 @@ log 2 above a perfect hit: one wrong or missing mode cannot drag the pose."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -14,7 +15,7 @@ import numpy as np
 
 from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose, project, quat_from_rotvec, quat_to_matrix
-from oovpipe.heatmaps.base import Heatmaps, padded_maps
+from oovpipe.heatmaps.base import Heatmaps, bilinear, padded_maps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
@@ -72,24 +73,87 @@ class PoseCost:
     projection Jacobian."""
 
     def __init__(self, heat: Heatmaps, camera: Camera, obj: ObjectModel, sigma: float, eps: float,
-                 off_canvas: bool = True):
+                 off_canvas: bool = True, around: Pose | None = None):
         p_off = heat.off_canvas() if off_canvas else None
         factor = max(1, int(sigma // 2))
         heat = downsampled(heat, factor)
         self.heat, self.K, self.obj = heat, camera.K, obj
-        C = cost_images(heat.maps, sigma / factor, eps, on=None if p_off is None else 1 - p_off)
-        self.cmax = C.max(axis=(1, 2))
-        # cost minus its maximum, so that off the map it reads 0, i.e. the map's highest cost;
-        # with ``off_canvas``, off the map reads -log of the map's off-canvas probability spread
-        # over one canvas area instead (a weak map: cheap off the canvas)
-        self.C = C - self.cmax[:, None, None]
-        self.off = None if p_off is None else -np.log(p_off / heat.M**2 + eps) - self.cmax
-        self.Cp = padded_maps(self.C, self.off)   # framed once for the many samples of this cost
+        self.sigma, self.eps, self.p_off = sigma / factor, eps, p_off
         self.G = heat.s * heat.M / heat.N * heat.A[:, :2]  # d(heatmap px) / d(frame px)
         # the derivative stencil: heatmap-px offsets, as frame-px offsets for Heatmaps.sample
         self.offsets = _STENCIL @ np.linalg.inv(self.G).T
         self.lever = obj.keypoints - obj.centre
         self._dt = np.eye(3) * obj.diameter                       # d(X)/d(translation in diameters)
+        self.origin = None
+        if around is not None and p_off is not None:
+            self._windows(around)
+        else:
+            self._full()
+
+    def _full(self) -> None:
+        """The cost images of the whole maps, framed (``Cp``) for ``Heatmaps.sample_padded``."""
+        C = cost_images(self.heat.maps, self.sigma, self.eps, on=None if self.p_off is None else 1 - self.p_off)
+        if self.p_off is None:
+            # cost minus its maximum, so that off the map it reads 0, i.e. the map's highest cost
+            self.cmax = C.max(axis=(1, 2))
+            C, self.off = C - self.cmax[:, None, None], None
+        else:
+            # off the map reads -log of the map's off-canvas probability spread over one canvas
+            # area (a weak map: cheap off the canvas)
+            self.cmax, self.off = np.zeros(len(C)), self._off_cost()
+        self.Cp = padded_maps(C, self.off)   # framed once for the many samples of this cost
+        self.origin = None
+
+    def _off_cost(self) -> np.ndarray:
+        return (-np.log(self.p_off / self.heat.M**2 + self.eps)).astype(np.float32)
+
+    def _windows(self, around: Pose) -> None:
+        """The cost images only in a ``WINDOW``-px square of each framed map around its keypoint's
+        projection under ``around``: a refine from there samples little else, and a tenth of
+        the pixels to blur and take the log of is most of its time. A sample outside its square
+        turns this cost into the whole maps' (``_full``), so the values are those of ``_full``."""
+        heat, n = self.heat, len(self.heat.maps)
+        M, W, r = heat.M, min(WINDOW, heat.M + 2), _blur_radius(self.sigma)
+        _, _, uv = self._project(around)
+        xf, yf, x0, y0 = self._framed(uv)
+        ox = np.clip(x0 - (W - 2) // 2, 0, M + 2 - W)
+        oy = np.clip(y0 - (W - 2) // 2, 0, M + 2 - W)
+        sums = _blurred_sums(heat.maps, self.sigma)
+        on = (1 - self.p_off).astype(np.float32)
+        Cp = np.empty((n, W, W), np.float32)
+        Cp[:] = self._off_cost()[:, None, None]
+        for i in range(n):   # rows / columns [a, b) of map i in the window, blurred from [a - r, b + r)
+            (ra, rb), (ca, cb) = ((max(o - 1, 0), min(o - 1 + W, M)) for o in (oy[i], ox[i]))
+            if ra >= rb or ca >= cb:
+                continue
+            pa, pb, qa, qb = max(ra - r, 0), min(rb + r, M), max(ca - r, 0), min(cb + r, M)
+            m = heat.maps[i, pa:pb, qa:qb].astype(np.float32, copy=False)
+            if self.sigma > 0:
+                m = cv2.GaussianBlur(m, (2 * r + 1, 2 * r + 1), self.sigma)
+            m = m[ra - pa:rb - pa, ca - qa:cb - qa] / np.maximum(sums[i], np.float32(1e-12)) * on[i]
+            Cp[i, ra + 1 - oy[i]:rb + 1 - oy[i], ca + 1 - ox[i]:cb + 1 - ox[i]] = -np.log(m + self.eps)
+        self.cmax, self.Cp, self.origin = np.zeros(n), Cp, (ox, oy)
+
+    def _framed(self, uv: np.ndarray):
+        """Frame px [..., n, 2] -> framed heatmap px (clamped as ``bilinear`` does) and their cells."""
+        (a, b, c), (d, e, f) = self.heat._frame_to_heatmap
+        x, y = uv[..., 0], uv[..., 1]
+        Mp = self.heat.M + 2
+        xf = np.fmax(np.fmin(a * x + b * y + c + 1.0, Mp - 1.0), 0.0)
+        yf = np.fmax(np.fmin(d * x + e * y + f + 1.0, Mp - 1.0), 0.0)
+        return xf, yf, np.minimum(xf.astype(np.intp), Mp - 2), np.minimum(yf.astype(np.intp), Mp - 2)
+
+    def _sample(self, uv: np.ndarray) -> np.ndarray:
+        """The cost at frame px [..., n, 2]: from the windows while every sample is inside its own."""
+        if self.origin is None:
+            return self.heat.sample_padded(uv, self.Cp)
+        ox, oy = self.origin
+        xf, yf, x0, y0 = self._framed(uv)
+        W = self.Cp.shape[-1]
+        if ((x0 < ox) | (x0 > ox + W - 2) | (y0 < oy) | (y0 > oy + W - 2)).any():
+            self._full()
+            return self.heat.sample_padded(uv, self.Cp)
+        return bilinear(self.Cp, xf - ox - 1.0, yf - oy - 1.0)
 
     def pose_at(self, base: Pose, x: np.ndarray) -> Pose:
         c, d = self.obj.centre, self.obj.diameter
@@ -106,7 +170,7 @@ class PoseCost:
 
     def cost(self, pose: Pose) -> float:
         _, _, uv = self._project(pose)
-        return float((self.heat.sample_padded(uv[None], self.Cp)[0] + self.cmax).sum())
+        return float((self._sample(uv[None])[0] + self.cmax).sum())
 
     def derivatives(self, pose: Pose) -> tuple[float, np.ndarray, np.ndarray]:
         """(Phi, gradient [6], PSD Hessian approximation [6 x 6]) at ``pose`` (x = 0)."""
@@ -114,7 +178,7 @@ class PoseCost:
         # Bilinear interpolation commutes with shifts, so central differences of the sampled cost
         # at +-1 and +-2 heatmap px are exactly the sampled np.gradient images (first and
         # second derivatives), without differentiating whole maps.
-        v = self.heat.sample_padded(uv[None] + self.offsets[:, None], self.Cp)   # [13 x n]
+        v = self._sample(uv[None] + self.offsets[:, None])   # [13 x n]
         c0 = v[0]
         gx, gy = (v[1] - v[2]) / 2, (v[3] - v[4]) / 2
         gxx, gyy = (v[5] - 2 * c0 + v[6]) / 4, (v[7] - 2 * c0 + v[8]) / 4
@@ -150,6 +214,35 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return S
 
 
+WINDOW = 40   # framed heatmap px of each map's square in ``PoseCost._windows``
+
+
+def _blur_radius(sigma: float) -> int:
+    """The kernel radius OpenCV's ``GaussianBlur`` picks for a float image (ksize 0)."""
+    return 0 if sigma <= 0 else (int(np.round(sigma * 8 + 1)) | 1) // 2
+
+
+@functools.lru_cache(maxsize=8)
+def _blur_weights(M: int, sigma: float) -> np.ndarray:
+    """[M x M]: how much each pixel adds to the sum of its map blurred as ``cost_images`` blurs
+    (the border reflected, 101), so that a map's blurred sum needs no blurred map."""
+    r = _blur_radius(sigma)
+    if r == 0:
+        return np.ones((M, M))
+    g = cv2.getGaussianKernel(2 * r + 1, sigma, cv2.CV_64F)[:, 0]
+    w = np.zeros(M)
+    for i in range(M):
+        for k in range(-r, r + 1):
+            j = abs(i + k)
+            w[2 * (M - 1) - j if j > M - 1 else j] += g[k + r]
+    return np.outer(w, w)
+
+
+def _blurred_sums(maps: np.ndarray, sigma: float) -> np.ndarray:
+    """[n]: the sum of each map [n x M x M] after ``cost_images``' blur."""
+    return np.einsum("nij,ij->n", maps, _blur_weights(maps.shape[-1], float(sigma))).astype(np.float32)
+
+
 def refine(heat: Heatmaps, camera: Camera, obj: ObjectModel, init: Pose, cfg: OptimiserConfig,
            sigmas: tuple[float, ...] | None = None, prior: np.ndarray | None = None) -> tuple[Pose, float]:
     """Coarse-to-fine minimisation of Phi from ``init`` by damped Newton steps (Levenberg-Marquardt
@@ -161,7 +254,7 @@ def refine(heat: Heatmaps, camera: Camera, obj: ObjectModel, init: Pose, cfg: Op
     p = np.zeros(6) if prior is None else np.asarray(prior, float)
     pose, cost, x = init, np.inf, np.zeros(6)      # x: the summed steps away from init
     for sigma in sigmas or cfg.blur_sigmas:
-        f = PoseCost(heat, camera, obj, sigma * heat.M / 128, cfg.eps, cfg.off_canvas)
+        f = PoseCost(heat, camera, obj, sigma * heat.M / 128, cfg.eps, cfg.off_canvas, around=pose)
         cost, g, H = f.derivatives(pose)
         cost, g, H = cost + 0.5 * p @ x**2, g + p * x, H + np.diag(p)
         lam = 1e-2

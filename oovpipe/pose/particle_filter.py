@@ -19,6 +19,7 @@ from oovpipe.geometry import (
     quat_from_rotvec,
     quat_multiply,
     quat_to_matrix,
+    rays_batch,
     rotvec_from_matrix,
 )
 from oovpipe.heatmaps.base import Heatmaps
@@ -130,8 +131,8 @@ class ParticleFilter:
         self._R, self._R_of = Rn, qn
 
     def _weights(self, heat: Heatmaps) -> np.ndarray:
-        uv, depth = project_batch(self.camera.K, self._rotations(), self.t, self.obj.keypoints, return_depth=True)  # [P x n x 2]
-        h = heat.evidence(uv, self.cfg.off_canvas)   # [P x n], or [P x 2n] with a support
+        x, y, depth = rays_batch(self._rotations(), self.t, self.obj.keypoints)   # [P x n] each
+        h = heat.evidence_of_rays(self.camera.K, x, y, self.cfg.off_canvas)   # [P x n], or [P x 2n] with a support
         behind = (depth <= 0).any(1)
         if self.cfg.weighting == "sum":
             w = h.sum(1) ** self.cfg.power
