@@ -58,7 +58,7 @@ if a.against is not None:
 obj = load_object("chair")
 composed = SwitchingHeatmapper(OnnxHeatmapper("models/chair_s0.5.onnx", threads=2), obj,
                                OnnxHeatmapper("models/chair_s1.onnx", threads=2),
-                               SwitchingConfig("object", obj.in_view_points, 2.0))
+                               SwitchingConfig("object", obj.in_view_points, 2.0, obj.hand_over))
 seen = []
 
 

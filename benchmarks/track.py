@@ -57,7 +57,7 @@ for tracker, refine, crop, second, support, overlap in rows:
                 net.run = (lambda run, net: lambda x: (inputs.append((net, x.copy())), run(x))[1])(net.run, net)
         # as track chooses: 1 thread per network with --overlap and logging, else 2
         main, second = (hm1, in_view1 if second is not None else None) if overlap and log else (hm, in_view if second is not None else None)
-        composed = SwitchingHeatmapper(main, obj, second, SwitchingConfig(crop, obj.in_view_points, support))
+        composed = SwitchingHeatmapper(main, obj, second, SwitchingConfig(crop, obj.in_view_points, support, obj.hand_over))
         settings = {} if refine is None else {"refine": refine}
         with tempfile.TemporaryDirectory() as d:
             sinks = []

@@ -116,12 +116,12 @@ def test_track_takes_the_objects_in_view_points(tiny_rec, tmp_path):
     from importlib import resources
 
     chair = resources.files("oovpipe.objects").joinpath("data/chair.toml").read_text()
+    assert "[tracking]\n" in chair
     j = tmp_path / "s.json"
     counts = {}
     for points in (None, 9):
         toml = tmp_path / f"chair-{points}.toml"
-        toml.write_text(chair.replace("[keypoints]", f"[tracking]\nin_view_points = {points}\n\n[keypoints]", 1)
-                        if points else chair)
+        toml.write_text(chair.replace("[tracking]\n", f"[tracking]\nin_view_points = {points}\n", 1) if points else chair)
         r = runner.invoke(app, ["track", str(tiny_rec), "--object", str(toml), "--oracle", "--in-view-model", "s1",
                                 "--no-log", "--particles", "300", "--summary-json", str(j)])
         assert r.exit_code == 0, r.output

@@ -40,6 +40,8 @@ def test_user_object_with_obj_mesh(tmp_path):
      '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "in_view_points"),
     ('name = "x"\n[tracking]\nin_view_points = "4"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n'
      '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "in_view_points"),
+    ('name = "x"\n[tracking]\nhand_over = -1\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n'
+     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "hand_over"),
     ('name = "x"\ntracking = 3\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n'
      '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "in_view_points"),
 ])

@@ -329,6 +329,16 @@ def test_in_view_model_takes_the_frames_with_enough_keypoints_in_view(clip):
     assert 10 < sum(r.support for r in rs) == summarise(rs)["support_frames"]
     assert len(used) == len(rs) + sum(r.support for r in rs)           # one extra s = 1 call per close-up
     assert summarise(rs)["all"]["tracked"] >= 0.99
+    # with a hand-over band, the frames with exactly in_view_points in view run the in-view network
+    # with the s0.5 maps as support (weight 1); those with more, the in-view one alone
+    used.clear()
+    rs = run_track(clip, composed(spy(OracleHeatmapper(obj, s=0.5)), obj, spy(OracleHeatmapper(obj, s=1.0)),
+                                  in_view_points=4, close_up_weight=2.0, hand_over=1), make_stage("particle", particles=600), obj)
+    inside = [None] + [in_frame(r.pose) for r in rs[:-1]]
+    assert 4 in inside and any(k > 4 for k in inside[1:]) and any(k < 4 for k in inside[1:])
+    assert all((r.in_view_model, r.support) == (k >= 4, k <= 4) for k, r in zip(inside[1:], rs[1:]))
+    assert len(used) == len(rs) + sum(r.support for r in rs)           # one extra call per frame with support
+    assert summarise(rs)["all"]["tracked"] >= 0.99
     # a stage that does not read the support gets none, and the second network does not run for it
     used.clear()
     rs = run_track(clip, composed(spy(OracleHeatmapper(obj, s=0.5)), obj, spy(OracleHeatmapper(obj, s=1.0)),

@@ -34,14 +34,16 @@ class SourceOptions:
 
 @dataclass(frozen=True)
 class SwitchingOptions:
-    """``SwitchingConfig`` with the object's own ``in_view_points`` where None."""
+    """``SwitchingConfig`` with the object's own ``in_view_points`` and ``hand_over`` where None."""
 
     crop: str = "object"
     in_view_points: int | None = None
     close_up_weight: float = 2.0
+    hand_over: int | None = None
 
     def config(self, obj) -> SwitchingConfig:
-        return SwitchingConfig(self.crop, self.in_view_points or obj.in_view_points, self.close_up_weight)
+        return SwitchingConfig(self.crop, self.in_view_points or obj.in_view_points, self.close_up_weight,
+                               obj.hand_over if self.hand_over is None else self.hand_over)
 
 
 @dataclass(frozen=True)
@@ -124,6 +126,10 @@ def track(
         min=0.0, help="Particle tracker, close-ups (fewer than --in-view-points keypoints in the frame): both models "
                       "run, and the in-view model's heatmap values count this many times beside the main one's in the "
                       "particle weights; 0: the main model alone there.")] = 2.0,
+    hand_over: Annotated[int | None, typer.Option(
+        min=0, help="From --in-view-points keypoints in the frame, for this many counts more the main model's heatmaps "
+                    "still weigh beside the in-view model's (default: the object's, [tracking] hand_over in its "
+                    "TOML; the chair 1, others 0).")] = None,
     overlap: Annotated[bool, typer.Option(help="Read the next frame and run its networks, and log to Rerun, in threads "
                                                "beside the pose stage (the next frame's square then comes from the pose "
                                                "one frame older); --no-overlap: one thing at a time.")] = True,
@@ -150,7 +156,7 @@ def track(
     opts = TrackOptions(
         SourceOptions(rec, camera, video, calib, object, record_to, image_topic, max_frames),
         HeatmapperChoice(preset, model, in_view_model, oracle, threads or (1 if overlap and log else 2)),
-        SwitchingOptions(crop, in_view_points, close_up_weight),
+        SwitchingOptions(crop, in_view_points, close_up_weight, hand_over),
         StageOptions(tracker.value, settings, init, overlap),
         SinkOptions(rrd, log, heatmaps, spawn, connect, out_mcap))
     summary = run_track_command(opts, progress)

@@ -26,11 +26,14 @@ class SwitchingConfig:
     """``crop``: the network's input square, ``object`` (around the object under the prior pose, see
     ``object_crop``) or ``centre`` (the fixed centre square); ``in_view_points``: from this many
     keypoints in the frame under the prior pose the in-view network runs alone; ``close_up_weight``:
-    below that both run, the in-view maps counting this many times as support (0: the main alone)."""
+    below that both run, the in-view maps counting this many times as support (0: the main alone);
+    ``hand_over``: from ``in_view_points`` to this many more, the in-view network's maps have the
+    main one's beside them (weight 1), as long as the close-ups have support at all."""
 
     crop: str = "object"
     in_view_points: int = 4
     close_up_weight: float = 2.0
+    hand_over: int = 0
 
     def __post_init__(self):
         if self.crop not in CROPS:
@@ -64,15 +67,20 @@ class SwitchingHeatmapper:
         ahead = prior.apply(kp)[:, 2] > 0   # a point behind the camera is not in view (NaN)
         uv = np.where(ahead[:, None], project(cam, prior, kp), np.nan)
         net, role, support = self.main, "main", None
-        if self.in_view is not None and in_image(uv, cam.width, cam.height).sum() >= self.cfg.in_view_points:
+        in_view = in_image(uv, cam.width, cam.height).sum()
+        weight = self.cfg.close_up_weight
+        if self.in_view is not None and in_view >= self.cfg.in_view_points:
             net, role = self.in_view, "in_view"
-        elif self.in_view is not None and self.cfg.close_up_weight > 0:
+            if in_view < self.cfg.in_view_points + self.cfg.hand_over and weight > 0:
+                support, weight = self.main, 1.0   # just in: the main network's view of the points out of it too
+        elif self.in_view is not None and weight > 0:
             support = self.in_view
         A = object_crop(uv, cam.width, cam.height, net.N, part=role == "in_view") if self.cfg.crop == "object" else None
         heat = replace(net(frame, A), role=role)
         if support is not None:
-            A_s = A if A is None or support.N == net.N else object_crop(uv, cam.width, cam.height, support.N)
-            heat = replace(heat, support=((support(frame, A_s), self.cfg.close_up_weight),))
+            same = A is None or (support.N == net.N and role == "main")
+            A_s = A if same else object_crop(uv, cam.width, cam.height, support.N)
+            heat = replace(heat, support=((support(frame, A_s), weight),))
         return heat
 
     def second_look(self, frame: Frame, heat: Heatmaps) -> Heatmaps | None:

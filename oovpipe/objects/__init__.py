@@ -85,6 +85,9 @@ class ObjectModel:
     # a near-symmetry ([keypoints] symmetric = names): the index of the keypoint each one becomes
     # under it (a chessboard turned by 180 degrees); the pose stages read a point with its twin
     symmetry: tuple[int, ...] | None = None
+    # the in-view network's first counts of keypoints in the frame (from in_view_points on, this
+    # many) that also weigh the main network's maps beside its own ([tracking] hand_over; 0: none)
+    hand_over: int = 0
 
     def target_grid(self) -> np.ndarray:
         """The target's inner corners in the object frame, in ``cv2.findChessboardCorners`` order:
@@ -313,6 +316,9 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
         if any(symmetry[symmetry[i]] != i for i in range(len(symmetry))):
             raise UserError(f"{where}: field 'keypoints.symmetric' must pair keypoints both ways (a with b and b with a)")
     refine = tracking.get("refine") if isinstance(tracking, dict) else None
+    hand_over = tracking.get("hand_over", 0) if isinstance(tracking, dict) else 0
+    if not isinstance(hand_over, int) or isinstance(hand_over, bool) or hand_over < 0:
+        raise UserError(f"{where}: field 'tracking.hand_over' must be a whole number from 0")
     if refine is not None and not isinstance(refine, bool):
         raise UserError(f"{where}: field 'tracking.refine' must be true or false")
     target = data.get("target")
@@ -327,7 +333,7 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
             raise UserError(f"{where}: [target] needs chessboard = [cols, rows] (inner corners, 2 or more) "
                             "and square = side in metres") from None
     return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el, in_view, corners, square, refine,
-                       symmetry)
+                       symmetry, hand_over)
 
 
 BUILTINS = ("chair", "screen", "keyboard", "chessboard")
