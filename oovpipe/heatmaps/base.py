@@ -23,17 +23,26 @@ def padded_maps(maps: np.ndarray, off: np.ndarray | None = None) -> np.ndarray:
     return out
 
 
-def bilinear(padded: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bilinear values of framed map i (``padded_maps``) at heatmap px (x, y) [..., n]: a point off
-    the map (or NaN) reads the frame, and one within a pixel of its edge a blend of both."""
-    n, Mp = padded.shape[0], padded.shape[-1]
-    # in place where it can be: on a thousand particles the temporaries are most of the time
-    x = np.add(x, 1.0, dtype=np.float64)   # in framed px; fmin/fmax send NaN to the frame
+def framed_cells(x: np.ndarray, y: np.ndarray, Mp: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Heatmap px (x, y) [..., n] -> framed px on maps framed to Mp x Mp (``padded_maps``), a point
+    off the map (or NaN) clamped onto the frame, and the cell (x0, y0) whose corner it reads from."""
+    x = np.add(x, 1.0, dtype=np.float64)   # fmin/fmax send NaN to the frame
     np.fmax(np.fmin(x, Mp - 1.0, out=x), 0.0, out=x)
     y = np.add(y, 1.0, dtype=np.float64)
     np.fmax(np.fmin(y, Mp - 1.0, out=y), 0.0, out=y)
-    x0 = np.minimum(x.astype(np.intp), Mp - 2)
-    y0 = np.minimum(y.astype(np.intp), Mp - 2)
+    return x, y, np.minimum(x.astype(np.intp), Mp - 2), np.minimum(y.astype(np.intp), Mp - 2)
+
+
+def bilinear(padded: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear values of framed map i (``padded_maps``) at heatmap px (x, y) [..., n]: a point off
+    the map (or NaN) reads the frame, and one within a pixel of its edge a blend of both."""
+    return bilinear_cells(padded, *framed_cells(x, y, padded.shape[-1]))
+
+
+def bilinear_cells(padded: np.ndarray, x: np.ndarray, y: np.ndarray, x0: np.ndarray, y0: np.ndarray) -> np.ndarray:
+    """``bilinear`` at framed px (x, y) in cells (x0, y0) of ``padded`` (``framed_cells``); x, y and y0
+    are overwritten: on a thousand particles the temporaries are most of the time."""
+    n, Mp = padded.shape[0], padded.shape[-1]
     fx, fy = np.subtract(x, x0, out=x), np.subtract(y, y0, out=y)
     idx = y0
     idx *= Mp
@@ -85,8 +94,6 @@ class Heatmaps:
         """Bilinear values of map i at point i. ``pts_frame``: [P x n x 2] -> [P x n]; off-map
         points read 0, or ``off[i]`` for map i when given ([n]: what an off-canvas point is worth).
         ``maps``: other images on the same grid [n x M x M] (e.g. cost images) instead of the heatmaps."""
-        if maps is None and off is None and "_padded_zero" not in self.__dict__ and np.size(pts_frame) <= 128:
-            return self._sample_few(np.asarray(pts_frame, float))   # a pose's score: no framed copy of the maps
         if maps is None:
             padded = self._padded_off if off is not None and off is self._off else (
                 self._padded_zero if off is None else padded_maps(self.maps, off))
@@ -94,31 +101,16 @@ class Heatmaps:
             padded = padded_maps(maps, off)
         return self.sample_padded(pts_frame, padded)
 
-    def _sample_few(self, p: np.ndarray) -> np.ndarray:
-        """``sample`` of a few points off a map reading 0, from the maps themselves: the values
-        ``bilinear`` reads from ``_padded_zero``, without framing every map for them."""
-        (a, b, c), (d, e, f) = self._frame_to_heatmap
-        n, M = self.maps.shape[0], self.M
-        x = np.fmax(np.fmin(a * p[..., 0] + b * p[..., 1] + c + 1.0, M + 1.0), 0.0)
-        y = np.fmax(np.fmin(d * p[..., 0] + e * p[..., 1] + f + 1.0, M + 1.0), 0.0)
-        x0, y0 = np.minimum(x.astype(np.intp), M), np.minimum(y.astype(np.intp), M)
-        fx, fy = x - x0, y - y0
-        i = np.broadcast_to(np.arange(n), x0.shape)
-
-        def at(cx, cy):   # framed cell (cx, cy): map pixel (cx - 1, cy - 1), 0 in the frame
-            inside = (cx >= 1) & (cx <= M) & (cy >= 1) & (cy <= M)
-            return np.where(inside, self.maps[i, np.clip(cy - 1, 0, M - 1), np.clip(cx - 1, 0, M - 1)], np.float32(0))
-
-        v00, v01, v10, v11 = at(x0, y0), at(x0 + 1, y0), at(x0, y0 + 1), at(x0 + 1, y0 + 1)
-        top = v00 + fx * (v01 - v00)
-        return top + fy * (v10 + fx * (v11 - v10) - top)
-
     def sample_padded(self, pts_frame: np.ndarray, padded: np.ndarray) -> np.ndarray:
         """``sample`` on maps already framed by ``padded_maps`` (for many samples of one cost)."""
+        return bilinear(padded, *self.heatmap_xy(pts_frame))
+
+    def heatmap_xy(self, pts_frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Frame px [..., 2] -> heatmap px (x, y), each [...] (``to_heatmap`` as one affine)."""
         p = np.asarray(pts_frame, float)
         (a, b, c), (d, e, f) = self._frame_to_heatmap
         x, y = p[..., 0], p[..., 1]
-        return bilinear(padded, a * x + b * y + c, d * x + e * y + f)
+        return a * x + b * y + c, d * x + e * y + f
 
     @cached_property
     def _frame_to_heatmap(self) -> np.ndarray:
@@ -131,10 +123,8 @@ class Heatmaps:
         """What the maps say about the points ``pts_frame`` [P x n x 2]: [P x n] values (an
         off-canvas point reads ``off_canvas()`` when asked), and each support term's values times
         its weight beside them, [P x (1 + terms) n]."""
-        h = self.sample_padded(pts_frame, self._padded_off if off_canvas else self._padded_zero)
-        if not self.support:
-            return h
-        return np.concatenate([h, *(w * m.evidence(pts_frame, off_canvas) for m, w in self.support)], axis=-1)
+        p = np.asarray(pts_frame, float)
+        return self.evidence_of_rays(np.eye(3), p[..., 0], p[..., 1], off_canvas)   # frame px: K = I
 
     def evidence_of_rays(self, K: np.ndarray, x: np.ndarray, y: np.ndarray, off_canvas: bool = True) -> np.ndarray:
         """``evidence`` of the points K (x, y, 1) [P x n] given on the normalised image plane

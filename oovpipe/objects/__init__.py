@@ -316,11 +316,11 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
         if any(symmetry[symmetry[i]] != i for i in range(len(symmetry))):
             raise UserError(f"{where}: field 'keypoints.symmetric' must pair keypoints both ways (a with b and b with a)")
     refine = tracking.get("refine") if isinstance(tracking, dict) else None
+    if refine is not None and not isinstance(refine, bool):
+        raise UserError(f"{where}: field 'tracking.refine' must be true or false")
     hand_over = tracking.get("hand_over", 0) if isinstance(tracking, dict) else 0
     if not isinstance(hand_over, int) or isinstance(hand_over, bool) or hand_over < 0:
         raise UserError(f"{where}: field 'tracking.hand_over' must be a whole number from 0")
-    if refine is not None and not isinstance(refine, bool):
-        raise UserError(f"{where}: field 'tracking.refine' must be true or false")
     target = data.get("target")
     corners, square = None, 0.0
     if target is not None:

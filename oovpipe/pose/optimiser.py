@@ -15,7 +15,7 @@ import numpy as np
 
 from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose, project, quat_from_rotvec, quat_to_matrix
-from oovpipe.heatmaps.base import Heatmaps, bilinear, padded_maps
+from oovpipe.heatmaps.base import Heatmaps, bilinear_cells, framed_cells, padded_maps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
@@ -115,7 +115,7 @@ class PoseCost:
         heat, n = self.heat, len(self.heat.maps)
         M, W, r = heat.M, min(WINDOW, heat.M + 2), _blur_radius(self.sigma)
         _, _, uv = self._project(around)
-        xf, yf, x0, y0 = self._framed(uv)
+        _, _, x0, y0 = self._framed(uv)
         ox = np.clip(x0 - (W - 2) // 2, 0, M + 2 - W)
         oy = np.clip(y0 - (W - 2) // 2, 0, M + 2 - W)
         sums = _blurred_sums(heat.maps, self.sigma)
@@ -135,13 +135,8 @@ class PoseCost:
         self.cmax, self.Cp, self.origin = np.zeros(n), Cp, (ox, oy)
 
     def _framed(self, uv: np.ndarray):
-        """Frame px [..., n, 2] -> framed heatmap px (clamped as ``bilinear`` does) and their cells."""
-        (a, b, c), (d, e, f) = self.heat._frame_to_heatmap
-        x, y = uv[..., 0], uv[..., 1]
-        Mp = self.heat.M + 2
-        xf = np.fmax(np.fmin(a * x + b * y + c + 1.0, Mp - 1.0), 0.0)
-        yf = np.fmax(np.fmin(d * x + e * y + f + 1.0, Mp - 1.0), 0.0)
-        return xf, yf, np.minimum(xf.astype(np.intp), Mp - 2), np.minimum(yf.astype(np.intp), Mp - 2)
+        """Frame px [..., n, 2] -> framed heatmap px and their cells (``framed_cells``)."""
+        return framed_cells(*self.heat.heatmap_xy(uv), self.heat.M + 2)
 
     def _sample(self, uv: np.ndarray) -> np.ndarray:
         """The cost at frame px [..., n, 2]: from the windows while every sample is inside its own."""
@@ -153,7 +148,7 @@ class PoseCost:
         if ((x0 < ox) | (x0 > ox + W - 2) | (y0 < oy) | (y0 > oy + W - 2)).any():
             self._full()
             return self.heat.sample_padded(uv, self.Cp)
-        return bilinear(self.Cp, xf - ox - 1.0, yf - oy - 1.0)
+        return bilinear_cells(self.Cp, xf - ox, yf - oy, x0 - ox, y0 - oy)
 
     def pose_at(self, base: Pose, x: np.ndarray) -> Pose:
         c, d = self.obj.centre, self.obj.diameter
