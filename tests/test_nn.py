@@ -251,3 +251,55 @@ def test_bf16_and_fp32_training_and_a_bad_precision(tmp_path, monkeypatch):
     with pytest.raises(UserError, match="unknown precision 'fp16'"):
         resolve_precision("fp16", torch.device("cpu"))
 
+
+
+def test_init_from_a_shipped_onnx_goes_on_from_its_weights(tiny_model, tiny_checkpoint, tmp_path, monkeypatch):
+    """A ReNet .onnx (whose checkpoint is gone) starts a training: its folded BatchNorms and
+    reordered GRU gates read back into torch give its heatmaps, in training mode too, and the new
+    model's provenance goes on from the runs in its metadata."""
+    import onnx
+
+    from oovpipe.heatmaps.onnx import OnnxHeatmapper
+    from oovpipe.heatmaps.torch import TorchHeatmapper
+    from oovpipe.nn.from_onnx import renet_from_onnx
+    from oovpipe.nn.provenance import file_sha256, read
+    from oovpipe.nn.train import TrainConfig, build_model, load_checkpoint, train
+
+    x = np.random.default_rng(1).random((4, 3, 64, 64), dtype=np.float32)
+    model, meta = renet_from_onnx(tiny_model, build_model, x)
+    want = OnnxHeatmapper(tiny_model, threads=1).run(x)
+    assert np.abs(TorchHeatmapper(tiny_checkpoint).run(x) - want).max() < 1e-4
+    with torch.no_grad():
+        assert np.abs(model.eval()(torch.from_numpy(x)).numpy() - want).max() < 1e-4
+        model.train()
+        for m in model.modules():
+            if isinstance(m, torch.nn.Dropout2d):
+                m.p = 0.0
+        assert np.abs(model(torch.from_numpy(x)).numpy() - want).max() < 1e-3   # batch statistics = running ones
+    assert meta["object"] == "chair"
+
+    monkeypatch.chdir(tmp_path)
+    cfg = TrainConfig(config="tiny", steps=1, batch=2, full_views=10, val_views=4, val_every=1, threads=1,
+                      lr=1e-9, init_from=str(tiny_model))
+    train(cfg, tmp_path / "more.pt", resume=False)
+    ckpt = load_checkpoint(tmp_path / "more.pt")
+    runs = ckpt["provenance"]
+    assert [r["steps"] for r in runs] == [2, 1] and runs[-1]["init_sha256"] == file_sha256(tiny_model)
+    assert runs[-1]["init_from"] == "chair_s0.5.onnx" and read(OnnxHeatmapper(tiny_model, threads=1).metadata)["history"] == runs[:1]
+    with torch.no_grad():
+        again = build_model("renet", "tiny", 10).eval()
+        again.load_state_dict(ckpt["model"])
+        assert np.abs(again(torch.from_numpy(x)).numpy() - want).max() < 1e-3   # lr 1e-9: the same network
+
+    foreign = tmp_path / "identity.onnx"
+    node = onnx.helper.make_node("Identity", ["image"], ["heatmaps"])
+    vi = onnx.helper.make_tensor_value_info
+    graph = onnx.helper.make_graph([node], "g", [vi("image", onnx.TensorProto.FLOAT, [1])],
+                                   [vi("heatmaps", onnx.TensorProto.FLOAT, [1])])
+    onnx.save(onnx.helper.make_model(graph), foreign)
+    truncated = tmp_path / "half.onnx"
+    truncated.write_bytes(tiny_model.read_bytes()[:1000])
+    for bad, says in ((foreign, "only from an oovpipe ReNet"), (truncated, "not an ONNX model")):
+        with pytest.raises(UserError, match=rf"^{bad}: .*{says}"):
+            train(TrainConfig(**{**cfg.__dict__, "init_from": str(bad)}), tmp_path / "bad.pt", resume=False)
+        assert not (tmp_path / "bad.pt").exists()

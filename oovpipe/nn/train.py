@@ -21,6 +21,7 @@ from oovpipe.evaluate.pck import on_canvas, peak_errors
 from oovpipe.nn.configs import ARCHS, CONFIGS
 from oovpipe.nn.dataset import batch_picture, coco_full_views, make_batch, split, synth_full_views
 from oovpipe.nn.hourglass import StackedHourglass
+from oovpipe.nn.from_onnx import checkpoint_like
 from oovpipe.nn.provenance import file_sha256, run_record, runs_of
 from oovpipe.nn.renet import ReNetHeatmaps
 from oovpipe.objects import ObjectModel, load_object
@@ -224,7 +225,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     before: list[dict] = []   # the runs that made the starting weights (provenance)
     init_sha = None
     if cfg.init_from:
-        before = _init_weights(model, Path(cfg.init_from), obj.keypoint_names)
+        before = _init_weights(model, Path(cfg.init_from), obj.keypoint_names, val_batch.images[:64])
         init_sha = file_sha256(cfg.init_from)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.steps, pct_start=0.15)
@@ -280,13 +281,17 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     return {"history": history, "elapsed_s": time.time() - t0, "step": step}
 
 
-def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = ()) -> list[dict]:
+def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = (), images=None) -> list[dict]:
     """Start from another run's weights where the shapes fit: on a CPU budget this saves most of
     the training. A layer with one slice per keypoint (the output layers' rows, the hourglass's
     `merge_h` columns, which take the heatmaps back in) is copied slice by slice for the keypoints
     both objects name, so a point added to an object starts from random weights, the others from
-    what they had learnt. Returns the training runs behind that checkpoint (provenance)."""
-    ckpt = load_checkpoint(ckpt_path, need=("model",))
+    what they had learnt. A shipped ReNet .onnx serves too (``from_onnx``; ``images`` set its
+    BatchNorm statistics). Returns the training runs behind that checkpoint (provenance)."""
+    if ckpt_path.suffix == ".onnx" and ckpt_path.is_file():
+        ckpt = checkpoint_like(ckpt_path, build_model, images)
+    else:
+        ckpt = load_checkpoint(ckpt_path, need=("model",))
     src = {k: v for k, v in ckpt["model"].items() if isinstance(v, torch.Tensor)}
     own = model.state_dict()
     fit = {k: v for k, v in src.items() if k in own and own[k].shape == v.shape}
