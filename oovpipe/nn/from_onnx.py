@@ -12,8 +12,8 @@ import torch
 from torch import nn
 
 from oovpipe.errors import UserError
-from oovpipe.nn.configs import CONFIGS
 from oovpipe.nn import provenance
+from oovpipe.nn.configs import CONFIGS
 
 # ONNX keeps a GRU's gates as (update z, reset r, new h), torch as (r, z, n)
 _GATES_TO_TORCH = (1, 0, 2)

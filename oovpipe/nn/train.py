@@ -20,8 +20,8 @@ from oovpipe.errors import UserError
 from oovpipe.evaluate.pck import on_canvas, peak_errors
 from oovpipe.nn.configs import ARCHS, CONFIGS
 from oovpipe.nn.dataset import batch_picture, coco_full_views, make_batch, split, synth_full_views
-from oovpipe.nn.hourglass import StackedHourglass
 from oovpipe.nn.from_onnx import checkpoint_like
+from oovpipe.nn.hourglass import StackedHourglass
 from oovpipe.nn.provenance import file_sha256, run_record, runs_of
 from oovpipe.nn.renet import ReNetHeatmaps
 from oovpipe.objects import ObjectModel, load_object
