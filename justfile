@@ -90,10 +90,12 @@ train-keyboard:
     {{bin}}oovpipe train keyboard --s 1 --steps 5000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 1 --init-from checkpoints/keyboard_s1_6k.pt --out checkpoints/keyboard_s1.pt
     {{bin}}oovpipe export checkpoints/keyboard_s1.pt models/keyboard_s1.onnx --recipe train-keyboard
 
-# the screen and keyboard s0.5 another 3000 steps from the shipped files (--init-from reads a ReNet
-# .onnx when its checkpoint is gone), at close fraction 0.6, side by side on 1 thread each
+# the screen and keyboard s0.5 another 3000 steps from the files shipped before (at commit 6911dfb;
+# --init-from reads a ReNet .onnx when its checkpoint is gone), at close fraction 0.6, side by side
+# on 1 thread each
 train-s05-more:
-    for o in screen keyboard; do {{bin}}oovpipe train $o --s 0.5 --steps 3000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 1 --init-from models/${o}_s0.5.onnx --out checkpoints/${o}_s0.5_more.pt & done; wait
+    mkdir -p checkpoints/before && for o in screen keyboard; do git show 6911dfb:models/${o}_s0.5.onnx > checkpoints/before/${o}_s0.5.onnx; done
+    for o in screen keyboard; do {{bin}}oovpipe train $o --s 0.5 --steps 3000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 1 --init-from checkpoints/before/${o}_s0.5.onnx --out checkpoints/${o}_s0.5_more.pt & done; wait
     for o in screen keyboard; do {{bin}}oovpipe export checkpoints/${o}_s0.5_more.pt models/${o}_s0.5.onnx --recipe train-s05-more; done
 
 # the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare
