@@ -23,9 +23,9 @@ def test_shipped_model_carries_its_provenance(path):
     assert runs[-1]["steps"] == int(meta["steps"])         # the last run is the one that wrote the weights
     assert runs[-1]["s"] == float(meta["s"]) and runs[-1]["arch"] == meta["arch"]
     # a chain: each run starts from the checkpoint the one before wrote, or from the model exported
-    # from it (an .onnx, whose own history is those runs before)
-    assert all(r["init_from"] == prev["out"].split(" ")[0] or r["init_from"].endswith(".onnx")
-               for prev, r in zip(runs, runs[1:]))
+    # from it under its name (X.pt -> X.onnx, whose own history is those runs before)
+    outs = [prev["out"].split(" ")[0] for prev in runs[:-1]]
+    assert all(r["init_from"] in (out, Path(out).stem + ".onnx") for out, r in zip(outs, runs[1:]))
     assert runs[0]["init_from"] is None                     # it starts from scratch
     assert prov["recipe"] in RECIPES, f"{path.name}: recipe {prov['recipe']!r} is not in the justfile"
     assert steps_label(meta) == str(prov["total_steps"]) == meta["total_steps"]
