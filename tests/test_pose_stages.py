@@ -149,6 +149,48 @@ def test_off_canvas_reads_what_a_weak_map_says():
     assert np.allclose(h.sample(far), 0.0)
 
 
+def test_off_canvas_reads_the_evidence_on_the_canvas_edge_beside_it():
+    """With an edge band, a projection beyond the canvas reads the larger of 1 - the map's maximum
+    and the map's values just inside the edge beside it (where a network puts a point just beyond
+    its canvas); a map whose blob lies inside reads 1 - max there as before; s = 1 maps keep that."""
+    A = input_affine(640, 480, 128)
+    maps = gaussian_heatmaps(np.array([[2.0, 64.0], [64.0, 64.0]]), 128, 4.0) * 0.7
+    h = Heatmaps(maps, 0.5, 128, A)
+    left = h.to_frame(np.array([[-40.0, 64.0], [-40.0, 64.0]]))[None]
+    right = h.to_frame(np.array([[200.0, 64.0], [200.0, 64.0]]))[None]
+    assert np.allclose(h.evidence(left), 0.3, atol=1e-3)               # no band: 1 - max
+    banded = h.evidence(left, edge_band=6.0)[0]
+    assert banded[0] > 0.65 and abs(banded[1] - 0.3) < 1e-3           # the edge blob / an inside blob
+    assert np.allclose(h.evidence(right, edge_band=6.0), 0.3, atol=1e-3)   # the other edge holds nothing
+    s1 = Heatmaps(maps, 1.0, 128, A)
+    assert np.allclose(s1.evidence(s1.to_frame(np.array([[-40.0, 64.0]] * 2))[None], edge_band=6.0), 0.3, atol=1e-3)
+
+
+def test_edge_band_keeps_the_filter_off_a_network_like_canvas_edge():
+    """On maps like a network's, which put each point beyond the canvas as a weaker blob on the
+    canvas edge, the plain off-canvas reading draws the pose toward those blobs (the object too
+    small, too far); the edge band holds it. Keyboard frames 100-150, crossing the frame's edge."""
+
+    class EdgeBlobs(OracleHeatmapper):
+        def __call__(self, frame, A=None):
+            h = super().__call__(frame, A)
+            pts = h.to_heatmap(project(frame.camera, frame.gt, self.obj.keypoints))
+            off = ~((pts >= 0) & (pts < self.N)).all(1)
+            maps = h.maps.copy()
+            maps[off] = 0.65 * gaussian_heatmaps(np.clip(pts[off], 2.0, self.N - 3.0), self.N, self.sigma)
+            return Heatmaps(maps, h.s, h.N, h.A)
+
+    obj = load_object("keyboard")
+    frames = list(McapSource(ROOT / "recordings" / "keyboard.mcap", max_frames=150))[100:150]
+    hm = EdgeBlobs(obj)
+    assert sum(((hm(f).to_heatmap(project(f.camera, f.gt, obj.keypoints)) < 0).any(1)).sum() > 0 for f in frames) > 30
+    for seed in (1, 2):
+        plain, banded = (summarise(run_track(frames, hm, make_stage("particle", particles=500, edge_band=b, seed=seed),
+                                             obj))["all"] for b in (0.0, 6.0))
+        assert banded["tracked"] >= 0.98 and plain["tracked"] < 0.95, (plain, banded)
+        assert banded["trans_median_pct"] < 0.8 * plain["trans_median_pct"], (plain, banded)
+
+
 def test_support_maps_count_beside_the_maps_in_the_particle_weights(clip):
     """``evidence`` puts a support's values, times its weight, beside the maps' own; the particle
     filter weighs by it: with flat s0.5 maps (0.5 on and off the canvas: no information) and the

@@ -119,24 +119,27 @@ class Heatmaps:
         L = self.s * self.M / self.N * np.asarray(self.A, float)[:, :2]
         return np.c_[L, o]
 
-    def evidence(self, pts_frame: np.ndarray, off_canvas: bool = True) -> np.ndarray:
+    def evidence(self, pts_frame: np.ndarray, off_canvas: bool = True, edge_band: float = 0.0) -> np.ndarray:
         """What the maps say about the points ``pts_frame`` [P x n x 2]: [P x n] values (an
-        off-canvas point reads ``off_canvas()`` when asked), and each support term's values times
-        its weight beside them, [P x (1 + terms) n]."""
+        off-canvas point reads ``off_canvas()`` when asked, or with ``edge_band`` what
+        ``framed_off`` says), and each support term's values times its weight beside them,
+        [P x (1 + terms) n]."""
         p = np.asarray(pts_frame, float)
-        return self.evidence_of_rays(np.eye(3), p[..., 0], p[..., 1], off_canvas)   # frame px: K = I
+        return self.evidence_of_rays(np.eye(3), p[..., 0], p[..., 1], off_canvas, edge_band)   # frame px: K = I
 
-    def evidence_of_rays(self, K: np.ndarray, x: np.ndarray, y: np.ndarray, off_canvas: bool = True) -> np.ndarray:
+    def evidence_of_rays(self, K: np.ndarray, x: np.ndarray, y: np.ndarray, off_canvas: bool = True,
+                         edge_band: float = 0.0) -> np.ndarray:
         """``evidence`` of the points K (x, y, 1) [P x n] given on the normalised image plane
         (``geometry.rays_batch``): the camera and the frame-to-heatmap affine applied as one."""
         L = self._frame_to_heatmap
         H = L[:, :2] @ K[:2, :2]
         o = L[:, :2] @ K[:2, 2] + L[:, 2]
-        h = bilinear(self._padded_off if off_canvas else self._padded_zero,
+        h = bilinear(self.framed_off(edge_band) if off_canvas else self._padded_zero,
                      H[0, 0] * x + H[0, 1] * y + o[0], H[1, 0] * x + H[1, 1] * y + o[1])
         if not self.support:
             return h
-        return np.concatenate([h, *(w * m.evidence_of_rays(K, x, y, off_canvas) for m, w in self.support)], axis=-1)
+        return np.concatenate([h, *(w * m.evidence_of_rays(K, x, y, off_canvas, edge_band) for m, w in self.support)],
+                              axis=-1)
 
     def off_canvas(self) -> np.ndarray:
         """[n]: how much each map says its point lies off the canvas, 1 - its maximum. The labels
@@ -155,6 +158,27 @@ class Heatmaps:
     @cached_property
     def _padded_off(self) -> np.ndarray:
         return padded_maps(self.maps, self._off)
+
+    def framed_off(self, edge_band: float = 0.0) -> np.ndarray:
+        """The maps framed by what an off-canvas point reads (``padded_maps``): ``off_canvas()``,
+        or with ``edge_band`` (heatmap px at M = 128) and s < 1, at each frame pixel the larger of
+        that and the map's highest value within the band inside the canvas edge beside it. A
+        network puts a point that lies just beyond its canvas on the canvas edge, so a projection
+        beyond the edge reads that edge evidence instead of being drawn onto the canvas by it.
+        The in-view s = 1 network's maps (their edge is the image's) keep the plain frame."""
+        b = int(round(edge_band * self.M / 128))
+        if b <= 0 or self.s >= 1:
+            return self._padded_off
+        cache = self.__dict__.setdefault("_framed_off", {})
+        if b not in cache:
+            m, off = self.maps, self._off[:, None]
+            out = self._padded_off.copy()
+            out[:, 0, 1:-1] = np.maximum(off, m[:, :b, :].max(1))
+            out[:, -1, 1:-1] = np.maximum(off, m[:, -b:, :].max(1))
+            out[:, 1:-1, 0] = np.maximum(off, m[:, :, :b].max(2))
+            out[:, 1:-1, -1] = np.maximum(off, m[:, :, -b:].max(2))
+            cache[b] = out
+        return cache[b]
 
     def peaks(self) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel peaks of every map in frame px [n x 2], and the peak values [n]."""

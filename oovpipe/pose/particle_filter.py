@@ -54,6 +54,8 @@ class ParticleConfig:
     refine: bool | None = None    # polish the estimate by the optimiser's Newton steps (None: when
                                   # the keypoints are not coplanar, see ``keypoints_span_3d``)
     off_canvas: bool = True       # an off-canvas projection reads 1 - the map's maximum, not 0
+    edge_band: float = 6.0        # ... or the map's evidence this near the canvas edge (heatmap px at
+                                  # M = 128; 0: off; see ``Heatmaps.framed_off``)
     refine_prior: float = 0.0     # weight of the motion noise as a prior on the polish (0: none)
     corners: bool | None = None   # polish on a chessboard target's corners in the frame (None: when the object has one)
     seed: int = 0
@@ -132,7 +134,7 @@ class ParticleFilter:
 
     def _weights(self, heat: Heatmaps) -> np.ndarray:
         x, y, depth = rays_batch(self._rotations(), self.t, self.obj.keypoints)   # [P x n] each
-        h = heat.evidence_of_rays(self.camera.K, x, y, self.cfg.off_canvas)   # [P x n], or [P x 2n] with a support
+        h = heat.evidence_of_rays(self.camera.K, x, y, self.cfg.off_canvas, self.cfg.edge_band)   # [P x n], or [P x 2n] with a support
         behind = (depth <= 0).any(1)
         if self.cfg.weighting == "sum":
             w = h.sum(1) ** self.cfg.power
