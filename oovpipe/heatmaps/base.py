@@ -171,12 +171,13 @@ class Heatmaps:
             return self._padded_off
         cache = self.__dict__.setdefault("_framed_off", {})
         if b not in cache:
-            m, off = self.maps, self._off[:, None]
-            out = self._padded_off.copy()
-            out[:, 0, 1:-1] = np.maximum(off, m[:, :b, :].max(1))
-            out[:, -1, 1:-1] = np.maximum(off, m[:, -b:, :].max(1))
-            out[:, 1:-1, 0] = np.maximum(off, m[:, :, :b].max(2))
-            out[:, 1:-1, -1] = np.maximum(off, m[:, :, -b:].max(2))
+            m, out = self.maps, padded_maps(self.maps, self._off)
+            top, bottom, left, right = (out[:, 0, 1:-1], out[:, -1, 1:-1], out[:, 1:-1, 0], out[:, 1:-1, -1])
+            for k in range(min(b, self.M)):   # row by row: a max over a few strided columns is slow
+                np.maximum(top, m[:, k, :], out=top)
+                np.maximum(bottom, m[:, -1 - k, :], out=bottom)
+                np.maximum(left, m[:, :, k], out=left)
+                np.maximum(right, m[:, :, -1 - k], out=right)
             cache[b] = out
         return cache[b]
 
