@@ -98,13 +98,13 @@ train-s05-more:
     for o in screen keyboard; do {{bin}}oovpipe train $o --s 0.5 --steps 3000 --lr 1e-3 --full-views 6000 --close-fraction 0.6 --threads 1 --init-from checkpoints/before/${o}_s0.5.onnx --out checkpoints/${o}_s0.5_more.pt & done; wait
     for o in screen keyboard; do {{bin}}oovpipe export checkpoints/${o}_s0.5_more.pt models/${o}_s0.5.onnx --recipe train-s05-more; done
 
-# s0.5 of the keyboard and the chair trained on from their shipped files, on new views (seed 1)
-# with more of them close and the close band reaching out to 1.3 diameters (the recordings'
-# approach frames between the close-ups and the full views)
+# the chair's s0.5 trained on from its file shipped before, on new views (seed 1) with more of
+# them close and the close band reaching out to 1.3 diameters (the recordings' approach frames
+# between the close-ups and the full views)
 train-s05-wide:
-    mkdir -p checkpoints/before && for o in keyboard chair; do git show 2d1bd17:models/${o}_s0.5.onnx > checkpoints/before/${o}_s0.5.onnx; done
-    for o in keyboard chair; do {{bin}}oovpipe train $o --s 0.5 --steps 3000 --lr 1e-3 --full-views 6000 --close-fraction 0.7 --close-distance 0.45 1.3 --seed 1 --threads 1 --init-from checkpoints/before/${o}_s0.5.onnx --out checkpoints/${o}_s0.5_wide.pt & done; wait
-    for o in keyboard chair; do {{bin}}oovpipe export checkpoints/${o}_s0.5_wide.pt models/${o}_s0.5.onnx --recipe train-s05-wide; done
+    mkdir -p checkpoints/before && git show 2d1bd17:models/chair_s0.5.onnx > checkpoints/before/chair_s0.5.onnx
+    {{bin}}oovpipe train chair --s 0.5 --steps 3000 --lr 1e-3 --full-views 6000 --close-fraction 0.7 --close-distance 0.45 1.3 --seed 1 --threads 1 --init-from checkpoints/before/chair_s0.5.onnx --out checkpoints/chair_s0.5_wide.pt
+    {{bin}}oovpipe export checkpoints/chair_s0.5_wide.pt models/chair_s0.5.onnx --recipe train-s05-wide
 
 # the figures in the notes: keypoint accuracy of every model, tracking on every recording, compare
 eval-all:
