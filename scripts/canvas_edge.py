@@ -14,7 +14,7 @@ import argparse
 
 import numpy as np
 
-from oovpipe.geometry import project
+from oovpipe.geometry import in_image, project
 from oovpipe.heatmaps.base import object_crop
 from oovpipe.heatmaps.onnx import OnnxHeatmapper
 from oovpipe.io.mcap_source import McapSource
@@ -43,7 +43,7 @@ def main() -> None:
         g = h.to_heatmap(truth)
         peaks, value = h.peaks()
         p = h.to_heatmap(peaks)
-        on = ((g >= 0) & (g < h.M)).all(1)
+        on = in_image(g, h.M, h.M)   # on the canvas, as the labels count it
         sure = on & (value > 0.3)
         c = g[sure].mean(0)
         scale = ((p[sure] - c) * (g[sure] - c)).sum() / ((g[sure] - c) ** 2).sum()
