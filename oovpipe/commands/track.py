@@ -129,7 +129,7 @@ def track(
     hand_over: Annotated[int | None, typer.Option(
         min=0, help="From --in-view-points keypoints in the frame, for this many counts more the main model's heatmaps "
                     "still weigh beside the in-view model's (default: the object's, [tracking] hand_over in its "
-                    "TOML; the chair 1, others 0).")] = None,
+                    "TOML, or 0).")] = None,
     overlap: Annotated[bool, typer.Option(help="Read the next frame and run its networks, and log to Rerun, in threads "
                                                "beside the pose stage (the next frame's square then comes from the pose "
                                                "one frame older); --no-overlap: one thing at a time.")] = True,
