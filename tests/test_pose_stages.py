@@ -217,19 +217,75 @@ def test_support_maps_count_beside_the_maps_in_the_particle_weights(clip):
     assert np.allclose(pf._weights(empty), pf._weights(empty)[0])
 
 
-def test_polish_only_for_keypoints_that_span_3d():
-    """The Newton polish is on by default for the chair (10 points in 3D), off for the screen and
-    keyboard (points on the display or the keys, the screen's two on its stand close to that
-    plane: the planar pose ambiguity); --refine/--no-refine override it."""
+def test_polish_for_keypoints_in_3d_and_for_a_plane_partly_out_of_the_frame():
+    """The Newton polish is on by default for the chair (10 points in 3D) and off for the screen
+    (its two points on the stand close to the display's plane: the planar pose ambiguity);
+    the keyboard's flat keypoints are polished only while part of the keyboard is out of the
+    frame and the maps are s < 1 alone; --refine/--no-refine override it."""
     from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter, keypoints_span_3d
 
     assert keypoints_span_3d(load_object("chair"))
     assert not keypoints_span_3d(load_object("screen")) and not keypoints_span_3d(load_object("keyboard"))
     cam = next(iter(McapSource(ROOT / "recordings" / "chair.mcap", max_frames=1))).camera
-    for name, cfg, want in (("screen", None, False), ("chair", None, True), ("chair", False, False), ("screen", True, True)):
+    for name, cfg, want in (("screen", None, False), ("chair", None, True), ("chair", False, False),
+                            ("screen", True, True), ("keyboard", None, None), ("keyboard", False, False)):
         pf = ParticleFilter(ParticleConfig(refine=cfg))
         pf.reset(cam, load_object(name), None)
         assert pf.refine is want
+    obj = load_object("keyboard")
+    frames = list(McapSource(ROOT / "recordings" / "keyboard.mcap", max_frames=150))
+    whole, part = frames[0], frames[120]
+    kp_in = [in_image(project(f.camera, f.gt, obj.keypoints), f.camera.width, f.camera.height).all() for f in (whole, part)]
+    assert kp_in == [True, False]
+    oracle, oracle_s1 = OracleHeatmapper(obj), OracleHeatmapper(obj, s=1.0)
+    pf = ParticleFilter()
+    pf.reset(part.camera, obj, None)
+    h = oracle(part)
+    assert pf._polish_now(h, part.gt) and not pf._polish_now(oracle(whole), whole.gt)
+    assert not pf._polish_now(oracle_s1(part), part.gt)                          # the in-view maps
+    assert not pf._polish_now(Heatmaps(h.maps, h.s, h.N, h.A, support=((oracle_s1(part), 2.0),)), part.gt)
+
+
+def test_polish_cost_reads_the_edge_band_past_the_canvas(clip):
+    """The polish prices a projection past an s < 1 canvas's edge as the particle weights read
+    it: at the cheapest cost within the edge band inside that edge (the network's blob of a point
+    just beyond it), not at the plain off-canvas cost; s = 1 maps keep the plain price; and the
+    cost images made only around the keypoints are those of the whole maps, band included."""
+    from oovpipe.pose.optimiser import PoseCost
+
+    A = input_affine(640, 480, 128)
+    maps = gaussian_heatmaps(np.array([[2.0, 64.0], [64.0, 64.0]]), 128, 4.0) * 0.7
+    obj = load_object("chair")
+    cam = clip[0].camera
+    for s, banded_cheaper in ((0.5, True), (1.0, False)):
+        h = Heatmaps(maps, s, 128, A)
+        plain, band = (PoseCost(h, cam, obj, 1.0, 1e-2, edge_band=b) for b in (0.0, 6.0))
+        left = h.to_frame(np.array([[-40.0, 64.0], [-40.0, 64.0]]))[None]
+        c0, c6 = plain.heat.sample_padded(left, plain.Cp)[0], band.heat.sample_padded(left, band.Cp)[0]
+        assert abs(c6[1] - c0[1]) < 1e-5                      # the map whose blob lies inside: as before
+        assert bool(c6[0] < c0[0] - 0.1) == banded_cheaper   # the edge blob's map: its cost on the edge
+        if banded_cheaper:
+            assert abs(c6[0] - band.Cp[0, 65, 1:7].min()) < 1e-5   # (framed row 65: y = 64)
+    rng = np.random.default_rng(5)
+    edge = 0
+    for f in list(McapSource(ROOT / "recordings" / "chair.mcap"))[150:300:30]:
+        heat = OracleHeatmapper(obj)(f)
+        pts = heat.to_heatmap(project(f.camera, f.gt, obj.keypoints))
+        off = ~((pts >= 0) & (pts < heat.M)).all(1)
+        edge += off.sum()
+        m = heat.maps.copy()
+        m[off] = 0.65 * gaussian_heatmaps(np.clip(pts[off], 2.0, heat.M - 3.0), heat.M, 4.0)
+        heat = Heatmaps(m + rng.uniform(0, 0.02, m.shape).astype(np.float32), heat.s, heat.N, heat.A)
+        for sigma in (0.0, 1.0):
+            whole = PoseCost(heat, f.camera, obj, sigma, 1e-2, edge_band=6.0)
+            windows = PoseCost(heat, f.camera, obj, sigma, 1e-2, around=f.gt, edge_band=6.0)
+            p = whole.pose_at(f.gt, rng.normal(0, [0.01] * 3 + [0.005] * 3))
+            (c0, g0, H0), (c1, g1, H1) = whole.derivatives(p), windows.derivatives(p)
+            assert windows.origin is not None
+            assert abs(c0 - c1) < 1e-4 * abs(c0)
+            assert np.allclose(g1, g0, rtol=1e-3, atol=1e-3 * np.abs(g0).max())
+            assert np.allclose(H1, H0, rtol=1e-3, atol=1e-3 * np.abs(H0).max())
+    assert edge >= 10   # these close-ups put points past the canvas
 
 
 def spy_on(heatmapper, seen: list, what):

@@ -31,6 +31,8 @@ class OptimiserConfig:
     lost_score: float = 0.05
     lost_frames: int = 5
     off_canvas: bool = True    # weak maps say "off the canvas": cost an off-canvas point by that
+    edge_band: float = 6.0     # ... or by the cheapest cost this near the canvas edge (heatmap px at M = 128;
+                               # s < 1 maps; the cost counterpart of ``Heatmaps.framed_off``)
 
 
 def per_map(op, maps: np.ndarray) -> np.ndarray:
@@ -73,10 +75,12 @@ class PoseCost:
     projection Jacobian."""
 
     def __init__(self, heat: Heatmaps, camera: Camera, obj: ObjectModel, sigma: float, eps: float,
-                 off_canvas: bool = True, around: Pose | None = None):
+                 off_canvas: bool = True, around: Pose | None = None, edge_band: float = 0.0):
         p_off = heat.off_canvas() if off_canvas else None
         factor = max(1, int(sigma // 2))
         heat = downsampled(heat, factor)
+        # the band in this grid's px: an off-canvas point costs the cheapest cost this near the edge beside it
+        self.band = int(round(edge_band * heat.M / 128)) if p_off is not None and heat.s < 1 else 0
         self.heat, self.K, self.obj = heat, camera.K, obj
         self.sigma, self.eps, self.p_off = sigma / factor, eps, p_off
         self.G = heat.s * heat.M / heat.N * heat.A[:, :2]  # d(heatmap px) / d(frame px)
@@ -102,6 +106,7 @@ class PoseCost:
             # area (a weak map: cheap off the canvas)
             self.cmax, self.off = np.zeros(len(C)), self._off_cost()
         self.Cp = padded_maps(C, self.off)   # framed once for the many samples of this cost
+        _band_frame(self.Cp, self.band, self.heat.M)
         self.origin = None
 
     def _off_cost(self) -> np.ndarray:
@@ -132,6 +137,8 @@ class PoseCost:
                 m = cv2.GaussianBlur(m, (2 * r + 1, 2 * r + 1), self.sigma)
             m = m[ra - pa:rb - pa, ca - qa:cb - qa] / np.maximum(sums[i], np.float32(1e-12)) * on[i]
             Cp[i, ra + 1 - oy[i]:rb + 1 - oy[i], ca + 1 - ox[i]:cb + 1 - ox[i]] = -np.log(m + self.eps)
+            # a window on the canvas edge holds the band beside its frame (W > band), as ``_full`` frames it
+            _band_frame(Cp[i:i + 1], self.band, M, int(ox[i]), int(oy[i]))
         self.cmax, self.Cp, self.origin = np.zeros(n), Cp, (ox, oy)
 
     def _framed(self, uv: np.ndarray):
@@ -202,6 +209,26 @@ _STENCIL = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1], [2, 0], [-2, 0], 
                      [1, 1], [-1, 1], [1, -1], [-1, -1]], np.float64)
 
 
+def _band_frame(Cp: np.ndarray, band: int, M: int, ox: int = 0, oy: int = 0) -> None:
+    """In place: the framed cost images ``Cp`` [k x W x W] (a window at framed px (ox, oy) of maps
+    framed to M + 2; the whole of them by default) with their 1-px frame lowered to the cheapest
+    cost within ``band`` px inside the canvas edge beside it, where the window holds that edge."""
+    W = Cp.shape[-1]
+    b = min(band, M)
+    if b <= 0:
+        return
+    r = slice(max(0, 1 - oy), min(W, M + 1 - oy))   # the window's rows / columns on the canvas
+    c = slice(max(0, 1 - ox), min(W, M + 1 - ox))
+    if oy == 0:
+        np.minimum(Cp[:, 0, c], Cp[:, 1:1 + b, c].min(1), out=Cp[:, 0, c])
+    if oy + W == M + 2:
+        np.minimum(Cp[:, -1, c], Cp[:, -1 - b:-1, c].min(1), out=Cp[:, -1, c])
+    if ox == 0:
+        np.minimum(Cp[:, r, 0], Cp[:, r, 1:1 + b].min(2), out=Cp[:, r, 0])
+    if ox + W == M + 2:
+        np.minimum(Cp[:, r, -1], Cp[:, r, -1 - b:-1].min(2), out=Cp[:, r, -1])
+
+
 def _skew(v: np.ndarray) -> np.ndarray:
     S = np.zeros(v.shape[:-1] + (3, 3))
     S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
@@ -249,7 +276,8 @@ def refine(heat: Heatmaps, camera: Camera, obj: ObjectModel, init: Pose, cfg: Op
     p = np.zeros(6) if prior is None else np.asarray(prior, float)
     pose, cost, x = init, np.inf, np.zeros(6)      # x: the summed steps away from init
     for sigma in sigmas or cfg.blur_sigmas:
-        f = PoseCost(heat, camera, obj, sigma * heat.M / 128, cfg.eps, cfg.off_canvas, around=pose)
+        f = PoseCost(heat, camera, obj, sigma * heat.M / 128, cfg.eps, cfg.off_canvas, around=pose,
+                     edge_band=cfg.edge_band)
         cost, g, H = f.derivatives(pose)
         cost, g, H = cost + 0.5 * p @ x**2, g + p * x, H + np.diag(p)
         lam = 1e-2

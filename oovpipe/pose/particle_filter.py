@@ -15,6 +15,8 @@ from oovpipe.geometry import (
     Camera,
     Pose,
     average_quaternions,
+    in_image,
+    project,
     project_batch,
     quat_from_rotvec,
     quat_multiply,
@@ -52,10 +54,12 @@ class ParticleConfig:
     collapse: float = 0.5         # a score below this share of the recent median: try to re-detect now
     score_window: int = 10        # frames in that median
     refine: bool | None = None    # polish the estimate by the optimiser's Newton steps (None: when
-                                  # the keypoints are not coplanar, see ``keypoints_span_3d``)
+                                  # the keypoints are not coplanar, see ``keypoints_span_3d``; coplanar
+                                  # ones while partly out of the frame on s < 1 maps, see ``_polish_now``)
     off_canvas: bool = True       # an off-canvas projection reads 1 - the map's maximum, not 0
     edge_band: float = 6.0        # ... or the map's evidence this near the canvas edge (heatmap px at
                                   # M = 128; 0: off; see ``Heatmaps.framed_off``)
+    polish_band: bool = True      # the polish reads past the canvas edge as the weights do (``edge_band``)
     refine_prior: float = 0.0     # weight of the motion noise as a prior on the polish (0: none)
     corners: bool | None = None   # polish on a chessboard target's corners in the frame (None: when the object has one)
     seed: int = 0
@@ -72,7 +76,8 @@ def keypoints_span_3d(obj: ObjectModel, ratio: float = 0.1) -> bool:
     """Whether the keypoints are far from coplanar (smallest over largest singular value of the
     centred points above ``ratio``). For four coplanar points (a keyboard's corners) the heatmap
     cost has a flat valley along the target's tilt, the planar pose ambiguity: polishing the
-    filter's estimate there follows the heatmaps' noise, and the filter's own mean is better. The
+    filter's estimate of a whole one there follows the heatmaps' noise, and the filter's own mean
+    is better (``ParticleFilter._polish_now``). The
     screen's two points on its stand lie close to its display's plane, so it counts as coplanar too."""
     k = obj.keypoints - obj.keypoints.mean(0)
     sv = np.linalg.svd(k, compute_uv=False)
@@ -92,9 +97,9 @@ class ParticleFilter:
 
     def reset(self, camera: Camera, obj: ObjectModel, init: Pose | None) -> None:
         self.camera, self.obj = camera, obj
-        by_object = keypoints_span_3d(obj) if obj.refine is None else obj.refine
-        self.refine = by_object if self.cfg.refine is None else self.cfg.refine
         self.planar = is_planar(obj.keypoints)
+        by_object = (True if keypoints_span_3d(obj) else None if self.planar else False) if obj.refine is None else obj.refine
+        self.refine = by_object if self.cfg.refine is None else self.cfg.refine   # None: ``_polish_now`` decides
         self.corners = (obj.target_corners is not None) if self.cfg.corners is None else self.cfg.corners
         self.t = self.q = None
         self._R, self._R_of = None, None   # rotation matrices of the particles, for the q they are of
@@ -144,6 +149,21 @@ class ParticleFilter:
         w[behind] = 0
         return w
 
+    def _polish_now(self, heat: Heatmaps, pose: Pose) -> bool:
+        """Whether to polish this frame's estimate: as asked (``refine``, the object's TOML); else
+        always where the keypoints span 3D, never where they lie nearly in a plane (a screen on its
+        stand), and for a planar target only while part of it is out of the frame and the maps
+        are s < 1 alone: there they place the points out of view, with the edge band, and the tilt
+        valley of a whole plane seen from afar is gone; on the in-view s = 1 maps, or with their
+        support, the polish would follow the points in view alone."""
+        if self.refine is not None:
+            return self.refine
+        if heat.s >= 1 or heat.support:
+            return False
+        ahead = pose.apply(self.obj.keypoints)[:, 2] > 0   # a point behind the camera is out of the frame
+        uv = np.where(ahead[:, None], project(self.camera, pose, self.obj.keypoints), np.nan)
+        return not in_image(uv, self.camera.width, self.camera.height).all()
+
     def _refine(self, heat: Heatmaps, pose: Pose) -> Pose:
         """The particles sample the pose space too coarsely for the last pixel: a few Newton steps
         on the cost images from the weighted mean, and the whole cloud moved by the same correction
@@ -152,7 +172,7 @@ class ParticleFilter:
         if self.cfg.refine_prior > 0:
             sd = np.r_[np.full(3, np.radians(self.cfg.rot_noise_deg)), np.full(3, self.cfg.trans_noise)]
             prior = self.cfg.refine_prior / sd**2
-        cfg = OptimiserConfig()
+        cfg = OptimiserConfig(edge_band=self.cfg.edge_band if self.cfg.polish_band else 0.0)
         better, _ = refine(heat, self.camera, self.obj, pose, cfg, cfg.track_sigmas, prior)
         self._shift_cloud(pose, better)
         return better
@@ -266,7 +286,7 @@ class ParticleFilter:
         t_est = w @ self.t
         q_est = average_quaternions(self.q, w)
         pose = Pose.from_quat(q_est, t_est)
-        if self.refine:
+        if self._polish_now(heat, pose):
             pose = self._refine(heat, pose)
             if self.planar:
                 pose = self._other_tilt(heat, pose)
