@@ -96,7 +96,8 @@ def track(
     particles: Annotated[int | None, typer.Option(min=1, help="Particle count (particle tracker) [default: 1000].")] = None,
     weighting: Annotated[str | None, typer.Option(help="Particle weights: sum (the paper's sum of heatmap values) or loglik.")] = None,
     refine: Annotated[bool | None, typer.Option(
-        help="Particle filter: polish each estimate by Newton steps on the heatmaps (default: when the keypoints are not coplanar).",
+        help="Particle filter: polish each estimate by Newton steps on the heatmaps (default: when the keypoints span 3D, and for a planar "
+             "target while part of it is out of the frame on s < 1 maps alone).",
         show_default=False)] = None,
     corners: Annotated[bool | None, typer.Option(
         help="Particle filter: polish each estimate on a chessboard target's corners in the frame (default: for an "
