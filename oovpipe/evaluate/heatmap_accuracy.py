@@ -61,8 +61,8 @@ def evaluate_recording(model: SwitchingHeatmapper, src, progress=None, obj=None)
     limits (5 deg, 5%): about the most a tracker can hold with these heatmaps. A bin low there is
     lost by the network; a bin high there but badly tracked, by the tracker. It is optimistic
     where the maps are weak: a flat cost holds any start, the truth included; and for coplanar
-    keypoints (a keyboard's corners) the cost's minimum slides along the target's tilt, which is why
-    the particle filter does not polish there: for those it is no bound."""
+    keypoints (a keyboard's corners) seen whole the cost's minimum slides along the target's tilt,
+    which is why the particle filter does not polish there: for those it is no bound."""
     from oovpipe.errors import UserError
     from oovpipe.evaluate.tracking import TRACKED_ROT_DEG, TRACKED_TRANS_PCT
     from oovpipe.geometry import pose_error, visible_fraction
