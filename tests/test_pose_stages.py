@@ -470,6 +470,25 @@ def test_presets_compose_the_networks_the_readme_compares(tmp_path, monkeypatch)
     assert HeatmapperChoice().resolve(chair) == ("s0.5", "s1", False)   # the shipped models/
 
 
+def test_a_model_file_is_composed_by_its_own_s_not_its_name(tmp_path, monkeypatch):
+    """--model PATH: whether the preset's s1 runs beside it is the file's own s (its metadata), so
+    that an s0.5 file named like chair_s3.onnx (a seed) keeps s1 beside it and an s1 file named
+    like an s0.5 has none."""
+    import shutil
+
+    monkeypatch.chdir(ROOT)
+    chair = load_object("chair")
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    s05_named_s3 = shutil.copy(ROOT / "models" / "chair_s0.5.onnx", tmp_path / "a" / "chair_s3.onnx")
+    s1_named_s05 = shutil.copy(ROOT / "models" / "chair_s1.onnx", tmp_path / "b" / "chair_s0.5.onnx")
+    kept = HeatmapperChoice(model=str(s05_named_s3), threads=1).build(chair)
+    assert kept.s == 0.5 and kept.in_view is not None and kept.in_view.s == 1.0
+    dropped = HeatmapperChoice(model=str(s1_named_s05), threads=1).build(chair)
+    assert dropped.s == 1.0 and dropped.in_view is None
+    assert HeatmapperChoice(model=str(s1_named_s05), in_view_model="s1", threads=1).build(chair).in_view is not None
+
+
 def test_overlap_runs_the_next_frames_networks_beside_the_stage(clip):
     """With ``overlap`` the heatmaps of frame k + 1 are made in a second thread while the stage
     works on frame k, under the pose of frame k - 1 (one frame older than without overlap);

@@ -131,9 +131,9 @@ class HeatmapperChoice:
         explicit = self.in_view_model not in (None, "auto")
         if explicit:
             in_view = None if self.in_view_model == "none" else self.in_view_model
-        elif in_view is not None and (oracle or (scale_in_name(model) or 0.0) >= 1
+        elif in_view is not None and (oracle or (not _is_path(model) and (scale_in_name(model) or 0.0) >= 1)
                                       or not (models_dir / f"{obj.name}_{in_view}.onnx").exists()):
-            in_view = None
+            in_view = None   # (a file's own s is read from its metadata, in ``build``)
         return model, in_view, oracle
 
     def build(self, obj: ObjectModel, cfg: SwitchingConfig = SwitchingConfig(), where: str = "the input",
@@ -142,6 +142,8 @@ class HeatmapperChoice:
         (``where`` names the input in the error)."""
         model, in_view, oracle = self.resolve(obj, models_dir)
         main, label = _network(model, obj, oracle, 0.5, self.threads, where if check else None, models_dir)
+        if in_view is not None and self.in_view_model in (None, "auto") and main.s >= 1:
+            in_view = None   # a file given by path is s = 1 itself, whatever its name says
         second = None
         if in_view is not None:
             try:
@@ -153,6 +155,12 @@ class HeatmapperChoice:
                     raise
                 second = None   # the preset's s1 is of another object of that name (a user's TOML): main alone
         return SwitchingHeatmapper(main, obj, second, cfg, label)
+
+
+def _is_path(model: str) -> bool:
+    """Whether ``model`` names a file (as ``models.resolve_model`` takes it), not a short name."""
+    p = Path(model)
+    return p.suffix == ".onnx" or p.exists()
 
 
 def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threads: int, where: str | None,
