@@ -104,6 +104,13 @@ def project(camera: Camera, pose: Pose, pts_obj: np.ndarray) -> np.ndarray:
     return uv @ camera.K[:2, :2].T + camera.K[:2, 2]
 
 
+def project_ahead(camera: Camera, pose: Pose, pts_obj: np.ndarray) -> np.ndarray:
+    """``project``, with NaN for a point behind the camera (out of the frame, for ``in_image``)."""
+    pc = pose.apply(pts_obj)
+    uv = pc[:, :2] / np.maximum(pc[:, 2:3], 1e-6) @ camera.K[:2, :2].T + camera.K[:2, 2]
+    return np.where(pc[:, 2:3] > 0, uv, np.nan)
+
+
 def rays_batch(R: np.ndarray, t: np.ndarray, pts_obj: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The points of P poses on the normalised image plane: (X/Z, Y/Z, Z), each [P x n], for
     R [P x 3 x 3], t [P x 3], pts [n x 3] (the depth kept away from 0)."""

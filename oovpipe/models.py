@@ -31,10 +31,16 @@ def oracle_name(s: float) -> str:
     return f"oracle_s{s:g}"
 
 
+def is_model_file(name: str) -> bool:
+    """Whether ``name`` names a model file (an .onnx path, or any existing path), not a short name."""
+    p = Path(name)
+    return p.suffix == ".onnx" or p.exists()
+
+
 def resolve_model(name: str, object_name: str, models_dir: Path = MODELS_DIR) -> Path:
     """A path to an existing file, or a short name resolved under ``models_dir``."""
     p = Path(name)
-    if p.suffix == ".onnx" or p.exists():
+    if is_model_file(name):
         if not p.exists():
             raise UserError(f"{p}: model file not found")
         return p

@@ -13,7 +13,7 @@ import numpy as np
 
 from oovpipe.errors import UserError
 from oovpipe.frame import Frame
-from oovpipe.geometry import Pose, in_image, project
+from oovpipe.geometry import Pose, in_image, project_ahead
 from oovpipe.heatmaps.base import Heatmapper, Heatmaps, input_affine, object_crop
 from oovpipe.models import MODELS_DIR
 from oovpipe.objects import ObjectModel
@@ -64,8 +64,7 @@ class SwitchingHeatmapper:
         if prior is None or (self.in_view is None and self.cfg.crop == "centre"):
             return self.main(frame)
         cam, kp = frame.camera, self.obj.keypoints
-        ahead = prior.apply(kp)[:, 2] > 0   # a point behind the camera is not in view (NaN)
-        uv = np.where(ahead[:, None], project(cam, prior, kp), np.nan)
+        uv = project_ahead(cam, prior, kp)   # a point behind the camera is not in view (NaN)
         net, role, support = self.main, "main", None
         in_view = in_image(uv, cam.width, cam.height).sum()
         weight = self.cfg.close_up_weight
@@ -121,7 +120,7 @@ class HeatmapperChoice:
     def resolve(self, obj: ObjectModel, models_dir: Path = MODELS_DIR) -> tuple[str, str | None, bool]:
         """(main model name, in-view model name or None, oracle). The preset's in-view s1 is dropped
         where the object ships none, with oracle heatmaps, and when the main model is s = 1 itself."""
-        from oovpipe.models import scale_in_name
+        from oovpipe.models import is_model_file, scale_in_name
 
         if self.preset not in PRESETS:
             raise UserError(f"unknown preset {self.preset!r}; choose one of {', '.join(PRESETS)}")
@@ -131,7 +130,7 @@ class HeatmapperChoice:
         explicit = self.in_view_model not in (None, "auto")
         if explicit:
             in_view = None if self.in_view_model == "none" else self.in_view_model
-        elif in_view is not None and (oracle or (not _is_path(model) and (scale_in_name(model) or 0.0) >= 1)
+        elif in_view is not None and (oracle or (not is_model_file(model) and (scale_in_name(model) or 0.0) >= 1)
                                       or not (models_dir / f"{obj.name}_{in_view}.onnx").exists()):
             in_view = None   # (a file's own s is read from its metadata, in ``build``)
         return model, in_view, oracle
@@ -155,12 +154,6 @@ class HeatmapperChoice:
                     raise
                 second = None   # the preset's s1 is of another object of that name (a user's TOML): main alone
         return SwitchingHeatmapper(main, obj, second, cfg, label)
-
-
-def _is_path(model: str) -> bool:
-    """Whether ``model`` names a file (as ``models.resolve_model`` takes it), not a short name."""
-    p = Path(model)
-    return p.suffix == ".onnx" or p.exists()
 
 
 def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threads: int, where: str | None,

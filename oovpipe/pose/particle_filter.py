@@ -16,7 +16,7 @@ from oovpipe.geometry import (
     Pose,
     average_quaternions,
     in_image,
-    project,
+    project_ahead,
     project_batch,
     quat_from_rotvec,
     quat_multiply,
@@ -98,8 +98,13 @@ class ParticleFilter:
     def reset(self, camera: Camera, obj: ObjectModel, init: Pose | None) -> None:
         self.camera, self.obj = camera, obj
         self.planar = is_planar(obj.keypoints)
-        by_object = (True if keypoints_span_3d(obj) else None if self.planar else False) if obj.refine is None else obj.refine
-        self.refine = by_object if self.cfg.refine is None else self.cfg.refine   # None: ``_polish_now`` decides
+        if obj.refine is not None:
+            by_object = obj.refine
+        elif keypoints_span_3d(obj):
+            by_object = True
+        else:   # in a plane: ``_polish_now`` decides per frame; only near one: never
+            by_object = None if self.planar else False
+        self.refine = by_object if self.cfg.refine is None else self.cfg.refine
         self.corners = (obj.target_corners is not None) if self.cfg.corners is None else self.cfg.corners
         self.t = self.q = None
         self._R, self._R_of = None, None   # rotation matrices of the particles, for the q they are of
@@ -160,8 +165,7 @@ class ParticleFilter:
             return self.refine
         if heat.s >= 1 or heat.support:
             return False
-        ahead = pose.apply(self.obj.keypoints)[:, 2] > 0   # a point behind the camera is out of the frame
-        uv = np.where(ahead[:, None], project(self.camera, pose, self.obj.keypoints), np.nan)
+        uv = project_ahead(self.camera, pose, self.obj.keypoints)
         return not in_image(uv, self.camera.width, self.camera.height).all()
 
     def _refine(self, heat: Heatmaps, pose: Pose) -> Pose:
