@@ -21,8 +21,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 os.chdir(ROOT)   # models/ and runs/ are relative to the repository, as for `oovpipe track`
 
-from oovpipe.commands.track import SinkOptions, SourceOptions, StageOptions, TrackOptions, run_track_command  # noqa: E402
-from oovpipe.heatmaps.switching import HeatmapperChoice  # noqa: E402
+from oovpipe.commands.track import SinkOptions, SourceOptions, TrackOptions, run_track_command  # noqa: E402
 from oovpipe.io.mcap_source import McapSource  # noqa: E402
 from oovpipe.objects import load_object  # noqa: E402
 from oovpipe.synth.sequence import synthesize  # noqa: E402
@@ -89,8 +88,8 @@ class Probe:
 probe = Probe(a.every)
 rrd = Path("runs") / f"long-chair-{a.frames}.rrd"
 with contextlib.redirect_stdout(sys.stderr):   # track's table and messages: stdout is the JSON's
-    summary = run_track_command(TrackOptions(SourceOptions(rec), HeatmapperChoice(model=a.model),
-                                             stage=StageOptions(a.tracker), sinks=SinkOptions(rrd, a.log)), probe)
+    summary = run_track_command(TrackOptions(SourceOptions(rec), settings={"model": a.model, "tracker": a.tracker},
+                                             sinks=SinkOptions(rrd, a.log)), probe)
 s = probe.samples[1:]
 k = max(1, len(s) // 5)   # the first and the last fifth of the run
 frames = np.array([x["frame"] for x in s], float)

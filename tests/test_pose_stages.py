@@ -12,6 +12,7 @@ from oovpipe.heatmaps.peaks import find_peaks
 from oovpipe.heatmaps.switching import HeatmapperChoice, SwitchingConfig, SwitchingHeatmapper
 from oovpipe.io.mcap_source import McapSource
 from oovpipe.objects import load_object
+from oovpipe.pose.optimiser import OptimiserConfig
 from oovpipe.pose.registry import TRACKERS, make_stage
 from oovpipe.synth.views import gaussian_heatmaps
 from oovpipe.tracking import run_track
@@ -185,7 +186,8 @@ def test_edge_band_keeps_the_filter_off_a_network_like_canvas_edge():
     hm = EdgeBlobs(obj)
     assert sum(((hm(f).to_heatmap(project(f.camera, f.gt, obj.keypoints)) < 0).any(1)).sum() > 0 for f in frames) > 30
     for seed in (1, 2):
-        plain, banded = (summarise(run_track(frames, hm, make_stage("particle", particles=500, edge_band=b, seed=seed),
+        plain, banded = (summarise(run_track(frames, hm, make_stage("particle", particles=500, edge_band=b, seed=seed,
+                                                                     polish=OptimiserConfig(edge_band=b)),
                                              obj))["all"] for b in (0.0, 6.0))
         assert banded["tracked"] >= 0.98 and plain["tracked"] < 0.95, (plain, banded)
         assert banded["trans_median_pct"] < 0.8 * plain["trans_median_pct"], (plain, banded)

@@ -14,8 +14,8 @@ from rich.console import Console
 from rich.table import Table
 
 from oovpipe.commands.common import Tracker, progress
+from oovpipe.config import PRESETS
 from oovpipe.errors import UserError, exit_code, signal_name
-from oovpipe.heatmaps.switching import CROPS, PRESETS, HeatmapperChoice, SwitchingConfig
 
 
 @dataclass(frozen=True)
@@ -33,30 +33,6 @@ class SourceOptions:
 
 
 @dataclass(frozen=True)
-class SwitchingOptions:
-    """``SwitchingConfig`` with the object's own ``in_view_points`` and ``hand_over`` where None."""
-
-    crop: str = "object"
-    in_view_points: int | None = None
-    close_up_weight: float = 2.0
-    hand_over: int | None = None
-
-    def config(self, obj) -> SwitchingConfig:
-        return SwitchingConfig(self.crop, self.in_view_points or obj.in_view_points, self.close_up_weight,
-                               obj.hand_over if self.hand_over is None else self.hand_over)
-
-
-@dataclass(frozen=True)
-class StageOptions:
-    """The pose stage by name, its config fields to set (``registry.stage_config``), the start."""
-
-    tracker: str = "particle"
-    settings: dict = field(default_factory=dict)
-    init: str = "pnp"
-    overlap: bool = True      # the next frame's networks (and the logging) in threads beside the stage
-
-
-@dataclass(frozen=True)
 class SinkOptions:
     """Rerun (a file, a spawned or a running viewer, or none) and an MCAP of the estimates."""
 
@@ -70,41 +46,60 @@ class SinkOptions:
 
 @dataclass(frozen=True)
 class TrackOptions:
+    """The source, the preset and the settings over it (``oovpipe.config``), the sinks, and a
+    folder searched first for model names."""
+
     source: SourceOptions = SourceOptions()
-    networks: HeatmapperChoice = HeatmapperChoice()
-    switching: SwitchingOptions = SwitchingOptions()
-    stage: StageOptions = StageOptions()
+    preset: str = "default"
+    settings: dict = field(default_factory=dict)
     sinks: SinkOptions = SinkOptions()
+    models: Path | None = None
+
+
+def _alias(name: str, what: str) -> str:
+    return f"{what} Alias of --set {name}=VALUE."
 
 
 def track(
     rec: Annotated[Path | None, typer.Argument(help="MCAP recording (or use --camera / --video).")] = None,
-    preset: Annotated[str, typer.Option(help=f"Networks: {' | '.join(PRESETS)} (default: s0.5, with the object's s1 "
-                                             "while enough keypoints are in view and beside it in the close-ups; "
-                                             "s0.5-alone: s0.5 only; oracle: perfect heatmaps at s0.5).")] = "default",
-    model: Annotated[str | None, typer.Option(help="Replace the preset's main model: a name like s0.5 or hourglass_s0.5 "
-                                                   "(models/<object>_<name>.onnx) or a path.")] = None,
+    preset: Annotated[str, typer.Option(help=f"A whole composition: {' | '.join(PRESETS)} (default: s0.5, with the "
+                                             "object's s1 while enough keypoints are in view and beside it in the "
+                                             "close-ups, and the particle filter; s0.5-alone: s0.5 only; oracle: "
+                                             "perfect heatmaps at s0.5). Settings come from the defaults, then the "
+                                             "object's [tracking], then the preset, then --set and the flags.")] = "default",
+    set_: Annotated[list[str] | None, typer.Option("--set", help="Any setting, NAME=VALUE (repeatable): the run's, "
+                                                                 "the switching's or the pose stage's fields, nested ones "
+                                                                 "dotted, e.g. --set particles=500, --set polish.iterations=5, "
+                                                                 "--set pnp.min_confidence=0.3; an unknown name lists them all.")] = None,
+    model: Annotated[str | None, typer.Option(help=_alias("model", "The main model: a name like s0.5 or hourglass_s0.5 "
+                                                                   "(<object>_<name>.onnx) or a path."))] = None,
     in_view_model: Annotated[str | None, typer.Option(
-        help="Replace the preset's in-view model (s1 by default): a name, a path or none.")] = None,
-    oracle: Annotated[bool | None, typer.Option(help="Ground-truth Gaussians, not networks (upper bound), at the s the "
-                                                     "models name.", show_default=False)] = None,
-    tracker: Annotated[Tracker, typer.Option(help="Pose stage.")] = Tracker.particle,
-    set_: Annotated[list[str] | None, typer.Option("--set", help="A pose-stage config field, FIELD=VALUE (repeatable), "
-                                                                 "e.g. --set power=8, --set iterations=30 (optimise).")] = None,
-    rrd: Annotated[Path | None, typer.Option(help="Rerun file [default: runs/<rec>-<tracker>-<model>.rrd].")] = None,
-    out_mcap: Annotated[Path | None, typer.Option(help="Also write the estimates (/oovpipe/estimate) to this MCAP.")] = None,
-    particles: Annotated[int | None, typer.Option(min=1, help="Particle count (particle tracker) [default: 1000].")] = None,
-    weighting: Annotated[str | None, typer.Option(help="Particle weights: sum (the paper's sum of heatmap values) or loglik.")] = None,
+        help=_alias("in_view_model", "The in-view model: a name, a path, none or auto (the object's s1)."))] = None,
+    oracle: Annotated[bool | None, typer.Option(help=_alias("oracle", "Ground-truth Gaussians, not networks (upper "
+                                                                      "bound), at the s the models name."),
+                                                show_default=False)] = None,
+    tracker: Annotated[Tracker | None, typer.Option(help=_alias("tracker", "Pose stage [default: particle]."),
+                                                    show_default=False)] = None,
+    rrd: Annotated[Path | None, typer.Option(help="Rerun file [default: runs/<rec>-<tracker>-<model>[-<settings that "
+                                                  "differ from the preset's>].rrd]; RUN.json beside it holds the "
+                                                  "resolved settings and the summary.")] = None,
+    out_mcap: Annotated[Path | None, typer.Option(help="Also write the estimates (/oovpipe/estimate) to this MCAP, "
+                                                       "with the settings and summary as metadata.")] = None,
+    models: Annotated[Path | None, typer.Option(help="A folder searched first for model names.")] = None,
+    particles: Annotated[int | None, typer.Option(min=1, help=_alias("particles", "Particle count [default: 1000]."))] = None,
+    weighting: Annotated[str | None, typer.Option(help=_alias("weighting", "Particle weights: sum (the paper's sum "
+                                                                           "of heatmap values) or loglik."))] = None,
     refine: Annotated[bool | None, typer.Option(
-        help="Particle filter: polish each estimate by Newton steps on the heatmaps (default: when the keypoints span 3D, and for a planar "
-             "target while part of it is out of the frame on s < 1 maps alone).",
-        show_default=False)] = None,
+        help=_alias("refine", "Particle filter: polish each estimate by Newton steps on the heatmaps (default: when the "
+                              "keypoints span 3D, and for a planar target while part of it is out of the frame on s < 1 "
+                              "maps alone)."), show_default=False)] = None,
     corners: Annotated[bool | None, typer.Option(
-        help="Particle filter: polish each estimate on a chessboard target's corners in the frame (default: for an "
-             "object with a [target]).", show_default=False)] = None,
+        help=_alias("corners", "Particle filter: polish each estimate on a chessboard target's corners in the frame "
+                               "(default: for an object with a [target])."), show_default=False)] = None,
     heatmaps: Annotated[bool, typer.Option(help="Log heatmaps to Rerun (--no-heatmaps: faster, smaller).")] = True,
     log: Annotated[bool, typer.Option(help="Log to Rerun at all (--no-log for timing).")] = True,
-    init: Annotated[str, typer.Option(help="Initial pose: pnp (from the first frame's heatmaps) or gt.")] = "pnp",
+    init: Annotated[str | None, typer.Option(help=_alias("init", "Initial pose: pnp (from the first frame's "
+                                                                 "heatmaps) or gt [default: pnp]."))] = None,
     spawn: Annotated[bool, typer.Option(help="Stream to a new Rerun viewer instead of a file.")] = False,
     connect: Annotated[bool, typer.Option(help="Stream to a running Rerun viewer.")] = False,
     camera: Annotated[int | None, typer.Option(help="Live camera index instead of a recording.")] = None,
@@ -114,52 +109,55 @@ def track(
     record_to: Annotated[Path | None, typer.Option("--record", help="Live input: record frames and estimates to this MCAP.")] = None,
     image_topic: Annotated[str | None, typer.Option(help="Image topic (default: by schema).")] = None,
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
-    threads: Annotated[int | None, typer.Option(min=1, help="ONNX Runtime threads per network [default: 1 with "
-                                                             "--overlap and logging, where the pose stage and the "
-                                                             "logger need the other core; 2 otherwise].")] = None,
-    seed: Annotated[int | None, typer.Option(help="Particle filter seed [default: 0].")] = None,
-    crop: Annotated[str, typer.Option(
-        help="Network input: object (a square around the object under the previous pose) or centre (the fixed centre square).")] = "object",
+    threads: Annotated[int | None, typer.Option(min=1, help=_alias("threads", "ONNX Runtime threads per network "
+                                                                             "[default: 1 with --overlap and logging, "
+                                                                             "where the pose stage and the logger need "
+                                                                             "the other core; 2 otherwise]."))] = None,
+    seed: Annotated[int | None, typer.Option(help=_alias("seed", "Particle filter seed [default: 0]."))] = None,
+    crop: Annotated[str | None, typer.Option(
+        help=_alias("crop", "Network input: object (a square around the object under the previous pose) or centre "
+                            "(the fixed centre square) [default: object]."))] = None,
     in_view_points: Annotated[int | None, typer.Option(
-        min=1, help="Keypoints in the frame that switch to the in-view model alone (default: the object's, "
-                    "[tracking] in_view_points in its TOML; 4, the keyboard 6).")] = None,
-    close_up_weight: Annotated[float, typer.Option(
-        min=0.0, help="Particle tracker, close-ups (fewer than --in-view-points keypoints in the frame): both models "
-                      "run, and the in-view model's heatmap values count this many times beside the main one's in the "
-                      "particle weights; 0: the main model alone there.")] = 2.0,
+        min=1, help=_alias("in_view_points", "Keypoints in the frame that switch to the in-view model alone "
+                                             "(default: the object's [tracking] in_view_points, or 4)."))] = None,
+    close_up_weight: Annotated[float | None, typer.Option(
+        min=0.0, help=_alias("close_up_weight", "Particle tracker, close-ups (fewer than in_view_points keypoints "
+                                                "in the frame): both models run, and the in-view model's heatmap "
+                                                "values count this many times beside the main one's; 0: the main "
+                                                "model alone there [default: 2]."))] = None,
     hand_over: Annotated[int | None, typer.Option(
-        min=0, help="From --in-view-points keypoints in the frame, for this many counts more the main model's heatmaps "
-                    "still weigh beside the in-view model's (default: the object's, [tracking] hand_over in its "
-                    "TOML, or 0).")] = None,
-    overlap: Annotated[bool, typer.Option(help="Read the next frame and run its networks, and log to Rerun, in threads "
-                                               "beside the pose stage (the next frame's square then comes from the pose "
-                                               "one frame older); --no-overlap: one thing at a time.")] = True,
-    summary_json: Annotated[Path | None, typer.Option(help="Write the summary as JSON here.")] = None,
+        min=0, help=_alias("hand_over", "From in_view_points keypoints in the frame, for this many counts more the "
+                                        "main model's heatmaps still weigh beside the in-view model's (default: the "
+                                        "object's [tracking] hand_over, or 0)."))] = None,
+    overlap: Annotated[bool | None, typer.Option(help=_alias("overlap", "Read the next frame and run its networks, "
+                                                                        "and log to Rerun, in threads beside the pose "
+                                                                        "stage (the next frame's square then comes from "
+                                                                        "the pose one frame older); --no-overlap: one "
+                                                                        "thing at a time [default: on]."),
+                                                 show_default=False)] = None,
+    summary_json: Annotated[Path | None, typer.Option(help="Also write the summary alone as JSON here.")] = None,
 ) -> None:
     """Track the camera pose through a recording (or a live camera) and log every step to Rerun.
 
     Examples: [bold]oovpipe track recordings/chair.mcap[/bold];
     [bold]oovpipe track recordings/chair.mcap --preset s0.5-alone[/bold];
+    [bold]oovpipe track recordings/chair.mcap --set polish.iterations=5 --set particles=500[/bold];
     [bold]oovpipe track recordings/chair.mcap --model s1 --tracker optimise --set iterations=30[/bold];
     [bold]oovpipe track --camera 0 --calib cam.yaml --object chair --record runs/live.mcap[/bold]
     """
-    from oovpipe.pose.registry import parse_settings
+    from oovpipe.config import parse_settings
 
-    if init not in ("pnp", "gt"):
-        raise typer.BadParameter("--init must be pnp or gt")
-    if crop not in CROPS:
-        raise typer.BadParameter(f"--crop must be one of {', '.join(CROPS)}")
     if rec is None and camera is None and video is None:
         raise typer.BadParameter("give a recording, --camera or --video")
-    settings = {k: v for k, v in (("particles", particles), ("weighting", weighting), ("refine", refine),
-                                  ("corners", corners), ("seed", seed)) if v is not None}
+    flags = {"model": model, "in_view_model": in_view_model, "oracle": oracle,
+             "tracker": tracker.value if tracker else None, "particles": particles, "weighting": weighting,
+             "refine": refine, "corners": corners, "init": init, "threads": threads, "seed": seed, "crop": crop,
+             "in_view_points": in_view_points, "close_up_weight": close_up_weight, "hand_over": hand_over,
+             "overlap": overlap}
+    settings = {k: v for k, v in flags.items() if v is not None}
     settings.update(parse_settings(set_ or []))
-    opts = TrackOptions(
-        SourceOptions(rec, camera, video, calib, object, record_to, image_topic, max_frames),
-        HeatmapperChoice(preset, model, in_view_model, oracle, threads or (1 if overlap and log else 2)),
-        SwitchingOptions(crop, in_view_points, close_up_weight, hand_over),
-        StageOptions(tracker.value, settings, init, overlap),
-        SinkOptions(rrd, log, heatmaps, spawn, connect, out_mcap))
+    opts = TrackOptions(SourceOptions(rec, camera, video, calib, object, record_to, image_topic, max_frames),
+                        preset, settings, SinkOptions(rrd, log, heatmaps, spawn, connect, out_mcap), models)
     summary = run_track_command(opts, progress)
     if summary_json:
         import json
@@ -196,74 +194,130 @@ def _source(o: SourceOptions):
 
 
 def run_track_command(o: TrackOptions, progress_factory) -> dict:
-    """Assemble the parts, track, print and return the summary. A signal stops the loop with the
-    files finished and the summary over the frames done (``interrupted`` names the signal)."""
+    """Resolve the settings, assemble the tracker, track, print and return the summary, and write
+    the run's record (``RUN.json`` beside ``RUN.rrd``, metadata of ``--out-mcap``). A signal stops
+    the loop with the files finished and the summary over the frames done (``interrupted`` names
+    the signal)."""
+    from dataclasses import replace
+
+    from oovpipe.config import resolve
     from oovpipe.evaluate.tracking import summarise
     from oovpipe.objects import load_object
-    from oovpipe.pose.registry import make_stage
+    from oovpipe.tracking import Tracker as Loop
 
     frames, rec_object, label, total = _source(o.source)
-    obj = load_object(o.source.object or rec_object or _no_object(o.source))
-    heatmapper = o.networks.build(obj, o.switching.config(obj), str(o.source.rec or "the input"))
-    stage = make_stage(o.stage.tracker, **o.stage.settings)
+    object_name = o.source.object or rec_object or _no_object(o.source)
+    obj = load_object(object_name)
+    cfg = resolve(obj, o.preset, o.settings)
+    if cfg.threads is None:
+        cfg = replace(cfg, threads=1 if cfg.overlap and o.sinks.log else 2)
+    tracker = Loop(obj, config=cfg, models=o.models, where=str(o.source.rec or "the input"))
     con = Console()
-    stream, rrd_path, sinks = None, None, []
+    rrd_path, sinks = None, []
+    if o.sinks.log:
+        from oovpipe.io.rerun_log import RerunSink
+
+        if not (o.sinks.spawn or o.sinks.connect):
+            rrd_path = o.sinks.rrd or _default_rrd(label, obj, o.preset, cfg, tracker.heatmapper.label, con)
+        sinks.append(RerunSink(rrd_path, spawn=o.sinks.spawn, connect=o.sinks.connect, heatmaps=o.sinks.log_heatmaps,
+                               background=cfg.overlap))
+    record = run_record(o, object_name, cfg, tracker)
     done: list = []              # the frames tracked, also when a signal stops the loop
     stopped: KeyboardInterrupt | None = None
-    if o.sinks.log:
-        from oovpipe.io.rerun_log import RerunLogger, open_recording
-
-        if o.sinks.spawn or o.sinks.connect:
-            stream = open_recording("spawn" if o.sinks.spawn else "connect")
-        else:
-            rrd_path = o.sinks.rrd or Path("runs") / f"{label}-{o.stage.tracker}-{heatmapper.label}.rrd"
-            rrd_path.parent.mkdir(parents=True, exist_ok=True)
-            stream = open_recording("save", str(rrd_path) + ".part")
-    background = logger = None
     try:
-        if stream is not None:
-            logger = RerunLogger(stream, obj, log_heatmaps=o.sinks.log_heatmaps)
-            if o.stage.overlap:
-                from oovpipe.tracking import Background
-
-                logger = background = Background(logger)
-            sinks.append(logger)
-        stopped = _track_frames(o, frames, heatmapper, stage, obj, sinks, label, total, progress_factory, done)
+        for sink in sinks:
+            sink.open(obj)
+        stopped = _track_frames(o, frames, tracker, cfg, sinks, label, total, progress_factory, done, record)
     except KeyboardInterrupt as e:   # before the first frame or after the loop: the files are finished all the same
         stopped = e
     finally:
-        if background is not None:
-            _close(background)
-        elif logger is not None:
-            logger.close()
-        if stream is not None:
-            stream.flush()
-            stream.disconnect()
-            if rrd_path is not None:
-                os.replace(str(rrd_path) + ".part", rrd_path)
+        for sink in sinks:
+            sink.close()
     if not done:
         if stopped is not None:
             raise stopped
         raise UserError(f"{o.source.rec or 'input'}: no frames were tracked")
     summary = summarise(done)
-    summary.update({"input": str(o.source.rec or label), "model": heatmapper.label, "tracker": o.stage.tracker,
+    summary.update({"input": str(o.source.rec or label), "model": tracker.heatmapper.label, "tracker": cfg.tracker,
                     "object": obj.name, "rrd": str(rrd_path) if rrd_path else None})
-    _print_summary(con, summary, f"{label} ({o.stage.tracker}, {heatmapper.label})")
+    _print_summary(con, summary, f"{label} ({cfg.tracker}, {tracker.heatmapper.label})")
     if stopped is not None:
         summary["interrupted"] = signal_name(stopped)
         con.print(f"stopped by {summary['interrupted']} after {len(done)}" + (f" of {total}" if total else "")
                   + " frames; the files hold the frames tracked")
     if rrd_path:
-        con.print(f"wrote {rrd_path}; open it with: [bold]rerun {rrd_path}[/bold]")
+        _write_json(rrd_path.with_suffix(".json"), {**record, "summary": summary})
+        con.print(f"wrote {rrd_path} and {rrd_path.with_suffix('.json')}; open it with: [bold]rerun {rrd_path}[/bold]")
     return summary
 
 
-def _track_frames(o: TrackOptions, frames, heatmapper, stage, obj, sinks: list, label, total, progress_factory,
-                  done: list) -> KeyboardInterrupt | None:
+def run_record(o: TrackOptions, object_name: str, cfg, tracker) -> dict:
+    """What a run was: oovpipe's version, the command line, the input, the object, each network's
+    file and sha256, the preset and the resolved settings."""
+    import sys
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ours = version("oovpipe")
+    except PackageNotFoundError:
+        ours = "unknown"
+    nets = []
+    for role, net in (("main", tracker.heatmapper.main), ("in_view", tracker.heatmapper.in_view)):
+        if net is None:
+            continue
+        path = getattr(net, "path", None)
+        nets.append({"role": role, "s": net.s, "N": net.N, "path": str(Path(path).resolve()) if path else None,
+                     "sha256": _sha256(path) if path else None, "kind": type(net).__name__})
+    return {"oovpipe": ours, "command": ["oovpipe", *sys.argv[1:]], "input": str(o.source.rec or "live"),
+            "object": object_name, "object_keypoints": list(tracker.object.keypoint_names), "preset": o.preset,
+            "settings_given": {k: v for k, v in o.settings.items()}, "networks": nets, "config": cfg.as_dict()}
+
+
+def _sha256(path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _write_json(path: Path, data: dict) -> None:
+    """Written whole or not at all (a temporary file renamed)."""
+    import json
+
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(data, indent=1, default=str))
+    os.replace(tmp, path)
+
+
+def _default_rrd(label: str, obj, preset: str, cfg, nets: str, con: Console) -> Path:
+    """``runs/<rec>-<tracker>-<networks>[-<name=value>...].rrd``: every setting that differs from
+    the preset's own; the same name means the same settings, and replacing it is said aloud."""
+    import hashlib
+
+    from oovpipe.config import differences, resolve
+
+    base = resolve(obj, preset, {"tracker": cfg.tracker})
+    skip = ("model=", "in_view_model=", "oracle=", "threads=")
+    diffs = [d for d in differences(cfg, base) if not d.startswith(skip)]
+    tail = "-".join(diffs)
+    if len(tail) > 80:
+        tail = hashlib.sha256(tail.encode()).hexdigest()[:10]
+    path = Path("runs") / (f"{label}-{cfg.tracker}-{nets}" + (f"-{tail}" if tail else "") + ".rrd")
+    if path.exists():
+        con.print(f"replacing {path} (a run of the same recording with the same settings; --rrd names another file)")
+    return path
+
+
+def _track_frames(o: TrackOptions, frames, tracker, cfg, sinks: list, label, total, progress_factory, done: list,
+                  record: dict) -> KeyboardInterrupt | None:
     """The loop with its MCAP sink and progress bar; each frame's result lands in ``done``.
     Returns the signal that stopped it (the MCAP file finished all the same), or None."""
+    import json
+
     from oovpipe.io.undistort import undistort_frames
-    from oovpipe.tracking import run_track
 
     stopped = None
     with contextlib.ExitStack() as stack:
@@ -272,8 +326,9 @@ def _track_frames(o: TrackOptions, frames, heatmapper, stage, obj, sinks: list, 
         if out is not None:
             from oovpipe.io.mcap_sink import EstimateSink, RecordingWriter
 
-            writer = stack.enter_context(RecordingWriter(out, {"object": obj.name, "generator": "oovpipe track",
-                                                               "model": heatmapper.label, "tracker": o.stage.tracker}))
+            writer = stack.enter_context(RecordingWriter(out, {"object": tracker.object.name, "generator": "oovpipe track",
+                                                               "model": tracker.heatmapper.label, "tracker": cfg.tracker}))
+            writer.add_metadata("oovpipe.track", {k: json.dumps(v, default=str) for k, v in record.items()})
             sinks = [*sinks, EstimateSink(writer)]
         if o.source.record is not None:
             frames = _recording(frames, writer)
@@ -286,10 +341,13 @@ def _track_frames(o: TrackOptions, frames, heatmapper, stage, obj, sinks: list, 
             bar.update(task, advance=1, info=f"rot {r.error.rot_deg:.1f} deg" if r.error else "")
 
         try:
-            run_track(frames, heatmapper, stage, obj, init=o.stage.init, sinks=sinks, on_result=on_result,
-                      overlap=o.stage.overlap)
+            tracker.run(frames, sinks, on_result, overlap=cfg.overlap)
         except KeyboardInterrupt as e:
             stopped = e
+        if writer is not None and done:
+            from oovpipe.evaluate.tracking import summarise
+
+            writer.add_metadata("oovpipe.summary", {"summary": json.dumps(summarise(done), default=str)})
     return stopped
 
 
@@ -317,16 +375,6 @@ def _print_summary(con: Console, s: dict, label: str) -> None:
     if s.get("in_view_model_frames"):
         con.print(f"in-view model on {s['in_view_model_frames']} of {s['all']['frames']} frames"
                   + (f", beside the main model on {s['support_frames']}" if s.get("support_frames") else ""))
-
-
-def _close(background) -> None:
-    """Wait for the logging thread to log every frame handed to it, also after a second Ctrl-C."""
-    while True:
-        try:
-            background.close()
-            return
-        except KeyboardInterrupt:
-            continue
 
 
 def _recording(frames, writer):

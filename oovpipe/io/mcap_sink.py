@@ -118,6 +118,11 @@ class RecordingWriter:
                                                      for k, v in self.metadata.items()})
         return self
 
+    def add_metadata(self, name: str, values: dict) -> None:
+        """A metadata record ``name`` of string values, e.g. a run's settings and summary as JSON."""
+        with self._lock:
+            self._writer.add_metadata(name, {k: v if isinstance(v, str) else str(v) for k, v in values.items()})
+
     def __exit__(self, exc_type, exc, tb) -> None:
         self._writer.finish()
         self._file.close()

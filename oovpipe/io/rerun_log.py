@@ -6,6 +6,9 @@ metrics/ (scalars)."""
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import cv2
 import matplotlib
 import numpy as np
@@ -202,3 +205,56 @@ class RerunLogger:
             self.flush()
         if extras.get("lost"):
             rec.log("events", rr.TextLog(f"frame {frame.index}: track lost, re-initialising", level="WARN"))
+
+
+class RerunSink:
+    """A sink that logs every frame to Rerun: to the .rrd file ``path`` (written as ``path.part``
+    and renamed when closed, so a file under the final name is always whole), or with ``spawn``
+    to a new viewer, with ``connect`` to a running one. ``heatmaps``: log the maps too;
+    ``background``: encode and log in a thread of its own, beside the next frame's work."""
+
+    def __init__(self, path: str | Path | None = None, *, spawn: bool = False, connect: bool = False,
+                 heatmaps: bool = True, background: bool = False):
+        if (path is None) == (not (spawn or connect)) or (spawn and connect):
+            raise ValueError("give a path, spawn=True or connect=True (one of them)")
+        self.path = None if path is None else Path(path)
+        self.spawn, self.connect, self.heatmaps, self.background = spawn, connect, heatmaps, background
+        self.stream = self.logger = None
+
+    @property
+    def name(self) -> str:
+        return self.logger.name if self.logger is not None else RerunLogger.name
+
+    def open(self, obj: ObjectModel) -> None:
+        """Start the stream and log the object (the tracker calls this when the sink is attached)."""
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.stream = open_recording("save", str(self.path) + ".part")
+        else:
+            self.stream = open_recording("spawn" if self.spawn else "connect")
+        self.logger = RerunLogger(self.stream, obj, log_heatmaps=self.heatmaps)
+        if self.background:
+            from oovpipe.tracking import Background
+
+            self.logger = Background(self.logger)
+
+    def __call__(self, frame: Frame, heat: Heatmaps, est: Estimate) -> None:
+        self.logger(frame, heat, est)
+
+    def close(self) -> None:
+        """Log every frame handed over (also after a second Ctrl-C), flush, and finish the file."""
+        if self.stream is None:
+            return
+        try:
+            while True:
+                try:
+                    self.logger.close()
+                    break
+                except KeyboardInterrupt:
+                    continue
+        finally:
+            self.stream.flush()
+            self.stream.disconnect()
+            self.stream = None
+            if self.path is not None:
+                os.replace(str(self.path) + ".part", self.path)

@@ -228,7 +228,38 @@ def _field(d: dict, key: str, where: str):
     return d[key]
 
 
+# the keys an object TOML may hold, at the top and in each table (anything else is a misspelling)
+KNOWN_KEYS = {
+    "": ("name", "description", "keypoints", "parts", "mesh", "color", "views", "tracking", "target"),
+    "keypoints": ("names", "points", "symmetric"),
+    "parts": ("name", "center", "size", "color", "texture", "texture_faces", "texture_extent"),
+    "views": ("azimuth_deg", "elevation_deg"),
+    "tracking": ("in_view_points", "hand_over", "refine"),
+    "target": ("chessboard", "square"),
+}
+
+
+def check_keys(data: dict, where: str) -> None:
+    """Refuse a key the object format does not know, naming it and the known ones."""
+    def check(table, section, label):
+        if not isinstance(table, dict):
+            return
+        for key in table:
+            if key not in KNOWN_KEYS[section]:
+                what = "section" if not section and isinstance(table[key], (dict, list)) else "key"
+                raise UserError(f"{where}: unknown {what} '{key}'{' in ' + label if label else ''}; known: "
+                                f"{', '.join(KNOWN_KEYS[section])}")
+
+    check(data, "", "")
+    for section in ("keypoints", "views", "tracking", "target"):
+        check(data.get(section), section, f"[{section}]")
+    parts = data.get("parts")
+    for i, part in enumerate(parts if isinstance(parts, list) else []):
+        check(part, "parts", f"[[parts]] #{i + 1}")
+
+
 def parse_object(data: dict, where: str, base_dir: Path | None = None) -> ObjectModel:
+    check_keys(data, where)
     name = _field(data, "name", where)
     if not isinstance(name, str):
         raise UserError(f"{where}: field 'name' must be a string")

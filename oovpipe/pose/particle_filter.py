@@ -59,10 +59,11 @@ class ParticleConfig:
     off_canvas: bool = True       # an off-canvas projection reads 1 - the map's maximum, not 0
     edge_band: float = 6.0        # ... or the map's evidence this near the canvas edge (heatmap px at
                                   # M = 128; 0: off; see ``Heatmaps.framed_off``)
-    polish_band: bool = True      # the polish reads past the canvas edge as the weights do (``edge_band``)
     refine_prior: float = 0.0     # weight of the motion noise as a prior on the polish (0: none)
     corners: bool | None = None   # polish on a chessboard target's corners in the frame (None: when the object has one)
     seed: int = 0
+    polish: OptimiserConfig = OptimiserConfig()   # the polish's Newton steps (``--set polish.iterations=5``)
+    pnp: PnPConfig = PnPConfig()                  # the start and re-detection from the heatmaps' peaks
 
     def __post_init__(self):
         for name, value, choices in (("weighting", self.weighting, WEIGHTINGS), ("motion", self.motion, MOTIONS)):
@@ -98,9 +99,7 @@ class ParticleFilter:
     def reset(self, camera: Camera, obj: ObjectModel, init: Pose | None) -> None:
         self.camera, self.obj = camera, obj
         self.planar = is_planar(obj.keypoints)
-        if obj.refine is not None:
-            by_object = obj.refine
-        elif keypoints_span_3d(obj):
+        if keypoints_span_3d(obj):
             by_object = True
         else:   # in a plane: ``_polish_now`` decides per frame; only near one: never
             by_object = None if self.planar else False
@@ -176,7 +175,7 @@ class ParticleFilter:
         if self.cfg.refine_prior > 0:
             sd = np.r_[np.full(3, np.radians(self.cfg.rot_noise_deg)), np.full(3, self.cfg.trans_noise)]
             prior = self.cfg.refine_prior / sd**2
-        cfg = OptimiserConfig(edge_band=self.cfg.edge_band if self.cfg.polish_band else 0.0)
+        cfg = self.cfg.polish
         better, _ = refine(heat, self.camera, self.obj, pose, cfg, cfg.track_sigmas, prior)
         self._shift_cloud(pose, better)
         return better
@@ -203,7 +202,7 @@ class ParticleFilter:
         for other in other_tilts(self.camera, self.obj, pose):
             if (other.apply(self.obj.keypoints)[:, 2] <= 0).any():
                 continue
-            cfg = OptimiserConfig()
+            cfg = self.cfg.polish
             other, _ = refine(heat, self.camera, self.obj, other, cfg, cfg.track_sigmas)
             sc = self._score(heat, other)
             if sc > best_score:
@@ -219,7 +218,7 @@ class ParticleFilter:
         spread around it: (pose, score), else None. ``on_corners_now``: ``pose`` rests on the corners too (the
         heatmaps fade in an approach, or the frame jumped to another view): the image must then
         look more like the candidate (a lattice turned or shifted also rests on corners)."""
-        cand, extras = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), prefer=pose, image=frame.image)
+        cand, extras = pose_from_heatmaps(heat, frame.camera, self.obj, self.cfg.pnp, prefer=pose, image=frame.image)
         on_corners = extras.get("corners", 0) >= MIN_CORNERS
         if cand is None or (self.corners and not on_corners):   # a target in view shows its corners
             return None
@@ -264,7 +263,7 @@ class ParticleFilter:
         return float(heat.sample(project_batch(self.camera.K, pose.R[None], pose.t[None], self.obj.keypoints))[0].mean())
 
     def _init_from(self, frame: Frame, heat: Heatmaps) -> bool:
-        pose, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), image=frame.image)
+        pose, _ = pose_from_heatmaps(heat, frame.camera, self.obj, self.cfg.pnp, image=frame.image)
         if pose is None:
             return False
         self._spread(pose, self.cfg.init_trans, self.cfg.init_rot_deg)

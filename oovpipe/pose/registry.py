@@ -3,9 +3,6 @@ dict entry, and every config field is settable by name (``track --set FIELD=VALU
 
 from __future__ import annotations
 
-import dataclasses
-import typing
-
 from oovpipe.errors import UserError
 from oovpipe.pose.optimiser import Optimiser, OptimiserConfig
 from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
@@ -24,46 +21,19 @@ def make_stage(name: str, **options):
 
 
 def stage_config(name: str, options: dict):
-    """``TRACKERS[name]``'s config with ``options`` set, each checked against its field."""
-    config = TRACKERS[name][1]
-    fields = {f.name: f for f in dataclasses.fields(config)}
-    hints = typing.get_type_hints(config)
-    values = {}
+    """``TRACKERS[name]``'s config with ``options`` set (nested fields by a dotted name,
+    ``polish.iterations``), each value checked against its field's type."""
+    from dataclasses import fields, is_dataclass
+
+    from oovpipe.settings import set_field
+
+    cfg = TRACKERS[name][1]()
     for key, value in options.items():
-        if key not in fields:
-            raise UserError(f"{key}: the {name} tracker has no such option; its fields (--set FIELD=VALUE): {', '.join(fields)}")
-        values[key] = _parse(value, hints[key], f"--set {key}={value}") if isinstance(value, str) else value
-    return config(**values)
-
-
-def parse_settings(items: list[str]) -> dict[str, str]:
-    """``["power=8", "refine=false"]`` -> ``{"power": "8", "refine": "false"}``."""
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise UserError(f"--set {item!r}: give FIELD=VALUE, e.g. --set particles=500")
-        out[key.strip().replace("-", "_")] = value.strip()
-    return out
-
-
-def _parse(text: str, hint, where: str):
-    """A command-line string as a value of the field's type (bool, int, float, str, optional, tuple)."""
-    args = typing.get_args(hint)
-    if type(None) in args:   # X | None
-        if text.lower() in ("none", "auto", ""):
-            return None
-        hint = next(a for a in args if a is not type(None))
-        args = typing.get_args(hint)
-    try:
-        if hint is bool:
-            if text.lower() not in ("true", "false", "1", "0", "yes", "no"):
-                raise ValueError(text)
-            return text.lower() in ("true", "1", "yes")
-        if typing.get_origin(hint) is tuple:
-            return tuple(_parse(t, args[0], where) for t in text.split(",") if t.strip())
-        if hint in (int, float, str):
-            return hint(text)
-    except ValueError:
-        raise UserError(f"{where}: not a valid {getattr(hint, '__name__', hint)}") from None
-    raise UserError(f"{where}: this option cannot be set from the command line")
+        path, obj = tuple(key.split(".")), cfg
+        for p in path:
+            if not is_dataclass(obj) or p not in {f.name for f in fields(obj)}:
+                known = ", ".join(f.name for f in fields(cfg))
+                raise UserError(f"{key}: the {name} tracker has no such option; its fields (--set FIELD=VALUE): {known}")
+            obj = getattr(obj, p)
+        cfg = set_field(cfg, path, value, f"--set {key}={value}")
+    return cfg
