@@ -162,6 +162,6 @@ def _path(cfg: TrackConfig, key: str, where: str) -> tuple[str, ...]:
                             f"known settings: {known}")
         obj = getattr(obj, p)
         if is_dataclass(obj) and i == len(path) - 1:
-            raise UserError(f"{where + ': ' if where else ''}{key} is a group; set one of its fields, e.g. "
+            raise UserError(f"{key} is a group ({where or 'a setting'}); set one of its fields, e.g. "
                             f"{key}.{fields(obj)[0].name}=VALUE")
     return path
