@@ -2,7 +2,7 @@
 
 Built-ins are TOML files in ``oovpipe/objects/data``. A user object is a TOML file with
 ``name``, ``[keypoints] names/points`` and either ``[[parts]]`` boxes or ``mesh = "file.obj"``
-(OBJ/PLY/GLB, metres, relative to the TOML file). A part's ``texture`` is a procedural material
+(OBJ/PLY/GLB or ViSP's ``.cao``, metres, relative to the TOML file; ``oovpipe.objects.cao``). A part's ``texture`` is a procedural material
 (``wood``, ...), a picture file (PNG/JPEG, relative to the TOML file) or a generated pattern
 (``chessboard:10x7``) on the faces ``texture_faces`` (default all) over ``texture_extent`` [w, h]
 metres centred on each face (default the whole face); a mesh's UV texture (OBJ+MTL, GLB) is read too.
@@ -190,6 +190,10 @@ def merge_meshes(meshes: list[Mesh]) -> Mesh:
 
 
 def _load_mesh_file(path: Path, color) -> Mesh:
+    if path.suffix.lower() == ".cao":
+        from oovpipe.objects.cao import cao_mesh
+
+        return cao_mesh(path, color)
     try:
         import trimesh
         with np.errstate(all="ignore"):   # trimesh 4's vertex merging warns on huge or NaN coordinates
@@ -251,7 +255,7 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
                         f"{MAX_COORD_M:g} m (coordinates are in metres)")
     if "mesh" in data:
         if not isinstance(data["mesh"], str):
-            raise UserError(f"{where}: field 'mesh' must be a file name (OBJ, PLY or GLB, relative to the TOML file)")
+            raise UserError(f"{where}: field 'mesh' must be a file name (OBJ, PLY, GLB or .cao, relative to the TOML file)")
         mesh = _load_mesh_file((base_dir or Path.cwd()) / data["mesh"], data.get("color", [160, 160, 160]))
     else:
         parts = _field(data, "parts", where)
@@ -336,11 +340,11 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
                        symmetry, hand_over)
 
 
-BUILTINS = ("chair", "screen", "keyboard", "chessboard")
+BUILTINS = ("chair", "screen", "keyboard", "chessboard", "cube")
 
 
 def load_object(name_or_path: str | Path) -> ObjectModel:
-    """A built-in name (``chair``, ``screen``, ``keyboard``) or a path to a TOML file."""
+    """A built-in name (``BUILTINS``) or a path to a TOML file."""
     if str(name_or_path) in BUILTINS:
         data = resources.files("oovpipe.objects").joinpath("data")
         text = data.joinpath(f"{name_or_path}.toml").read_text()
