@@ -25,6 +25,12 @@ class Trajectory(StrEnum):
     handheld = "handheld"
 
 
+class PosesBy(StrEnum):
+    auto = "auto"
+    index = "index"
+    stamp = "stamp"
+
+
 class Tracker(StrEnum):
     particle = "particle"
     optimise = "optimise"

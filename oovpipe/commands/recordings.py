@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from oovpipe.commands.common import Trajectory, progress, rerun_target
+from oovpipe.commands.common import PosesBy, Trajectory, progress, rerun_target
 from oovpipe.errors import UserError
 
 
@@ -172,7 +172,8 @@ def replay(
 
 def record(
     out: Annotated[Path, typer.Option(help="MCAP file to write.")],
-    calib: Annotated[Path, typer.Option(help="Calibration: OpenCV or ROS camera_info YAML.")],
+    calib: Annotated[Path, typer.Option(help="Calibration: OpenCV or ROS camera_info YAML, or ViSP camera XML "
+                                             "(without an image size, --images give it).")],
     camera: Annotated[int | None, typer.Option(help="Camera index (OpenCV).")] = None,
     video: Annotated[Path | None, typer.Option(help="A video file instead of a camera.")] = None,
     images: Annotated[Path | None, typer.Option(help="A folder of images instead of a camera.")] = None,
@@ -180,19 +181,37 @@ def record(
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
     ground_truth: Annotated[bool, typer.Option(help="With an --object whose [target] labels itself (chessboard): "
                                                     "write each frame's pose from the target's corners where found.")] = False,
+    poses: Annotated[Path | None, typer.Option(help="Reference poses onto /object/pose: one a line, KEY tx ty tz qx qy qz "
+                                                    "qw (T_cam_obj, metres, quaternion xyzw); frames without one carry "
+                                                    "none.")] = None,
+    poses_by: Annotated[PosesBy, typer.Option(help="What KEY is: a frame index (0 = the first frame read) or a stamp "
+                                                   "in seconds (TUM; matched within 20 ms, frames named by their "
+                                                   "stamp, e.g. 1305031102.175304.png). auto: index when every KEY is "
+                                                   "a whole number without a decimal point, stamp otherwise.")] = PosesBy.auto,
 ) -> None:
     """Record a camera, a video file or an image folder to MCAP (images + calibration).
     The raw images are kept with the calibration's distortion coefficients (plumb_bob or
     rational_polynomial); readers undistort them. Ctrl-C stops and still leaves a valid, finished file.
 
     Example: [bold]oovpipe record --camera 0 --calib cam.yaml --out runs/desk.mcap --object screen[/bold]
+
+    Example: [bold]oovpipe record --images mbt/cube --calib mbt/cube.xml --poses reference.txt --object cube
+    --out runs/cube.mcap[/bold] (PGM frames, ViSP's camera XML, poses by frame index)
     """
     from oovpipe.io.calibration import load_calibration
+    from oovpipe.io.capture import image_size
     from oovpipe.io.mcap_sink import RecordingWriter, check_recordable
+    from oovpipe.io.poses import read_poses
 
-    cam = load_calibration(calib)
+    cam = load_calibration(calib, image_size(images) if images is not None else None)
     check_recordable(cam, str(calib))
+    reference = read_poses(poses, poses_by) if poses is not None else None
+    if ground_truth and reference is not None:
+        raise typer.BadParameter("give --ground-truth or --poses, not both")
     labeller = None
+    if reference is not None:
+        def labeller(frame):
+            return reference.at(frame.index, frame.timestamp)
     if ground_truth:
         import cv2
 
@@ -206,8 +225,8 @@ def record(
                             f"not {object!r}")
         und = Undistorter(cam)
 
-        def labeller(image):
-            found = chessboard_pose(cv2.cvtColor(und(image), cv2.COLOR_RGB2GRAY), target, cam.K)
+        def labeller(frame):
+            found = chessboard_pose(cv2.cvtColor(und(frame.image), cv2.COLOR_RGB2GRAY), target, cam.K)
             return None if found is None else found[0]
     frames = _live_frames(camera, video, images, cam, max_frames)
     meta = {"generator": "oovpipe record", "source": str(camera if camera is not None else video or images)}
@@ -220,7 +239,7 @@ def record(
         w.calibration(cam, 0)
         try:
             for f in frames:
-                pose = labeller(f.image) if labeller else None
+                pose = labeller(f) if labeller else None
                 if pose is not None:
                     w.pose(pose, f.timestamp)
                     labelled += 1
@@ -229,8 +248,14 @@ def record(
         except KeyboardInterrupt:   # the way to stop a camera: exit 0 with the file finished
             stopped = True
         n = w.count   # the images in the file, counted where they are written
-    typer.echo(f"wrote {out}: {n} frames" + (f", {labelled} with the target's pose" if ground_truth else "")
-               + (" (stopped)" if stopped else ""))
+        if reference is not None and not labelled and not stopped:   # raised here, the file is not kept
+            hint = ("frames have stamps when named by them (1305031102.175304.png)" if reference.by == "stamp"
+                    else "indices count the frames read from 0")
+            raise UserError(f"{poses}: none of its {len(reference.poses)} poses matches one of the {n} frames by "
+                            f"{reference.by} ({hint}); check --poses-by and that the file belongs to these frames")
+    with_pose = (f", {labelled} with the target's pose" if ground_truth else
+                 f", {labelled} with a reference pose (by {reference.by})" if reference is not None else "")
+    typer.echo(f"wrote {out}: {n} frames" + with_pose + (" (stopped)" if stopped else ""))
 
 def _live_frames(camera, video, images, cam, max_frames):
     from oovpipe.io.capture import folder_frames, video_frames

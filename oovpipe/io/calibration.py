@@ -1,9 +1,19 @@
-"""Camera calibration files: OpenCV FileStorage YAML and ROS camera_info YAML.
+"""Camera calibration files: OpenCV FileStorage YAML, ROS camera_info YAML and ViSP camera XML.
 
 Every way a file can be wrong ends in one ``UserError`` that names the file: YAML that does not
 parse, a matrix of the wrong size, a focal length that is not positive, an image size that is not,
 distortion coefficients that cannot be read, are not 4, 5, 8, 12 or 14 (OpenCV's models) or not
 finite, and a fisheye model this pinhole pipeline does not undistort.
+
+ViSP's XML (``vpXmlParserCamera``: ``<root><camera><image_width/><image_height/><model><type>
+perspectiveProjWithoutDistortion | perspectiveProjWithDistortion</type><px/><py/><u0/><v0/>
+[<kud/><kdu/>]</model></camera></root>``, or a tracker configuration's ``<conf><camera><px/>...``)
+maps onto OpenCV's model exactly: ViSP projects u = u0 + px x (1 + kud r^2) with x, y and r^2 =
+x^2 + y^2 in normalised undistorted coordinates, which is OpenCV's radial model with k1 = kud and
+every other coefficient 0. ``kdu`` is ViSP's own approximate inverse (distorted to undistorted);
+OpenCV inverts k1 numerically, so ``kdu`` is not needed and not read. Where a camera has both
+models, the one with distortion is taken (the frames are raw). An XML without an image size takes
+``image_size`` from the caller (the images it calibrates), or is refused.
 """
 
 from __future__ import annotations
@@ -20,13 +30,16 @@ from oovpipe.io.undistort import check_distortion
 _WHAT = "give OpenCV FileStorage YAML (camera_matrix, distortion_coefficients, image_width, image_height) or ROS camera_info YAML"
 
 
-def load_calibration(path: str | Path) -> Camera:
+def load_calibration(path: str | Path, image_size: tuple[int, int] | None = None) -> Camera:
     """Read ``path`` as OpenCV YAML (``camera_matrix``/``K``, ``distortion_coefficients``/``D``,
-    ``image_width``, ``image_height``) or ROS camera_info YAML (also ``distortion_model``)."""
+    ``image_width``, ``image_height``), ROS camera_info YAML (also ``distortion_model``) or ViSP
+    camera XML. ``image_size`` (width, height): the size for a ViSP XML that gives none."""
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: calibration file not found")
     text = path.read_text(errors="replace")
+    if path.suffix.lower() == ".xml" or text.lstrip().startswith("<"):
+        return _visp_xml(path, text, image_size)
     if text.lstrip().startswith("%YAML") or "!!opencv-matrix" in text:
         return _opencv(path)
     try:
@@ -148,6 +161,54 @@ def _opencv(path: Path) -> Camera:
         fs.release()
     size = [None if v is None or v.size != 1 else v[0] for v in (values["w"], values["h"])]
     return _camera(path, values["K"], values["D"], *size, model)
+
+
+_VISP_MODELS = ("perspectiveProjWithDistortion", "perspectiveProjWithoutDistortion")
+_VISP_WHAT = ("give ViSP's camera XML (<root><camera> with <image_width>, <image_height> and <model> holding "
+              "<type>, <px>, <py>, <u0>, <v0>, and <kud> with distortion)")
+
+
+def _visp_xml(path: Path, text: str, image_size: tuple[int, int] | None) -> Camera:
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as e:
+        raise UserError(f"{path}: not well-formed XML ({e}); {_VISP_WHAT}") from None
+    camera = root if root.tag == "camera" else root.find(".//camera")
+    if camera is None:
+        raise UserError(f"{path}: no <camera> element; {_VISP_WHAT}")
+    models = {(m.findtext("type") or "").strip(): m for m in camera.findall("model")}
+    unknown = [t for t in models if t not in _VISP_MODELS]
+    if models and not any(t in models for t in _VISP_MODELS):
+        raise UserError(f"{path}: camera model {unknown[0]!r} is not read (oovpipe undistorts pinhole models: "
+                        f"{', '.join(_VISP_MODELS)}); recalibrate with one of those")
+    # a tracker configuration (<conf><camera><px>...) has the parameters in <camera> itself
+    model = next((models[t] for t in _VISP_MODELS if t in models), camera)
+
+    def number(node, tag: str, required: bool = True) -> float | None:
+        value = node.findtext(tag)
+        if value is None:
+            if required:
+                raise UserError(f"{path}: <camera> has no <{tag}>; {_VISP_WHAT}")
+            return None
+        try:
+            return float(value)
+        except ValueError:
+            raise UserError(f"{path}: <{tag}> is {value.strip()!r}, not a number; fix the calibration") from None
+
+    px, py, u0, v0 = (number(model, t) for t in ("px", "py", "u0", "v0"))
+    kud = number(model, "kud", required=model.findtext("type", "").strip() == _VISP_MODELS[0])
+    width, height = number(camera, "image_width", False), number(camera, "image_height", False)
+    if width is None or height is None:
+        if image_size is None:
+            raise UserError(f"{path}: the camera XML gives no image size; add <image_width> and <image_height> to "
+                            "<camera> (the size of the calibrated images), or use it with --images, whose frames "
+                            "give the size")
+        width, height = image_size
+    K = np.array([[px, 0, u0], [0, py, v0], [0, 0, 1]], float)
+    D = None if not kud else [kud, 0.0, 0.0, 0.0, 0.0]   # OpenCV's k1 = ViSP's kud, exactly
+    return _camera(path, K, D, width, height)
 
 
 def save_calibration(camera: Camera, path: str | Path) -> None:

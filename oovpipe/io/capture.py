@@ -19,7 +19,51 @@ from oovpipe.frame import Frame
 from oovpipe.geometry import Camera
 from oovpipe.io.undistort import undistort_frames
 
-IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".pnm")
+
+
+def _pnm_maxval(path: Path) -> int | None:
+    """The maxval of a binary PGM/PPM header (P5/P6), or None for any other file."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(512)
+    except OSError:
+        return None
+    if head[:2] not in (b"P5", b"P6"):
+        return None
+    tokens = [t for line in head.split(b"\n") for t in line.split(b"#")[0].split()]
+    try:
+        return int(tokens[3])
+    except (IndexError, ValueError):
+        return None
+
+
+def read_image(path: Path) -> np.ndarray | None:
+    """An image file as [H x W x 3] uint8 RGB (gray repeated), or None when OpenCV cannot read it.
+    16-bit images are scaled to 8 bits by their full range: a PGM/PPM's header maxval (a 12-bit
+    sensor writes 4095), 65535 otherwise, so that a 16-bit frame looks as its 8-bit twin would."""
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        return None
+    if img.dtype == np.uint16:
+        top = _pnm_maxval(path) or 65535
+        img = np.clip(img.astype(np.float32) * (255.0 / top) + 0.5, 0, 255).astype(np.uint8)
+    elif img.dtype != np.uint8:
+        return None
+    if img.ndim == 2:
+        return np.repeat(img[..., None], 3, axis=2)
+    if img.shape[2] == 4:
+        img = img[..., :3]
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def image_size(folder: Path) -> tuple[int, int]:
+    """(width, height) of the first image of ``folder`` (for a calibration that gives none)."""
+    first = image_files(folder)[0]
+    rgb = read_image(first)
+    if rgb is None:
+        raise UserError(f"{first}: cannot read image; remove it from the folder or replace it")
+    return rgb.shape[1], rgb.shape[0]
 
 
 def _fit(rgb: np.ndarray, camera: Camera, where: str) -> np.ndarray:
@@ -84,17 +128,21 @@ def image_files(folder: Path) -> list[Path]:
 
 def folder_frames(folder: Path, camera: Camera, fps: float = 30.0, max_frames: int | None = None,
                   undistort: bool = True) -> Iterator[Frame]:
-    """The images of ``folder`` in name order, ``fps`` apart. The folder is checked here, before
-    the first frame is asked for."""
+    """The images of ``folder`` in name order, ``fps`` apart, or at the stamps their names are
+    (``1305031102.175304.png``: seconds, as TUM's datasets name frames). The folder is checked
+    here, before the first frame is asked for."""
     files = image_files(folder)[:max_frames]
     frames = _folder_frames(files, camera, fps)
     return undistort_frames(frames) if undistort else frames
 
 
 def _folder_frames(files: list[Path], camera: Camera, fps: float) -> Iterator[Frame]:
+    from oovpipe.io.poses import stamps_from_names
+
     t0 = time.time_ns()
-    for i, p in enumerate(files):
-        bgr = cv2.imread(str(p))
-        if bgr is None:
+    stamps = stamps_from_names(files) or [t0 + int(i * 1e9 / fps) for i in range(len(files))]
+    for i, (p, ns) in enumerate(zip(files, stamps)):
+        rgb = read_image(p)
+        if rgb is None:
             raise UserError(f"{p}: cannot read image; remove it from the folder or replace it")
-        yield Frame(i, t0 + int(i * 1e9 / fps), _fit(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), camera, str(p)), camera)
+        yield Frame(i, ns, _fit(rgb, camera, str(p)), camera)

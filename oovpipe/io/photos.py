@@ -17,7 +17,7 @@ import numpy as np
 
 from oovpipe.errors import UserError
 from oovpipe.geometry import Camera, Pose, project
-from oovpipe.io.capture import image_files
+from oovpipe.io.capture import image_files, read_image
 from oovpipe.io.undistort import Undistorter, distort_points
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.pnp import solve_pnp
@@ -41,14 +41,14 @@ def read_photo(path: Path, camera: Camera) -> np.ndarray:
     """The photo as RGB, checked against the calibration's size."""
     if not Path(path).is_file():
         raise UserError(f"{path}: no such photo; check the path (COCO file_name is relative to the JSON file)")
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise UserError(f"{path}: cannot read image; give a PNG or JPEG")
-    h, w = bgr.shape[:2]
+    rgb = read_image(Path(path))
+    if rgb is None:
+        raise UserError(f"{path}: cannot read image; give a PNG, JPEG or PGM/PPM")
+    h, w = rgb.shape[:2]
     if (w, h) != (camera.width, camera.height):
         raise UserError(f"{path}: photo is {w}x{h} but the calibration is {camera.width}x{camera.height}; "
                         "pass the calibration of the camera that took it")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return rgb
 
 
 def solve_pose(obj_pts: np.ndarray, img_pts: np.ndarray, K: np.ndarray) -> tuple[Pose, float] | None:
