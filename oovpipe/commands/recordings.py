@@ -54,7 +54,7 @@ def synth(
 
 def zoom(
     photo: Annotated[Path, typer.Argument(help="A photo of the object (raw, as the camera took it).")],
-    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took it (OpenCV or ROS YAML).")],
+    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took it (OpenCV or ROS YAML, ViSP XML).")],
     out: Annotated[Path, typer.Option(help="MCAP file to write.")],
     object: Annotated[str, typer.Option(help="Object in the photo (built-in or TOML file).")] = "chessboard",
     labels: Annotated[Path | None, typer.Option(help="COCO keypoints JSON labelling the photo [default: the "
@@ -78,8 +78,10 @@ def zoom(
 
     if out.exists() and not overwrite:
         raise UserError(f"{out} exists; pass --overwrite to replace it")
+    from oovpipe.io.capture import image_size
+
     obj = load_object(object)
-    camera = load_calibration(calib)
+    camera = load_calibration(calib, image_size(photo))   # the photo's size for a ViSP XML without one
     ph = label_photo(photo, camera, obj, labels)
     with progress() as bar:
         task = bar.add_task(f"zoom {out.name}", total=frames, info="")
@@ -176,7 +178,8 @@ def record(
                                              "(without an image size, --images give it).")],
     camera: Annotated[int | None, typer.Option(help="Camera index (OpenCV).")] = None,
     video: Annotated[Path | None, typer.Option(help="A video file instead of a camera.")] = None,
-    images: Annotated[Path | None, typer.Option(help="A folder of images instead of a camera.")] = None,
+    images: Annotated[Path | None, typer.Option(help="A folder of images instead of a camera (PNG, JPEG, PGM/PPM "
+                                                     "of 8 or 16 bits), in name order.")] = None,
     object: Annotated[str | None, typer.Option(help="Object in view, stored in the metadata.")] = None,
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
     ground_truth: Annotated[bool, typer.Option(help="With an --object whose [target] labels itself (chessboard): "
@@ -270,7 +273,7 @@ def _live_frames(camera, video, images, cam, max_frames):
 
 def label(
     photos: Annotated[Path, typer.Argument(help="Folder of photos of a self-labelling target (a printed chessboard).")],
-    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took them (OpenCV or ROS YAML).")],
+    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took them (OpenCV or ROS YAML, ViSP XML).")],
     out: Annotated[Path, typer.Option(help="COCO keypoints JSON to write.")],
     object: Annotated[str, typer.Option(help="Object with a [target] (built-in chessboard or a TOML file).")] = "chessboard",
     split: Annotated[float | None, typer.Option(min=0.0, max=1.0, help="Also write OUT-train.json / OUT-test.json "
@@ -286,11 +289,12 @@ def label(
     import numpy as np
 
     from oovpipe.io.calibration import load_calibration
+    from oovpipe.io.capture import image_size
     from oovpipe.io.photos import image_files, label_folder, write_coco
     from oovpipe.objects import load_object
 
     obj = load_object(object)
-    camera = load_calibration(calib)
+    camera = load_calibration(calib, image_size(photos))   # the photos' size for a ViSP XML without one
     files = image_files(photos)
     with progress() as bar:
         task = bar.add_task("label", total=len(files), info="")

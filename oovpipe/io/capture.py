@@ -57,9 +57,13 @@ def read_image(path: Path) -> np.ndarray | None:
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
-def image_size(folder: Path) -> tuple[int, int]:
-    """(width, height) of the first image of ``folder`` (for a calibration that gives none)."""
-    first = image_files(folder)[0]
+def image_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) of an image file or of a folder's first image, for a calibration that gives
+    none; None when ``path`` is neither (the caller's own check names it)."""
+    path = Path(path)
+    if not path.is_file() and not path.is_dir():
+        return None
+    first = path if path.is_file() else image_files(path)[0]
     rgb = read_image(first)
     if rgb is None:
         raise UserError(f"{first}: cannot read image; remove it from the folder or replace it")
