@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from oovpipe.commands.common import Trajectory, progress, rerun_target
+from oovpipe.commands.common import PosesBy, Trajectory, progress, rerun_target
 from oovpipe.errors import UserError
 
 
@@ -54,7 +54,7 @@ def synth(
 
 def zoom(
     photo: Annotated[Path, typer.Argument(help="A photo of the object (raw, as the camera took it).")],
-    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took it (OpenCV or ROS YAML).")],
+    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took it (OpenCV or ROS YAML, ViSP XML).")],
     out: Annotated[Path, typer.Option(help="MCAP file to write.")],
     object: Annotated[str, typer.Option(help="Object in the photo (built-in or TOML file).")] = "chessboard",
     labels: Annotated[Path | None, typer.Option(help="COCO keypoints JSON labelling the photo [default: the "
@@ -78,8 +78,10 @@ def zoom(
 
     if out.exists() and not overwrite:
         raise UserError(f"{out} exists; pass --overwrite to replace it")
+    from oovpipe.io.capture import image_size
+
     obj = load_object(object)
-    camera = load_calibration(calib)
+    camera = load_calibration(calib, image_size(photo))   # the photo's size for a ViSP XML without one
     ph = label_photo(photo, camera, obj, labels)
     with progress() as bar:
         task = bar.add_task(f"zoom {out.name}", total=frames, info="")
@@ -172,27 +174,47 @@ def replay(
 
 def record(
     out: Annotated[Path, typer.Option(help="MCAP file to write.")],
-    calib: Annotated[Path, typer.Option(help="Calibration: OpenCV or ROS camera_info YAML.")],
+    calib: Annotated[Path, typer.Option(help="Calibration: OpenCV or ROS camera_info YAML, or ViSP camera XML "
+                                             "(without an image size, --images give it).")],
     camera: Annotated[int | None, typer.Option(help="Camera index (OpenCV).")] = None,
     video: Annotated[Path | None, typer.Option(help="A video file instead of a camera.")] = None,
-    images: Annotated[Path | None, typer.Option(help="A folder of images instead of a camera.")] = None,
+    images: Annotated[Path | None, typer.Option(help="A folder of images instead of a camera (PNG, JPEG, PGM/PPM "
+                                                     "of 8 or 16 bits), in name order.")] = None,
     object: Annotated[str | None, typer.Option(help="Object in view, stored in the metadata.")] = None,
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
     ground_truth: Annotated[bool, typer.Option(help="With an --object whose [target] labels itself (chessboard): "
                                                     "write each frame's pose from the target's corners where found.")] = False,
+    poses: Annotated[Path | None, typer.Option(help="Reference poses onto /object/pose: one a line, KEY tx ty tz qx qy qz "
+                                                    "qw (T_cam_obj, metres, quaternion xyzw); frames without one carry "
+                                                    "none.")] = None,
+    poses_by: Annotated[PosesBy, typer.Option(help="What KEY is: a frame index (0 = the first frame read) or a stamp "
+                                                   "in seconds (TUM; matched within 20 ms, frames named by their "
+                                                   "stamp, e.g. 1305031102.175304.png). auto: index when every KEY is "
+                                                   "a whole number without a decimal point, stamp otherwise.")] = PosesBy.auto,
 ) -> None:
     """Record a camera, a video file or an image folder to MCAP (images + calibration).
     The raw images are kept with the calibration's distortion coefficients (plumb_bob or
     rational_polynomial); readers undistort them. Ctrl-C stops and still leaves a valid, finished file.
 
     Example: [bold]oovpipe record --camera 0 --calib cam.yaml --out runs/desk.mcap --object screen[/bold]
+
+    Example: [bold]oovpipe record --images mbt/cube --calib mbt/cube.xml --poses reference.txt --object cube
+    --out runs/cube.mcap[/bold] (PGM frames, ViSP's camera XML, poses by frame index)
     """
     from oovpipe.io.calibration import load_calibration
+    from oovpipe.io.capture import image_size
     from oovpipe.io.mcap_sink import RecordingWriter, check_recordable
+    from oovpipe.io.poses import read_poses
 
-    cam = load_calibration(calib)
+    cam = load_calibration(calib, image_size(images) if images is not None else None)
     check_recordable(cam, str(calib))
+    reference = read_poses(poses, poses_by) if poses is not None else None
+    if ground_truth and reference is not None:
+        raise typer.BadParameter("give --ground-truth or --poses, not both")
     labeller = None
+    if reference is not None:
+        def labeller(frame):
+            return reference.at(frame.index, frame.timestamp)
     if ground_truth:
         import cv2
 
@@ -206,8 +228,8 @@ def record(
                             f"not {object!r}")
         und = Undistorter(cam)
 
-        def labeller(image):
-            found = chessboard_pose(cv2.cvtColor(und(image), cv2.COLOR_RGB2GRAY), target, cam.K)
+        def labeller(frame):
+            found = chessboard_pose(cv2.cvtColor(und(frame.image), cv2.COLOR_RGB2GRAY), target, cam.K)
             return None if found is None else found[0]
     frames = _live_frames(camera, video, images, cam, max_frames)
     meta = {"generator": "oovpipe record", "source": str(camera if camera is not None else video or images)}
@@ -220,7 +242,7 @@ def record(
         w.calibration(cam, 0)
         try:
             for f in frames:
-                pose = labeller(f.image) if labeller else None
+                pose = labeller(f) if labeller else None
                 if pose is not None:
                     w.pose(pose, f.timestamp)
                     labelled += 1
@@ -229,8 +251,14 @@ def record(
         except KeyboardInterrupt:   # the way to stop a camera: exit 0 with the file finished
             stopped = True
         n = w.count   # the images in the file, counted where they are written
-    typer.echo(f"wrote {out}: {n} frames" + (f", {labelled} with the target's pose" if ground_truth else "")
-               + (" (stopped)" if stopped else ""))
+        if reference is not None and not labelled and not stopped:   # raised here, the file is not kept
+            hint = ("frames have stamps when named by them (1305031102.175304.png)" if reference.by == "stamp"
+                    else "indices count the frames read from 0")
+            raise UserError(f"{poses}: none of its {len(reference.poses)} poses matches one of the {n} frames by "
+                            f"{reference.by} ({hint}); check --poses-by and that the file belongs to these frames")
+    with_pose = (f", {labelled} with the target's pose" if ground_truth else
+                 f", {labelled} with a reference pose (by {reference.by})" if reference is not None else "")
+    typer.echo(f"wrote {out}: {n} frames" + with_pose + (" (stopped)" if stopped else ""))
 
 def _live_frames(camera, video, images, cam, max_frames):
     from oovpipe.io.capture import folder_frames, video_frames
@@ -245,7 +273,7 @@ def _live_frames(camera, video, images, cam, max_frames):
 
 def label(
     photos: Annotated[Path, typer.Argument(help="Folder of photos of a self-labelling target (a printed chessboard).")],
-    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took them (OpenCV or ROS YAML).")],
+    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took them (OpenCV or ROS YAML, ViSP XML).")],
     out: Annotated[Path, typer.Option(help="COCO keypoints JSON to write.")],
     object: Annotated[str, typer.Option(help="Object with a [target] (built-in chessboard or a TOML file).")] = "chessboard",
     split: Annotated[float | None, typer.Option(min=0.0, max=1.0, help="Also write OUT-train.json / OUT-test.json "
@@ -261,11 +289,12 @@ def label(
     import numpy as np
 
     from oovpipe.io.calibration import load_calibration
+    from oovpipe.io.capture import image_size
     from oovpipe.io.photos import image_files, label_folder, write_coco
     from oovpipe.objects import load_object
 
     obj = load_object(object)
-    camera = load_calibration(calib)
+    camera = load_calibration(calib, image_size(photos))   # the photos' size for a ViSP XML without one
     files = image_files(photos)
     with progress() as bar:
         task = bar.add_task("label", total=len(files), info="")
