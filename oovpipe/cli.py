@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 from typer.core import TyperGroup
 
-from oovpipe.commands import evaluate, recordings, track, training
+from oovpipe.commands import evaluate, models, recordings, track, training
 from oovpipe.errors import UserError, exit_code, signal_name
 
 
@@ -51,3 +51,4 @@ for command in (training.train, training.export, recordings.synth, recordings.zo
     app.command()(command)
 app.command("evaluate-heatmaps")(evaluate.evaluate_heatmaps)
 app.command()(evaluate.compare)
+app.command()(models.models)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from enum import StrEnum
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -29,6 +30,12 @@ class Tracker(StrEnum):
     particle = "particle"
     optimise = "optimise"
     pnp = "pnp"
+
+
+ModelDirs = Annotated[list[Path] | None, typer.Option(
+    "--models", exists=True, file_okay=False,
+    help="A folder where model names (s0.5, hourglass_s0.5) resolve first (repeatable); then the folders of "
+         "OOVPIPE_MODELS, then the models shipped with oovpipe ('oovpipe models' lists them).")]
 
 
 def progress():

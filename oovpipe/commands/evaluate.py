@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from oovpipe.commands.common import Tracker, progress
+from oovpipe.commands.common import ModelDirs, Tracker, progress
 from oovpipe.errors import UserError
 
 
@@ -24,6 +24,7 @@ def evaluate_heatmaps(
     photos: Annotated[Path | None, typer.Option(help="Evaluate on views cut from labelled photos (a target's folder or "
                                                      "a COCO JSON), as 'compare --photos' makes them.")] = None,
     calib: Annotated[Path | None, typer.Option(help="With --photos: the calibration of their camera.")] = None,
+    models: ModelDirs = None,
 ) -> None:
     """Keypoint accuracy of a model: PCK@0.05 / @0.1 of N per visibility bin, for points inside
     ("in") and outside ("out", on the canvas) the input image, and the mean peak value of correct
@@ -44,6 +45,7 @@ def evaluate_heatmaps(
     from oovpipe.evaluate.heatmap_accuracy import evaluate_heatmaps as run_eval
     from oovpipe.evaluate.heatmap_accuracy import evaluate_recording
     from oovpipe.heatmaps.switching import single
+    from oovpipe.models import search_path
     from oovpipe.objects import load_object
 
     cols = ["in_pck05", "in_pck10", "out_pck05", "out_pck10", "peak_correct", "peak_wrong"]
@@ -53,7 +55,7 @@ def evaluate_heatmaps(
 
         src = McapSource(recording)
         obj = load_object(object or src.object_name or "chair")
-        m = single(model, obj, threads, check=False)
+        m = single(model, obj, threads, models_dirs=search_path(models or ()), check=False)
         if src.object_name and src.object_name != m.object_name:
             raise UserError(f"{m.path}: a model of {m.object_name!r}, but {recording} shows {src.object_name!r}; "
                             f"pick a {src.object_name} model")
@@ -66,7 +68,7 @@ def evaluate_heatmaps(
         heads[1] = "frames"
     else:
         obj = load_object(object or "chair")
-        m = single(model, obj, threads, f"--object {object or obj.name}")
+        m = single(model, obj, threads, f"--object {object or obj.name}", search_path(models or ()))
         tv, what = None, "test views"
         if photos is not None:
             from oovpipe.evaluate.compare import CompareConfig, photo_views
@@ -88,7 +90,8 @@ def evaluate_heatmaps(
         json_out.write_text(json.dumps(res, indent=1))
 
 def compare(
-    models: Annotated[list[str], typer.Argument(help="Model names (s1 s0.5 hourglass_s0.5 ...) or .onnx paths.")],
+    model_names: Annotated[list[str], typer.Argument(metavar="MODELS...", show_default=False,
+                                                     help="Model names (s1 s0.5 hourglass_s0.5 ...) or .onnx paths.")],
     object: Annotated[str, typer.Option(help="Object.")] = "chair",
     views: Annotated[int, typer.Option(min=7, help="Test views, stratified over visibility 0.3-1.0.")] = 2500,
     seed: Annotated[int, typer.Option(help="Seed of the views (every model sees the same).")] = 0,
@@ -101,6 +104,7 @@ def compare(
     calib: Annotated[Path | None, typer.Option(help="With --photos: the calibration of their camera.")] = None,
     polish: Annotated[bool, typer.Option(help="Also a row per model with each pose polished on the corners of a "
                                               "chessboard target in the view (MODEL+corners).")] = False,
+    models: ModelDirs = None,
 ) -> None:
     """The paper's pose-recovery experiment: per visibility bin, median reprojection, translation
     and rotation errors, ADD@10%, 2D@5px, success (5 deg and 5%) and failures, per model;
@@ -118,8 +122,9 @@ def compare(
     from oovpipe.evaluate.compare import compare as run_compare
 
     out = out or Path("runs") / f"compare-{object}-{tracker.value}{'-photos' if photos else ''}"
-    cfg = CompareConfig(models=tuple(models), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
-                        references=references, threads=threads, photos=photos, calib=calib, polish=polish)
+    cfg = CompareConfig(models=tuple(model_names), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
+                        references=references, threads=threads, photos=photos, calib=calib, polish=polish,
+                        model_dirs=tuple(models or ()))
     t0 = time.time()
     try:
         with progress() as bar:

@@ -13,7 +13,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from oovpipe.commands.common import Tracker, progress
+from oovpipe.commands.common import ModelDirs, Tracker, progress
 from oovpipe.errors import UserError, exit_code, signal_name
 from oovpipe.heatmaps.switching import CROPS, PRESETS, HeatmapperChoice, SwitchingConfig
 
@@ -83,7 +83,8 @@ def track(
                                              "while enough keypoints are in view and beside it in the close-ups; "
                                              "s0.5-alone: s0.5 only; oracle: perfect heatmaps at s0.5).")] = "default",
     model: Annotated[str | None, typer.Option(help="Replace the preset's main model: a name like s0.5 or hourglass_s0.5 "
-                                                   "(models/<object>_<name>.onnx) or a path.")] = None,
+                                                   "(<object>_<name>.onnx in --models, OOVPIPE_MODELS or the "
+                                                   "shipped models) or a path.")] = None,
     in_view_model: Annotated[str | None, typer.Option(
         help="Replace the preset's in-view model (s1 by default): a name, a path or none.")] = None,
     oracle: Annotated[bool | None, typer.Option(help="Ground-truth Gaussians, not networks (upper bound), at the s the "
@@ -135,6 +136,7 @@ def track(
                                                "beside the pose stage (the next frame's square then comes from the pose "
                                                "one frame older); --no-overlap: one thing at a time.")] = True,
     summary_json: Annotated[Path | None, typer.Option(help="Write the summary as JSON here.")] = None,
+    models: ModelDirs = None,
 ) -> None:
     """Track the camera pose through a recording (or a live camera) and log every step to Rerun.
 
@@ -156,7 +158,7 @@ def track(
     settings.update(parse_settings(set_ or []))
     opts = TrackOptions(
         SourceOptions(rec, camera, video, calib, object, record_to, image_topic, max_frames),
-        HeatmapperChoice(preset, model, in_view_model, oracle, threads or (1 if overlap and log else 2)),
+        HeatmapperChoice(preset, model, in_view_model, oracle, threads or (1 if overlap and log else 2), tuple(models or ())),
         SwitchingOptions(crop, in_view_points, close_up_weight, hand_over),
         StageOptions(tracker.value, settings, init, overlap),
         SinkOptions(rrd, log, heatmaps, spawn, connect, out_mcap))

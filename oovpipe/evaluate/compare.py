@@ -19,7 +19,7 @@ from oovpipe.evaluate.views import ViewSet, make_photo_views, make_test_views, s
 from oovpipe.geometry import Camera, Pose, apply_affine, in_image, pose_error, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.switching import single
-from oovpipe.models import oracle_name
+from oovpipe.models import oracle_name, search_path
 from oovpipe.nn.provenance import steps_label
 from oovpipe.objects import ObjectModel, load_object
 from oovpipe.pose.optimiser import OptimiserConfig, refine
@@ -41,7 +41,7 @@ class CompareConfig:
     out: Path = Path("runs/compare")
     references: bool = True
     threads: int = 2
-    models_dir: Path = Path("models")
+    model_dirs: tuple[Path, ...] = ()   # --models: searched before OOVPIPE_MODELS and the shipped models
     extra: dict = field(default_factory=dict)
     photos: Path | None = None       # labelled real photos (a target's folder or a COCO JSON) instead of renders
     calib: Path | None = None        # their camera's calibration
@@ -240,8 +240,9 @@ def metrics(poses: dict, tv: ViewSet, obj: ObjectModel) -> list[dict]:
 def compare(cfg: CompareConfig, progress=None) -> dict:
     obj = load_object(cfg.object)
     models = {}
+    dirs = search_path(cfg.model_dirs)
     for name in cfg.models:
-        models[name] = single(name, obj, cfg.threads, f"--object {obj.name}", cfg.models_dir)
+        models[name] = single(name, obj, cfg.threads, f"--object {obj.name}", dirs)
     Ns = {m.N for m in models.values()} or {128}
     if len(Ns) > 1:
         from oovpipe.errors import UserError

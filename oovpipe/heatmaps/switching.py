@@ -6,6 +6,7 @@ the README's tables compare."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -15,7 +16,7 @@ from oovpipe.errors import UserError
 from oovpipe.frame import Frame
 from oovpipe.geometry import Pose, in_image, project_ahead
 from oovpipe.heatmaps.base import Heatmapper, Heatmaps, input_affine, object_crop
-from oovpipe.models import MODELS_DIR
+from oovpipe.models import ModelDir
 from oovpipe.objects import ObjectModel
 
 CROPS = ("object", "centre")
@@ -109,18 +110,24 @@ PRESETS = {   # name -> (main model, in-view model or None, oracle)
 @dataclass(frozen=True)
 class HeatmapperChoice:
     """Which networks a run composes: the preset's, with ``model`` / ``in_view_model`` (a name, a
-    path, or ``none``) / ``oracle`` overriding its parts where given."""
+    path, or ``none``) / ``oracle`` overriding its parts where given; ``model_dirs`` (``--models``):
+    folders where short names resolve before ``OOVPIPE_MODELS``'s and the shipped one."""
 
     preset: str = "default"
     model: str | None = None
     in_view_model: str | None = None
     oracle: bool | None = None
     threads: int = 2
+    model_dirs: tuple[Path, ...] = ()
 
-    def resolve(self, obj: ObjectModel, models_dir: Path = MODELS_DIR) -> tuple[str, str | None, bool]:
+    def resolve(self, obj: ObjectModel, models_dirs: Sequence[ModelDir | Path] | None = None) -> tuple[str, str | None, bool]:
         """(main model name, in-view model name or None, oracle). The preset's in-view s1 is dropped
-        where the object ships none, with oracle heatmaps, and when the main model is s = 1 itself."""
-        from oovpipe.models import is_model_file, scale_in_name
+        where the search path has none for the object, with oracle heatmaps, and when the main
+        model is s = 1 itself. ``models_dirs``: the whole search path instead of
+        ``models.search_path(model_dirs)``."""
+        from oovpipe.models import find_model, is_model_file, scale_in_name, search_path
+
+        models_dirs = search_path(self.model_dirs) if models_dirs is None else models_dirs
 
         if self.preset not in PRESETS:
             raise UserError(f"unknown preset {self.preset!r}; choose one of {', '.join(PRESETS)}")
@@ -131,23 +138,27 @@ class HeatmapperChoice:
         if explicit:
             in_view = None if self.in_view_model == "none" else self.in_view_model
         elif in_view is not None and (oracle or (not is_model_file(model) and (scale_in_name(model) or 0.0) >= 1)
-                                      or not (models_dir / f"{obj.name}_{in_view}.onnx").exists()):
+                                      or find_model(in_view, obj.name, models_dirs) is None):
             in_view = None   # (a file's own s is read from its metadata, in ``build``)
         return model, in_view, oracle
 
     def build(self, obj: ObjectModel, cfg: SwitchingConfig = SwitchingConfig(), where: str = "the input",
-              models_dir: Path = MODELS_DIR, check: bool = True) -> SwitchingHeatmapper:
-        """The composition for ``obj``; ``check``: that each network's keypoints are the object's
-        (``where`` names the input in the error)."""
-        model, in_view, oracle = self.resolve(obj, models_dir)
-        main, label = _network(model, obj, oracle, 0.5, self.threads, where if check else None, models_dir)
+              models_dirs: Sequence[ModelDir | Path] | None = None, check: bool = True) -> SwitchingHeatmapper:
+        """The composition for ``obj``, its short model names resolved in ``models_dirs`` (default:
+        ``models.search_path(model_dirs)``); ``check``: that each network's keypoints are the
+        object's (``where`` names the input in the error)."""
+        from oovpipe.models import search_path
+
+        models_dirs = search_path(self.model_dirs) if models_dirs is None else models_dirs
+        model, in_view, oracle = self.resolve(obj, models_dirs)
+        main, label = _network(model, obj, oracle, 0.5, self.threads, where if check else None, models_dirs)
         if in_view is not None and self.in_view_model in (None, "auto") and main.s >= 1:
             in_view = None   # a file given by path is s = 1 itself, whatever its name says
         second = None
         if in_view is not None:
             try:
                 second, second_label = _network(in_view, obj, oracle, 1.0, self.threads, where if check else None,
-                                                models_dir)
+                                                models_dirs)
                 label += "+" + second_label
             except UserError:
                 if self.in_view_model not in (None, "auto"):
@@ -157,7 +168,7 @@ class HeatmapperChoice:
 
 
 def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threads: int, where: str | None,
-             models_dir: Path) -> tuple[Heatmapper, str]:
+             models_dirs: Sequence[ModelDir | Path]) -> tuple[Heatmapper, str]:
     """The network that ``model`` names (with ``oracle``, perfect heatmaps at the s it names) and its label."""
     from oovpipe.models import oracle_name, resolve_model, scale_in_name
 
@@ -168,15 +179,15 @@ def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threa
         return h, oracle_name(h.s)
     from oovpipe.heatmaps.onnx import OnnxHeatmapper
 
-    path = resolve_model(model, obj.name, models_dir)
+    path = resolve_model(model, obj.name, models_dirs)
     h = OnnxHeatmapper(path, threads=threads)
     if where is not None:
         h.check_object(obj, where)
     return h, path.stem.removeprefix(obj.name + "_")
 
 
-def single(model: str, obj: ObjectModel, threads: int = 2, where: str = "the input", models_dir: Path = MODELS_DIR,
-           check: bool = True) -> SwitchingHeatmapper:
+def single(model: str, obj: ObjectModel, threads: int = 2, where: str = "the input",
+           models_dirs: Sequence[ModelDir | Path] | None = None, check: bool = True) -> SwitchingHeatmapper:
     """One network alone, composed as the tracker composes it (``compare`` and ``evaluate-heatmaps``)."""
     return HeatmapperChoice(model=model, in_view_model="none", oracle=False, threads=threads).build(
-        obj, SwitchingConfig(), where, models_dir, check)
+        obj, SwitchingConfig(), where, models_dirs, check)
