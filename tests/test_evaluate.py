@@ -32,14 +32,7 @@ def test_compare_end_to_end(tiny_model, tmp_path):
     shutil.copy(tiny_model, models / "chair_s0.5.onnx")
     shutil.copy(tiny_model, models / "chair_s0.5b.onnx")
     out = tmp_path / "cmp"
-    import os
-
-    cwd = os.getcwd()
-    os.chdir(tmp_path)
-    try:
-        r = runner.invoke(app, ["compare", "s0.5", "s0.5b", "--views", "14", "--out", str(out)])
-    finally:
-        os.chdir(cwd)
+    r = runner.invoke(app, ["compare", "s0.5", "s0.5b", "--views", "14", "--out", str(out), "--models", str(models)])
     assert r.exit_code == 0, r.output
     res = json.loads((out / "results.json").read_text())
     assert set(res["models"]) == {"s0.5", "s0.5b", "oracle_s0.5", "epnp-gt"}
@@ -111,15 +104,18 @@ def test_track_compare_and_evaluate_heatmaps_share_the_tracker_heatmapper(tiny_m
 
     monkeypatch.setattr(SwitchingHeatmapper, "__call__", on_frame)
     monkeypatch.setattr(SwitchingHeatmapper, "run_views", on_views)
-    monkeypatch.chdir(tiny_model.parent.parent)   # models/chair_s0.5.onnx is the tiny one
+    monkeypatch.chdir(tmp_path)
+    only_tiny = tmp_path / "models"   # chair_s0.5.onnx is the tiny one, and no chair_s1 there
+    only_tiny.mkdir()
+    shutil.copy(tiny_model, only_tiny / "chair_s0.5.onnx")
     seen = {}
-    for name, args in (("track", ["track", str(tiny_rec), "--no-log", "--particles", "100"]),
+    for name, args in (("track", ["track", str(tiny_rec), "--no-log", "--particles", "100", "--in-view-model", "none"]),
                        ("evaluate-heatmaps", ["evaluate-heatmaps", "s0.5", "--recording", str(tiny_rec)]),
                        ("compare", ["compare", "s0.5", "--views", "7", "--no-references", "--out", str(tmp_path / "c")])):
         calls.clear()
-        r = runner.invoke(app, args)
+        r = runner.invoke(app, [*args, "--models", str(only_tiny)])
         assert r.exit_code == 0, (name, r.output)
         seen[name] = list(calls)
-    assert [k for k, _ in seen["track"]] == ["frame"] * 12 and seen["track"][0][1] == "s0.5"   # no tiny s1 there
+    assert [k for k, _ in seen["track"]] == ["frame"] * 12 and seen["track"][0][1] == "s0.5"
     assert [k for k, _ in seen["evaluate-heatmaps"]] == ["frame"] * 12
     assert seen["compare"] and all(k == "views" for k, _ in seen["compare"]) and sum(n for _, n in seen["compare"]) == 7

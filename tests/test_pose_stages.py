@@ -454,7 +454,7 @@ def test_presets_compose_the_networks_the_readme_compares(tmp_path, monkeypatch)
     chair, keyboard = load_object("chair"), load_object("keyboard")
 
     def resolve(obj=chair, **kw):
-        return HeatmapperChoice(**kw).resolve(obj, models)
+        return HeatmapperChoice(**kw).resolve(obj, [models])
 
     assert resolve() == ("s0.5", "s1", False) and resolve(model="s0.25") == ("s0.25", "s1", False)
     assert resolve(model="s1")[1] is None and resolve(oracle=True)[1] is None
@@ -466,17 +466,16 @@ def test_presets_compose_the_networks_the_readme_compares(tmp_path, monkeypatch)
 
     with pytest.raises(UserError, match="unknown preset 'fast'"):
         resolve(preset="fast")
-    monkeypatch.chdir(ROOT)   # models/ is relative to where track runs: the repository, for the shipped ones
-    assert HeatmapperChoice().resolve(chair) == ("s0.5", "s1", False)   # the shipped models/
+    monkeypatch.chdir(tmp_path)   # the shipped models are found from the package, not the working directory
+    assert HeatmapperChoice().resolve(chair) == ("s0.5", "s1", False)
 
 
-def test_a_model_file_is_composed_by_its_own_s_not_its_name(tmp_path, monkeypatch):
+def test_a_model_file_is_composed_by_its_own_s_not_its_name(tmp_path):
     """--model PATH: whether the preset's s1 runs beside it is the file's own s (its metadata), so
     that an s0.5 file named like chair_s3.onnx (a seed) keeps s1 beside it and an s1 file named
     like an s0.5 has none."""
     import shutil
 
-    monkeypatch.chdir(ROOT)
     chair = load_object("chair")
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
@@ -560,10 +559,10 @@ def test_the_presets_s1_steps_aside_where_it_is_of_another_object(tiny_model, ti
     shutil.copy(tiny_model, models / "chair_s0.5.onnx")
     shutil.copy(tiny_chessboard_model, models / "chair_s1.onnx")   # 9 chessboard points, not the chair's 10
     chair = load_object("chair")
-    h = HeatmapperChoice().build(chair, SwitchingConfig(), models_dir=models)
+    h = HeatmapperChoice().build(chair, SwitchingConfig(), models_dirs=[models])
     assert h.in_view is None and h.label == "s0.5"
     with pytest.raises(UserError, match="keypoints"):
-        HeatmapperChoice(in_view_model="s1").build(chair, SwitchingConfig(), models_dir=models)
+        HeatmapperChoice(in_view_model="s1").build(chair, SwitchingConfig(), models_dirs=[models])
 
 
 def test_windowed_cost_is_the_whole_maps_cost(clip):

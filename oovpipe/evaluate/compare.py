@@ -304,7 +304,8 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
     # loop 2: metrics from the cache
     table = {name: metrics(p, tv, obj) for name, p in results.items()}
     scale_of = {name: s for name, _, s, _ in entries}
-    out = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
+    conf = asdict(cfg) | {"model_dirs": [str(d.path) for d in dirs]}   # the whole search path the names resolved in
+    out = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in conf.items()},
            "views": len(tv.images), "N": N, "bins": [r["visible"] for r in next(iter(table.values()))],
            "models": {name: {"s": scale_of[name],
                              "arch": models[name.removesuffix("+corners")].arch
