@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-os.chdir(ROOT)   # models/ and runs/ are relative to the repository, as for `oovpipe track`
+os.chdir(ROOT)   # runs/ is relative to the repository, as for `oovpipe track` (the models come from the package)
 
 from oovpipe.commands.track import SinkOptions, SourceOptions, StageOptions, TrackOptions, run_track_command  # noqa: E402
 from oovpipe.heatmaps.switching import HeatmapperChoice  # noqa: E402

@@ -23,6 +23,7 @@ from oovpipe.evaluate.tracking import TRACKED_ROT_DEG, TRACKED_TRANS_PCT, truth
 from oovpipe.heatmaps.onnx import OnnxHeatmapper
 from oovpipe.heatmaps.switching import SwitchingConfig, SwitchingHeatmapper
 from oovpipe.io.mcap_source import McapSource
+from oovpipe.models import resolve_model
 from oovpipe.objects import load_object
 from oovpipe.tracking import run_track
 
@@ -56,8 +57,8 @@ if a.against is not None:
     versions["against"] = package(other_package(a.against))
 
 obj = load_object("chair")
-composed = SwitchingHeatmapper(OnnxHeatmapper("models/chair_s0.5.onnx", threads=2), obj,
-                               OnnxHeatmapper("models/chair_s1.onnx", threads=2),
+composed = SwitchingHeatmapper(OnnxHeatmapper(resolve_model("s0.5", "chair"), threads=2), obj,
+                               OnnxHeatmapper(resolve_model("s1", "chair"), threads=2),
                                SwitchingConfig("object", obj.in_view_points, 2.0, obj.hand_over))
 seen = []
 

@@ -16,15 +16,16 @@ from oovpipe.heatmaps.oracle import OracleHeatmapper
 from oovpipe.heatmaps.switching import SwitchingConfig, SwitchingHeatmapper
 from oovpipe.io.mcap_source import McapSource
 from oovpipe.io.rerun_log import RerunLogger, open_recording
+from oovpipe.models import resolve_model
 from oovpipe.objects import load_object
 from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
 from oovpipe.pose.registry import make_stage
 from oovpipe.tracking import Background, run_track
 
 ap = argparse.ArgumentParser()
-ap.add_argument("model", nargs="?", default="models/chair_s0.5.onnx")
+ap.add_argument("model", nargs="?", default=str(resolve_model("s0.5", "chair")))
 ap.add_argument("--frames", type=int, default=300, help="the whole recording: its close-ups start near frame 160")
-ap.add_argument("--in-view-model", default="models/chair_s1.onnx",
+ap.add_argument("--in-view-model", default=str(resolve_model("s1", "chair")),
                 help="the second network of track's default (--preset default) for the 'particle + in-view' rows")
 ap.add_argument("--quick", action="store_true", help="only the default command's four rows and the particle step")
 a = ap.parse_args()
