@@ -90,7 +90,7 @@ def evaluate_heatmaps(
         json_out.write_text(json.dumps(res, indent=1))
 
 def compare(
-    model_names: Annotated[list[str], typer.Argument(metavar="MODELS...", show_default=False,
+    model_names: Annotated[list[str], typer.Argument(metavar="models", show_default=False,
                                                      help="Model names (s1 s0.5 hourglass_s0.5 ...) or .onnx paths.")],
     object: Annotated[str, typer.Option(help="Object.")] = "chair",
     views: Annotated[int, typer.Option(min=7, help="Test views, stratified over visibility 0.3-1.0.")] = 2500,

@@ -16,7 +16,7 @@ def _figure(val: dict | None, key: str) -> str:
 
 
 def models(
-    object: Annotated[str | None, typer.Argument(help="Only this object's models (chair, screen, ...) [default: all].")] = None,
+    object: Annotated[str | None, typer.Argument(help="Only this object's models (chair, screen, ...); all by default.")] = None,
     models: ModelDirs = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the list as JSON instead of tables.")] = False,
 ) -> None:
