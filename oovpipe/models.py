@@ -106,7 +106,7 @@ def resolve_model(name: str, object_name: str, dirs: Sequence[ModelDir | Path] |
     if found is None:
         have = sorted({m.name for m in list_models(dirs, object_name)})
         where = ", ".join(f"{d.path} ({d.source})" for d in dirs) or "no folder (set --models or OOVPIPE_MODELS)"
-        raise UserError(f"model {name!r}: no {object_name}_{name}.onnx in {where}; models for {object_name}: "
+        raise UserError(f"model {name!r}: {object_name}_{name}.onnx not found in {where}; models for {object_name}: "
                         f"{', '.join(have) or 'none'} (train one with 'oovpipe train' and 'oovpipe export')")
     return found
 

@@ -87,7 +87,7 @@ def test_an_unknown_name_lists_the_models_of_every_folder(elsewhere, mine, tiny_
     r = runner.invoke(app, ["track", str(tiny_rec), "--model", "s7", "--no-log", "--models", str(a)])
     assert r.exit_code == 2, r.output
     line = r.stderr.strip()
-    assert len(line.splitlines()) == 1 and line.startswith("error: model 's7': no chair_s7.onnx in "), line
+    assert len(line.splitlines()) == 1 and line.startswith("error: model 's7': chair_s7.onnx not found in "), line
     assert f"{a} (--models)" in line and f"{b} ({ENV_VAR})" in line and "(shipped)" in line
     have = line.split("models for chair: ")[1].split(" (train")[0].split(", ")
     assert {"tiny", "other", "s0.5", "s1", "hourglass_s0.5"} <= set(have)   # a's, b's and the shipped ones
