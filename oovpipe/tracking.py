@@ -29,13 +29,14 @@ class Tracker:
     preset's networks and pose stage; ``settings`` (and keyword arguments, for names without a dot)
     set any field as ``track --set NAME=VALUE`` does (``particles=500``, ``{"polish.iterations": 5}``);
     ``config``: a resolved ``TrackConfig`` instead of the three (``oovpipe.config.resolve``);
-    ``models``: a folder searched first for model names; ``sinks``: e.g. ``RerunSink("run.rrd")``,
+    ``models``: folders searched first for model names (then ``OOVPIPE_MODELS``, then the shipped
+    models); ``sinks``: e.g. ``RerunSink("run.rrd")``,
     each called with every frame. ``tracker(image, camera)`` -> ``Estimate`` (``pose``: T_cam_obj
     or None, ``score``, ``lost``, ``reinit``: started afresh, i.e. (re-)detected, this frame).
     """
 
     def __init__(self, object: str | Path | ObjectModel = "chair", preset: str = "default",
-                 settings: dict | None = None, *, config=None, models: str | Path | None = None,
+                 settings: dict | None = None, *, config=None, models: str | Path | Iterable = (),
                  sinks: Iterable = (), where: str = "the input", **options):
         from oovpipe.config import resolve
         from oovpipe.heatmaps.switching import HeatmapperChoice
@@ -45,9 +46,9 @@ class Tracker:
         obj = object if isinstance(object, ObjectModel) else load_object(object)
         cfg = config if config is not None else resolve(obj, preset, {**(settings or {}), **options})
         threads = cfg.threads or 2
-        choice = HeatmapperChoice("default", cfg.model, cfg.in_view_model, cfg.oracle, threads)
-        extra = {} if models is None else {"models_dir": Path(models)}
-        heatmapper = choice.build(obj, cfg.switching, where, **extra)
+        dirs = (Path(models),) if isinstance(models, (str, Path)) else tuple(Path(m) for m in models)
+        heatmapper = HeatmapperChoice("default", cfg.model, cfg.in_view_model, cfg.oracle, threads, dirs).build(
+            obj, cfg.switching, where)
         self._setup(obj, heatmapper, TRACKERS[cfg.tracker][0](cfg.stage), cfg.init, sinks)
         self.config = cfg
 

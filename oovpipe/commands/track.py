@@ -13,7 +13,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from oovpipe.commands.common import Tracker, progress
+from oovpipe.commands.common import ModelDirs, Tracker, progress
 from oovpipe.config import PRESETS
 from oovpipe.errors import UserError, exit_code, signal_name
 
@@ -46,14 +46,14 @@ class SinkOptions:
 
 @dataclass(frozen=True)
 class TrackOptions:
-    """The source, the preset and the settings over it (``oovpipe.config``), the sinks, and a
-    folder searched first for model names."""
+    """The source, the preset and the settings over it (``oovpipe.config``), the sinks, and the
+    folders searched first for model names (``--models``)."""
 
     source: SourceOptions = SourceOptions()
     preset: str = "default"
     settings: dict = field(default_factory=dict)
     sinks: SinkOptions = SinkOptions()
-    models: Path | None = None
+    models: tuple[Path, ...] = ()
 
 
 def _alias(name: str, what: str) -> str:
@@ -72,7 +72,8 @@ def track(
                                                                  "dotted, e.g. --set particles=500, --set polish.iterations=5, "
                                                                  "--set pnp.min_confidence=0.3; an unknown name lists them all.")] = None,
     model: Annotated[str | None, typer.Option(help=_alias("model", "The main model: a name like s0.5 or hourglass_s0.5 "
-                                                                   "(<object>_<name>.onnx) or a path."))] = None,
+                                                                   "(<object>_<name>.onnx in --models, OOVPIPE_MODELS "
+                                                                   "or the shipped models) or a path."))] = None,
     in_view_model: Annotated[str | None, typer.Option(
         help=_alias("in_view_model", "The in-view model: a name, a path, none or auto (the object's s1)."))] = None,
     oracle: Annotated[bool | None, typer.Option(help=_alias("oracle", "Ground-truth Gaussians, not networks (upper "
@@ -85,7 +86,7 @@ def track(
                                                   "resolved settings and the summary.")] = None,
     out_mcap: Annotated[Path | None, typer.Option(help="Also write the estimates (/oovpipe/estimate) to this MCAP, "
                                                        "with the settings and summary as metadata.")] = None,
-    models: Annotated[Path | None, typer.Option(help="A folder searched first for model names.")] = None,
+    models: ModelDirs = None,
     particles: Annotated[int | None, typer.Option(min=1, help=_alias("particles", "Particle count [default: 1000]."))] = None,
     weighting: Annotated[str | None, typer.Option(help=_alias("weighting", "Particle weights: sum (the paper's sum "
                                                                            "of heatmap values) or loglik."))] = None,
@@ -157,7 +158,8 @@ def track(
     settings = {k: v for k, v in flags.items() if v is not None}
     settings.update(parse_settings(set_ or []))
     opts = TrackOptions(SourceOptions(rec, camera, video, calib, object, record_to, image_topic, max_frames),
-                        preset, settings, SinkOptions(rrd, log, heatmaps, spawn, connect, out_mcap), models)
+                        preset, settings, SinkOptions(rrd, log, heatmaps, spawn, connect, out_mcap),
+                        tuple(models or ()))
     summary = run_track_command(opts, progress)
     if summary_json:
         import json
