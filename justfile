@@ -118,14 +118,11 @@ eval-all:
     for t in particle optimise pnp; do {{bin}}oovpipe track recordings/chair.mcap --oracle --tracker $t --no-log --summary-json runs/track-chair-oracle-$t.json; done
     {{bin}}oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5
 
-# render the Rerun viewer headless (software Vulkan) to a PNG, as a user would see track's output
-# of a short run: the headless viewer takes its picture before a larger file has loaded (300 frames:
-# empty views; 40: no 2D overlays; 20: everything)
-screenshot rrd="runs/screenshot.rrd" png="runs/screenshot.png" frames="20":
-    command -v apt-get >/dev/null && (dpkg -s mesa-vulkan-drivers >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq mesa-vulkan-drivers))
-    [ "{{rrd}}" != "runs/screenshot.rrd" ] || {{bin}}oovpipe track recordings/chair.mcap --max-frames {{frames}} --rrd {{rrd}} > /dev/null
-    XDG_RUNTIME_DIR=/tmp {{bin}}rerun {{rrd}} --headless --window-size 1600x900 --screenshot-to {{png}}
-    @echo "wrote {{png}}"
+# the README's picture of the Rerun viewer (docs/viewer.png): track the chair recording's first
+# 150 frames, open the run in the native viewer on a virtual screen (Xvfb, Mesa's software Vulkan;
+# installs them with apt-get when missing) and shrink its screenshot; see scripts/screenshot.sh
+screenshot png="docs/viewer.png" frames="150":
+    BIN={{bin}} scripts/screenshot.sh {{png}} {{frames}}
 
 bench:
     {{bin}}python benchmarks/render.py
