@@ -118,9 +118,9 @@ eval-all:
     for t in particle optimise pnp; do {{bin}}oovpipe track recordings/chair.mcap --oracle --tracker $t --no-log --summary-json runs/track-chair-oracle-$t.json; done
     {{bin}}oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5
 
-# the README's picture of the Rerun viewer (docs/viewer.png): track the chair recording's first
-# 150 frames, open the run in the native viewer on a virtual screen (Xvfb, Mesa's software Vulkan;
-# installs them with apt-get when missing) and shrink its screenshot; see scripts/screenshot.sh
+# Tracks the chair recording's first 150 frames and opens the run in the native viewer on a
+# virtual screen (Xvfb, Mesa's software Vulkan; apt-get installs them when missing); see
+# scripts/screenshot.sh. The README's picture of the Rerun viewer (docs/viewer.png):
 screenshot png="docs/viewer.png" frames="150":
     BIN={{bin}} scripts/screenshot.sh {{png}} {{frames}}
 
