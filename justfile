@@ -119,8 +119,9 @@ eval-all:
     {{bin}}oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5
 
 # Tracks the chair recording's first 150 frames and opens the run in the native viewer on a
-# virtual screen (Xvfb, Mesa's software Vulkan; apt-get installs them when missing); see
-# scripts/screenshot.sh. The README's picture of the Rerun viewer (docs/viewer.png):
+# virtual screen (Xvfb, Mesa's software Vulkan; apt-get installs them when missing): see
+# scripts/screenshot.sh.
+# the README's picture of the Rerun viewer (docs/viewer.png)
 screenshot png="docs/viewer.png" frames="150":
     BIN={{bin}} scripts/screenshot.sh {{png}} {{frames}}
 
