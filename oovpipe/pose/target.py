@@ -33,7 +33,8 @@ def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
         from oovpipe.pose.symmetry import twin
 
         tries += [twin(p, obj) for p in tries]
-    polished = [_polish(image, camera, obj, p, A, rounds) for p in tries]
+    corners = _ImageCorners(image)   # one corner search of the image for every try and round
+    polished = [_polish(corners, camera, obj, p, A, rounds) for p in tries]
     best, used, inside = max(polished, key=lambda r: r[1])
     if used < MIN_CORNERS:
         return pose, 0
@@ -54,7 +55,7 @@ def corner_follow(image: np.ndarray, camera: Camera, obj: ObjectModel, previous:
     on this frame's corners, how many it rests on (``_resting``)). A board cannot move by a
     square between frames, while an estimate from heatmaps of a periodic pattern seen in part can
     sit a square off."""
-    pose, used, inside = _polish(image, camera, obj, previous, None, rounds, afresh=False)
+    pose, used, inside = _polish(_ImageCorners(image), camera, obj, previous, None, rounds, afresh=False)
     return pose, _resting(used, inside)
 
 
@@ -72,19 +73,38 @@ def native_view(photo: np.ndarray, A: np.ndarray, N: int) -> tuple[np.ndarray, n
     return cv2.warpAffine(photo, An, (size, size), flags=cv2.INTER_LINEAR), An
 
 
-def _polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, A: np.ndarray | None,
+class _ImageCorners:
+    """An image's gray levels and its corner features (``cv2.goodFeaturesToTrack``), searched once
+    per spacing: the search over the whole image is the polish's main cost, and its rounds ask
+    at the spacing of the first."""
+
+    def __init__(self, image: np.ndarray):
+        gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+        self.gray = gray.astype(np.float32)
+        self._found: dict[tuple[int, float], np.ndarray | None] = {}
+
+    def features(self, count: int, spacing: float) -> np.ndarray | None:
+        """Up to ``count`` corners [n x 2] at least ``spacing`` px apart (3 at least), or None."""
+        key = (count, max(3.0, spacing))
+        if key not in self._found:
+            f = cv2.goodFeaturesToTrack(self.gray, count, 0.02, key[1])
+            self._found[key] = None if f is None else f.reshape(-1, 2)
+        f = self._found[key]
+        return None if f is None else f.copy()
+
+
+def _polish(corners: _ImageCorners, camera: Camera, obj: ObjectModel, pose: Pose, A: np.ndarray | None,
             rounds: int, afresh: bool = True) -> tuple[Pose, int, int]:
     """(the polished pose, how many corners it rests on, how many it puts in the image).
     ``afresh``: each round from IPPE on the corners; else by LM from ``pose``, whose tilt is known
     (a few corners close up fit either tilt about equally)."""
-    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
-    gray = gray.astype(np.float32)
+    gray = corners.gray
     h, w = gray.shape
     grid = obj.target_grid()
     step = np.array([obj.target_square, 0.0, 0.0])
     to_img = (lambda p: apply_affine(A, p)) if A is not None else (lambda p: p)
     from_img = (lambda p: apply_affine(invert_affine(A), p)) if A is not None else (lambda p: p)
-    best, used, inside = pose, 0, 0
+    best, used, inside, spacing = pose, 0, 0, None
     for _ in range(rounds):
         ahead = best.apply(grid)[:, 2] > 0
         uv = to_img(project(camera, best, grid))
@@ -95,10 +115,10 @@ def _polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, A: 
             return best, used, int(inside.sum())
         # the image's own corners (not the predictions refined in place: where cornerSubPix finds
         # no saddle it leaves a prediction where it was, which would only confirm the pose)
-        feats = cv2.goodFeaturesToTrack(gray, 4 * len(grid), 0.02, max(3.0, 0.4 * float(np.median(side[ahead]))))
+        spacing = spacing or 0.4 * float(np.median(side[ahead]))   # the first round's: one search per polish
+        feats = corners.features(4 * len(grid), spacing)
         if feats is None or len(feats) < MIN_CORNERS:
             return best, used, int(inside.sum())
-        feats = feats.reshape(-1, 2)
         nearest = np.linalg.norm(uv[inside][:, None, :] - feats[None], axis=2).argmin(1)
         # to sub-pixel only the features next to a predicted corner (a window of a third of a
         # square is costly over every feature of the image)
