@@ -86,6 +86,9 @@ class OnnxHeatmapper:
                 log.info("ONNX Runtime: no GPU provider, running on the CPU")
         try:
             self.session = ort.InferenceSession(str(self.path), opts, providers=providers)
+            # a batch of crops runs in one go on a GPU; on a few CPU cores a batch of 16 measured
+            # no faster per crop than one at a time (ORT 1.32, 2 cores), and holds more memory
+            self.batch = 16 if self.session.get_providers()[0] != "CPUExecutionProvider" else 1
         except Exception as e:
             raise UserError(f"{self.path}: cannot load ONNX model ({type(e).__name__}); re-export it with 'oovpipe export'") from None
         meta = self.session.get_modelmeta().custom_metadata_map
@@ -97,6 +100,8 @@ class OnnxHeatmapper:
         self.arch = meta["arch"]
         self.keypoint_names, self.s, self.N, self.M = _checked_metadata(self.path, meta, self.session)
         self.input_name = self.session.get_inputs()[0].name
+        b = self.session.get_inputs()[0].shape[0]
+        self.fixed_batch = b if isinstance(b, int) else None   # a graph exported with a fixed batch
 
     def check_object(self, obj: ObjectModel, where: str = "the recording") -> None:
         """A model for another object, or with other keypoints, is a clear error."""
@@ -112,3 +117,17 @@ class OnnxHeatmapper:
         if A is None:
             A = input_affine(frame.camera.width, frame.camera.height, self.N)
         return Heatmaps(self.run(to_input(frame.image, A, self.N)[None])[0], self.s, self.N, A)
+
+    def many(self, frame: Frame, affines: list[np.ndarray], batch: int | None = None) -> list[Heatmaps]:
+        """``__call__`` for each affine, ``batch`` inputs per run (default ``self.batch``; ``oovpipe
+        export`` writes a dynamic batch dimension; a graph with a fixed one runs that many at a time)."""
+        batch = self.fixed_batch or batch or self.batch
+        out = []
+        for i in range(0, len(affines), batch):
+            part = affines[i:i + batch]
+            x = np.stack([to_input(frame.image, A, self.N) for A in part])
+            if self.fixed_batch and len(part) < batch:   # the last run padded to the fixed size
+                x = np.concatenate([x, np.zeros((batch - len(part), *x.shape[1:]), x.dtype)])
+            maps = self.run(x)
+            out += [Heatmaps(m, self.s, self.N, A) for m, A in zip(maps, part)]
+        return out

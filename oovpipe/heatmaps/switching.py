@@ -14,7 +14,8 @@ import numpy as np
 from oovpipe.errors import UserError
 from oovpipe.frame import Frame
 from oovpipe.geometry import Pose, in_image, project_ahead
-from oovpipe.heatmaps.base import Heatmapper, Heatmaps, input_affine, object_crop
+from oovpipe.heatmaps.base import Heatmapper, Heatmaps, object_crop
+from oovpipe.heatmaps.search import SearchConfig, detect
 from oovpipe.models import MODELS_DIR
 from oovpipe.objects import ObjectModel
 
@@ -28,12 +29,15 @@ class SwitchingConfig:
     keypoints in the frame under the prior pose the in-view network runs alone; ``close_up_weight``:
     below that both run, the in-view maps counting this many times as support (0: the main alone);
     ``hand_over``: from ``in_view_points`` to this many more, the in-view network's maps have the
-    main one's beside them (weight 1), as long as the close-ups have support at all."""
+    main one's beside them (weight 1), as long as the close-ups have support at all. ``search``:
+    where the object is looked for without a prior pose (``heatmaps/search.py``; ``search.scales=1``:
+    the centre square alone)."""
 
     crop: str = "object"
     in_view_points: int = 4
     close_up_weight: float = 2.0
     hand_over: int = 0
+    search: SearchConfig = SearchConfig()
 
     def __post_init__(self):
         if self.crop not in CROPS:
@@ -61,7 +65,9 @@ class SwitchingHeatmapper:
         return SwitchingHeatmapper(self.main, self.obj, self.in_view, replace(self.cfg, close_up_weight=0.0), self.label)
 
     def __call__(self, frame: Frame, prior: Pose | None = None) -> Heatmaps:
-        if prior is None or (self.in_view is None and self.cfg.crop == "centre"):
+        if prior is None:   # the first frame, after a loss: the object may be anywhere, of any size
+            return self.main(frame) if self.cfg.crop == "centre" else detect(self.main, frame, self.cfg.search)
+        if self.in_view is None and self.cfg.crop == "centre":
             return self.main(frame)
         cam, kp = frame.camera, self.obj.keypoints
         uv = project_ahead(cam, prior, kp)   # a point behind the camera is not in view (NaN)
@@ -83,13 +89,15 @@ class SwitchingHeatmapper:
         return heat
 
     def second_look(self, frame: Frame, heat: Heatmaps) -> Heatmaps | None:
-        """The same network's maps of the centre square, for a stage whose evidence collapsed in the
-        square around the prior pose (the object may have jumped out of it); None if ``heat``
-        already came from the centre square."""
+        """The same network's maps of the square where it sees the object best over the frame
+        (``detect``: the centre square first), for a stage whose evidence collapsed in the square
+        around the prior pose (the object may have jumped out of it); None where that is the
+        square ``heat`` came from."""
         net = self.in_view if heat.role == "in_view" else self.main
-        if np.allclose(input_affine(frame.camera.width, frame.camera.height, net.N), heat.A):
+        found = detect(net, frame, self.cfg.search, seen=replace(heat, support=()))
+        if np.allclose(found.A, heat.A):
             return None
-        return replace(net(frame), role=heat.role)
+        return replace(found, role=heat.role)
 
     def run_views(self, images: np.ndarray) -> np.ndarray:
         """The main network on ready-cut N x N views [V x N x N x 3] uint8 (``compare``,

@@ -1,0 +1,104 @@
+"""Detection over positions and scales: where no prior pose says where the object is (the first
+frame, after a loss, at a jump), the network looks at the frame's centre square and, when that
+finds the object only weakly, at squares of smaller sides on a grid over the frame, batched in
+one run. A network sees the object at the scale it was trained at only in a square sized to the
+object: a small object away from the centre (the cube across ~70 px of a 640 x 480 frame) is a
+few input pixels of the centre square, and found only by a small square around it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from oovpipe.errors import UserError
+from oovpipe.frame import Frame
+from oovpipe.geometry import crop_affine
+from oovpipe.heatmaps.base import Heatmapper, Heatmaps, input_affine, object_crop
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """``scales``: the sides of the squares looked at, as fractions of the frame's shorter side; 1 is
+    the centre square (the only look of ``scales=1``), each smaller one a grid of squares over the
+    whole frame, neighbours overlapping by ``overlap`` of the side. ``accept``: the score
+    (``score``) from which the search stops, after the centre square (a big central object costs
+    one run, as before) or after a scale's grid (smaller squares are not looked at); ``refine``:
+    the best square is looked at once more as the tracker crops around an object (``object_crop``
+    of its peaks), kept where it scores higher."""
+
+    scales: tuple[float, ...] = (1.0, 0.5, 0.25)
+    overlap: float = 0.5
+    accept: float = 0.5
+    refine: bool = True
+
+    def __post_init__(self):
+        if not self.scales or any(not 0 < s <= 1 for s in self.scales):
+            raise UserError(f"search.scales {self.scales}: give sides in (0, 1] of the frame's shorter side, e.g. 1,0.5,0.25")
+        if not 0 <= self.overlap < 1:
+            raise UserError(f"search.overlap {self.overlap}: give a share of the side in [0, 1)")
+
+
+def score(heat: Heatmaps) -> float:
+    """How clearly the maps see the object: the mean of the maps' peak values. A square that holds
+    the object at a trained scale has a clear peak for every keypoint; one beside it, or one in
+    which the object is a few pixels, has weak ones."""
+    return float(heat.maps.reshape(len(heat.maps), -1).max(1).mean())
+
+
+def grid_crops(width: int, height: int, N: int, scale: float, overlap: float) -> list[np.ndarray]:
+    """Frame px -> input px affines of the squares of side ``scale`` times the shorter side, on a grid
+    covering the frame, neighbours overlapping by ``overlap`` of the side; ``scale`` 1: the centre
+    square (``input_affine``)."""
+    side = scale * min(width, height)
+    if scale >= 1:
+        return [input_affine(width, height, N)]
+    step = side * (1 - overlap)
+
+    def centres(length: int) -> np.ndarray:
+        n = max(1, math.ceil((length - side) / step - 1e-9) + 1)
+        return np.linspace(side / 2 - 0.5, length - side / 2 - 0.5, n) if n > 1 else np.array([(length - 1) / 2])
+
+    return [crop_affine(np.array([x, y]), side, N) for y in centres(height) for x in centres(width)]
+
+
+def run_crops(net: Heatmapper, frame: Frame, affines: list[np.ndarray]) -> list[Heatmaps]:
+    """The network's maps of each square, batched in one run where the network takes a batch
+    (``OnnxHeatmapper.many``; the shipped models' batch dimension is dynamic)."""
+    many = getattr(net, "many", None)
+    return many(frame, affines) if many is not None else [net(frame, A) for A in affines]
+
+
+def detect(net: Heatmapper, frame: Frame, cfg: SearchConfig = SearchConfig(),
+           seen: Heatmaps | None = None) -> Heatmaps:
+    """The maps of the square that sees the object best (``score``), with its affine.
+
+    :param net: the network (any heatmapper: ``__call__(frame, A)``).
+    :param seen: maps of this frame already made (the square around the prior pose, or the centre
+        square): a candidate beside the others, and not run again where it is the centre square.
+    """
+    W, H = frame.camera.width, frame.camera.height
+    centre_A = input_affine(W, H, net.N)
+    if seen is not None and np.allclose(seen.A, centre_A):
+        centre = seen
+    else:
+        centre = net(frame, centre_A)
+    best, best_score = centre, score(centre)
+    if best_score >= cfg.accept:
+        return best
+    if seen is not None and seen is not centre and score(seen) > best_score:
+        best, best_score = seen, score(seen)
+    for s in sorted((s for s in cfg.scales if s < 1), reverse=True):   # larger squares first: fewer of them
+        for heat in run_crops(net, frame, grid_crops(W, H, net.N, s, cfg.overlap)):
+            sc = score(heat)
+            if sc > best_score:
+                best, best_score = heat, sc
+        if best_score >= cfg.accept:
+            break
+    if cfg.refine and best is not centre:
+        p, _ = best.peaks()
+        again = net(frame, object_crop(p, W, H, net.N))
+        if score(again) > best_score:
+            best = again
+    return best
