@@ -53,39 +53,55 @@ def synth(
                f"{v.min():.2f}-{v.max():.2f}, below 0.4 in {100 * (v < 0.4).mean():.0f}% of frames")
 
 def zoom(
-    photo: Annotated[Path, typer.Argument(help="A photo of the object (raw, as the camera took it).")],
-    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took it (OpenCV or ROS YAML, ViSP XML).")],
+    source: Annotated[Path, typer.Argument(help="A photo of the object (raw, as the camera took it), or an MCAP "
+                                                "recording with poses on /object/pose (then pick --frame).")],
     out: Annotated[Path, typer.Option(help="MCAP file to write.")],
-    object: Annotated[str, typer.Option(help="Object in the photo (built-in or TOML file).")] = "chessboard",
+    calib: Annotated[Path | None, typer.Option(help="Calibration of the camera that took the photo (OpenCV or ROS "
+                                                    "YAML, ViSP XML) [default for a recording: its own].")] = None,
+    frame: Annotated[int, typer.Option(min=0, help="With a recording: the frame to zoom into (from 0).")] = 0,
+    object: Annotated[str | None, typer.Option(help="Object (built-in or TOML file) [default: the recording's; "
+                                                    "for a photo: chessboard].")] = None,
     labels: Annotated[Path | None, typer.Option(help="COCO keypoints JSON labelling the photo [default: the "
                                                      "object's target labels it by its corners].")] = None,
+    towards: Annotated[str | None, typer.Option(help="Zoom towards this keypoint (a name) or x,y (px of the "
+                                                     "undistorted source) [default: a random keypoint].")] = None,
     frames: Annotated[int, typer.Option(min=2, help="Number of frames (30 fps).")] = 150,
     seed: Annotated[int, typer.Option(help="Seed of the zoom's target point and turn.")] = 0,
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
 ) -> None:
-    """A real-pixel approach recording from one photo: frames zoom in on the object step by step
-    (each a crop turned about the principal point, an exact pinhole camera with its own K), with
-    exact ground truth, until about a quarter of it is in view.
+    """A real-pixel approach recording from one photo or one recording frame with its pose: frames
+    zoom in on the object step by step (each a crop turned about the principal point, an exact
+    pinhole camera with its own K), with exact ground truth, until about a quarter of it is in view.
 
-    Example: [bold]oovpipe zoom photos/photo06.jpg --calib cal.yaml --out runs/zoom06.mcap[/bold]
+    Example: [bold]oovpipe zoom photos/photo06.jpg --calib cal.yaml --out runs/zoom06.mcap[/bold];
+    [bold]oovpipe zoom cube.mcap --frame 50 --object cube --out runs/cube-zoom50.mcap[/bold]
     """
     import numpy as np
 
     from oovpipe.io.calibration import load_calibration
-    from oovpipe.io.photos import label_photo
+    from oovpipe.io.capture import image_size
+    from oovpipe.io.photos import label_photo, recording_photos
     from oovpipe.objects import load_object
     from oovpipe.synth.photo_approach import write_zoom_recording
 
     if out.exists() and not overwrite:
         raise UserError(f"{out} exists; pass --overwrite to replace it")
-    from oovpipe.io.capture import image_size
+    if source.suffix.lower() == ".mcap":
+        from oovpipe.io.mcap_source import McapSource
 
-    obj = load_object(object)
-    camera = load_calibration(calib, image_size(photo))   # the photo's size for a ViSP XML without one
-    ph = label_photo(photo, camera, obj, labels)
+        obj = load_object(object or McapSource(source).object_name or "chessboard")
+        override = load_calibration(calib) if calib is not None else None
+        (ph,), camera = recording_photos(source, obj, [frame], override)
+    else:
+        if calib is None:
+            raise UserError(f"{source}: a photo needs --calib CAL.yaml, the calibration of the camera that took it")
+        obj = load_object(object or "chessboard")
+        camera = load_calibration(calib, image_size(source))   # the photo's size for a ViSP XML without one
+        ph = label_photo(source, camera, obj, labels)
     with progress() as bar:
         task = bar.add_task(f"zoom {out.name}", total=frames, info="")
-        vis = write_zoom_recording(ph, camera, obj, out, frames, seed, progress=lambda i: bar.update(task, completed=i + 1))
+        vis = write_zoom_recording(ph, camera, obj, out, frames, seed, progress=lambda i: bar.update(task, completed=i + 1),
+                                   towards=towards)
     v = np.array(vis)
     typer.echo(f"wrote {out}: {frames} frames, {out.stat().st_size / 1e6:.1f} MB, visible fraction {v.min():.2f}-{v.max():.2f}")
 

@@ -126,26 +126,32 @@ def view_pixels(tv: ViewSet, i: int, N: int) -> tuple[np.ndarray, np.ndarray]:
 
 def photo_views(cfg: CompareConfig, obj: ObjectModel, N: int, progress=None) -> tuple[ViewSet, str]:
     """Views cut from labelled photos (cached by the photos' names, sizes and times): the view set
-    and its cache file's name."""
+    and its cache file's name. ``cfg.photos``: a folder of a self-labelling target's photos, a COCO
+    JSON, or an MCAP recording whose frames carry poses (each frame with a pose a photo; its own
+    calibration unless ``cfg.calib``)."""
     import hashlib
 
     from oovpipe.errors import UserError
     from oovpipe.io.calibration import load_calibration
-    from oovpipe.io.photos import image_files, load_photos
+    from oovpipe.io.photos import image_files, load_photos, recording_photos
 
-    if cfg.calib is None:
-        raise UserError("--photos needs --calib CAL.yaml, the calibration of the camera that took them")
-    camera = load_calibration(cfg.calib)
     src = Path(cfg.photos)
-    files = [src] if src.suffix.lower() == ".json" else image_files(src)
-    h = hashlib.sha1(Path(cfg.calib).read_bytes())
+    recording = src.suffix.lower() == ".mcap"
+    if cfg.calib is None and not recording:
+        raise UserError("--photos needs --calib CAL.yaml, the calibration of the camera that took them")
+    camera = load_calibration(cfg.calib) if cfg.calib is not None else None
+    files = [src] if src.suffix.lower() == ".json" or recording else image_files(src)
+    h = hashlib.sha1(Path(cfg.calib).read_bytes() if cfg.calib is not None else b"")
     for f in files:
         st = f.stat()
         h.update(f"{f.name}-{st.st_size}-{int(st.st_mtime)}".encode())
     vpath = cfg.out / f"views-photos-{obj.name}-{cfg.views}-{cfg.seed}-N{N}-{h.hexdigest()[:8]}.npz"
     if vpath.exists():
         return ViewSet.load(vpath), vpath.name
-    photos = load_photos(src, camera, obj)
+    if recording:
+        photos, camera = recording_photos(src, obj, camera=camera)
+    else:
+        photos = load_photos(src, camera, obj)
     tv = make_photo_views(photos, camera, obj, cfg.views, N, cfg.seed, progress)
     tv.save(vpath)
     return tv, vpath.name

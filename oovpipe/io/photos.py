@@ -191,6 +191,46 @@ def coco_photos(coco_json: Path, camera: Camera, obj: ObjectModel) -> list[Label
     return photos
 
 
+def recording_photos(rec: Path, obj: ObjectModel, frames: list[int] | None = None,
+                     camera: Camera | None = None) -> tuple[list[LabelledPhoto], Camera]:
+    """The frames of an MCAP recording that carry a pose (``/object/pose``) as labelled photos
+    (undistorted, as its source yields them; ``path``: ``REC#k``), and their pinhole camera.
+
+    :param frames: the frame indices wanted (each must have a pose); None: every frame with one.
+    :param camera: a calibration instead of the recording's.
+    The frames must share one camera: a recording whose calibration changes per frame (one that
+    ``oovpipe zoom`` wrote) is refused."""
+    from oovpipe.io.mcap_source import McapSource
+
+    rec = Path(rec)
+    src = McapSource(rec, camera=camera)
+    if src.object_name and src.object_name != obj.name:
+        raise UserError(f"{rec}: the recording shows {src.object_name!r}, not {obj.name!r}; pass --object {src.object_name}")
+    if not src.has_ground_truth:
+        raise UserError(f"{rec}: no poses on /object/pose; record the poses with 'oovpipe record --poses FILE'")
+    want = None if frames is None else set(frames)
+    out, cam = [], None
+    for f in src:
+        if want is not None and f.index not in want:
+            continue
+        if f.gt is None:
+            if want is not None:
+                raise UserError(f"{rec}: frame {f.index} has no pose; pick a frame that has one")
+            continue
+        if cam is None:
+            cam = f.camera
+        elif not (np.allclose(f.camera.K, cam.K) and (f.camera.width, f.camera.height) == (cam.width, cam.height)):
+            raise UserError(f"{rec}: the calibration changes at frame {f.index}; use a recording with one camera "
+                            "(not one that 'oovpipe zoom' wrote)")
+        out.append(LabelledPhoto(Path(f"{rec}#{f.index}"), f.image, f.gt, project(f.camera, f.gt, obj.keypoints), 0.0))
+        if want is not None and len(out) == len(want):
+            break
+    if not out:
+        raise UserError(f"{rec}: no frame with a pose" + ("" if frames is None else f" among frames {sorted(want)} "
+                        f"(it has {len(src)} frames, numbered from 0)"))
+    return out, cam
+
+
 def load_photos(source: Path, camera: Camera, obj: ObjectModel, progress=None) -> list[LabelledPhoto]:
     """A folder of photos of a self-labelling target, or a COCO keypoints JSON."""
     source = Path(source)

@@ -1,5 +1,5 @@
-"""A recording made of one real photo by zooming in on it step by step: every frame is a crop of
-the undistorted photo turned about the principal point and scaled, which is again a pinhole
+"""A recording made of one real photo (or one frame of a recording with a pose) by zooming in on
+it step by step: every frame is a crop of the undistorted photo turned about the principal point and scaled, which is again a pinhole
 camera (K' = [s f, 0, c'; 0, s f, c'], pose R_z T), so the ground truth of every frame is exact
 and every pixel is a real camera's."""
 
@@ -71,11 +71,32 @@ def _inside(centre: np.ndarray, scale: float, turn: float, size: tuple[int, int]
     return bool((p[:, 0] >= 0).all() and (p[:, 0] <= W - 1).all() and (p[:, 1] >= 0).all() and (p[:, 1] <= H - 1).all())
 
 
+def towards_point(obj: ObjectModel, kp: np.ndarray, towards: str | None, rng: np.random.Generator) -> np.ndarray:
+    """The photo px an approach zooms towards: ``towards`` ``x,y`` (photo px, undistorted), or a
+    keypoint's name (between the keypoints' centroid and it, 0.4-0.9 of the way), or None: a random
+    keypoint's."""
+    c = kp.mean(0)
+    if towards is not None and "," in towards:
+        try:
+            x, y = (float(v) for v in towards.split(","))
+        except ValueError:
+            raise UserError(f"--towards {towards!r}: give x,y in pixels or a keypoint name") from None
+        return np.array([x, y])
+    if towards is not None and towards not in obj.keypoint_names:
+        raise UserError(f"--towards {towards!r}: {obj.name} has no such keypoint; give x,y or one of "
+                        f"{', '.join(obj.keypoint_names)}")
+    u = rng.uniform(0.4, 0.9)   # (drawn before the keypoint: the photo approaches of a seed stay as they were)
+    k = int(rng.integers(len(kp))) if towards is None else obj.keypoint_names.index(towards)
+    return c + u * (kp[k] - c)
+
+
 def zoom_frames(photo: LabelledPhoto, camera: Camera, obj: ObjectModel, frames: int = 150, seed: int = 0,
-                size: tuple[int, int] | None = None, min_visible: float = 0.25, max_turn_deg: float = 30.0) -> list[ZoomFrame]:
-    """An approach: from the whole photo, zooming in geometrically towards a random point of the
-    object while turning up to ``max_turn_deg``, until about ``min_visible`` of it is in the frame.
-    The crop always lies on the photo."""
+                size: tuple[int, int] | None = None, min_visible: float = 0.25, max_turn_deg: float = 30.0,
+                towards: str | None = None) -> list[ZoomFrame]:
+    """An approach: from the whole photo, zooming in geometrically towards a point of the object
+    (``towards_point``) while turning up to ``max_turn_deg``, until about ``min_visible`` of it is in
+    the frame. The crop always lies on the photo. ``photo``: a photo with its pose, or a recording's
+    frame (``io.photos.recording_photos``); ``camera``: its pinhole camera."""
     rng = np.random.default_rng(seed)
     image, K = _square_pixels(photo, camera)
     W, H = camera.width, camera.height
@@ -83,8 +104,7 @@ def zoom_frames(photo: LabelledPhoto, camera: Camera, obj: ObjectModel, frames: 
     base = max(size[0] / W, size[1] / H)
     kp = project(Camera(K, W, H), photo.pose, obj.keypoints)
     centre0 = np.array([(W - 1) / 2, (H - 1) / 2])
-    c = kp.mean(0)
-    target = c + rng.uniform(0.4, 0.9) * (kp[rng.integers(len(kp))] - c)
+    target = towards_point(obj, kp, towards, rng)
     turn_end = np.radians(rng.uniform(-max_turn_deg, max_turn_deg))
 
     def at(u: float, zoom_end: float):
@@ -102,7 +122,10 @@ def zoom_frames(photo: LabelledPhoto, camera: Camera, obj: ObjectModel, frames: 
         _, cam, pose = _crop(image, K, photo.pose, centre, z, turn, size)
         return visible_fraction(project(cam, pose, obj.keypoints), *size)
 
-    lo, hi = 1.0, 12.0   # bisect the final zoom for the final visible fraction
+    # bisect the final zoom for the final visible fraction; a small object (the cube across ~70 px
+    # of a frame) needs more than a photo-filling one
+    extent = max(float(np.ptp(kp, axis=0).max()), 1.0)
+    lo, hi = 1.0, max(12.0, 4.0 * max(W, H) / extent)
     for _ in range(30):
         mid = np.sqrt(lo * hi)
         lo, hi = (mid, hi) if last_visible(mid) > min_visible else (lo, mid)
@@ -116,16 +139,20 @@ def zoom_frames(photo: LabelledPhoto, camera: Camera, obj: ObjectModel, frames: 
 
 
 def write_zoom_recording(photo: LabelledPhoto, camera: Camera, obj: ObjectModel, out: Path, frames: int = 150,
-                         seed: int = 0, jpeg_quality: int = 90, progress: Callable[[int], None] | None = None) -> list[float]:
+                         seed: int = 0, jpeg_quality: int = 90, progress: Callable[[int], None] | None = None,
+                         towards: str | None = None) -> list[float]:
     """The approach of ``zoom_frames`` as an MCAP recording with ground truth (each frame with its
     own calibration, written before it); returns the visible fraction of each frame."""
     if frames < 2:
         raise UserError(f"--frames {frames}: give 2 or more")
-    meta = {"object": obj.name, "generator": "oovpipe zoom",
-            "params": json.dumps({"photo": Path(photo.path).name, "frames": frames, "seed": seed}, sort_keys=True)}
+    params = {"photo": Path(photo.path).name, "frames": frames, "seed": seed}
+    if towards is not None:
+        params["towards"] = towards
+    meta = {"object": obj.name, "generator": "oovpipe zoom", "params": json.dumps(params, sort_keys=True)}
+    approach = zoom_frames(photo, camera, obj, frames, seed, towards=towards)   # (bad input fails before the file)
     vis = []
     with RecordingWriter(out, meta, jpeg_quality=jpeg_quality) as w:
-        for i, f in enumerate(zoom_frames(photo, camera, obj, frames, seed)):
+        for i, f in enumerate(approach):
             ns = START_NS + i * 1_000_000_000 // FPS
             w.calibration(f.camera, ns)
             w.pose(f.pose, ns)

@@ -1,0 +1,94 @@
+"""Real-pixel close-ups of any object from a recording frame with a pose (``zoom REC.mcap --frame k``),
+and ``compare --photos REC.mcap`` on the views cut from a recording's frames."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from conftest import assert_one_line, oovpipe
+
+from oovpipe.geometry import project, visible_fraction
+from oovpipe.io.mcap_source import McapSource
+from oovpipe.objects import load_object
+from oovpipe.synth.sequence import synthesize
+
+
+@pytest.fixture(scope="module")
+def chair_rec(tmp_path_factory):
+    """Four frames of a synthetic chair approach at 320 x 240, with their poses."""
+    out = tmp_path_factory.mktemp("zoomrec") / "chair4.mcap"
+    synthesize(load_object("chair"), out, frames=4, seed=2, width=320, height=240)
+    return out
+
+
+def similarity(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
+    """The 2x3 similarity (turn, scale, shift) that maps points ``a`` [n x 2] best onto ``b``, and
+    its largest residual in px."""
+    A, _ = cv2.estimateAffinePartial2D(a.astype(np.float32), b.astype(np.float32), method=cv2.LMEDS)
+    return A, float(np.abs(a @ A[:, :2].T + A[:, 2] - b).max())
+
+
+def test_zoom_into_a_recording_frame_keeps_the_ground_truth_on_the_pixels(chair_rec, tmp_path):
+    """Every zoomed frame is a turned, scaled crop of the source frame: its own camera and pose
+    project the keypoints where that crop takes the source frame's projections (a similarity, to
+    a hundredth of a pixel), and the crop of the source frame's pixels is the frame's image (up
+    to JPEG); the approach ends with about a quarter of the chair in view."""
+    chair, k = load_object("chair"), 2
+    out = tmp_path / "zoom.mcap"
+    r = oovpipe("zoom", chair_rec, "--frame", k, "--out", out, "--frames", 12, "--towards", "seat_fl")
+    assert r.returncode == 0, r.stderr
+    src = list(McapSource(chair_rec))[k]
+    p0 = project(src.camera, src.gt, chair.keypoints)
+    frames = list(McapSource(out))
+    assert len(frames) == 12 and McapSource(out).object_name == "chair"
+    vis = [visible_fraction(project(f.camera, f.gt, chair.keypoints), f.camera.width, f.camera.height) for f in frames]
+    assert vis[0] == pytest.approx(visible_fraction(p0, src.camera.width, src.camera.height), abs=0.02)
+    assert 0.15 < vis[-1] < 0.35 and vis[-1] < vis[len(vis) // 2] < vis[0] + 1e-9
+    zooms = []
+    for f in frames:
+        p = project(f.camera, f.gt, chair.keypoints)
+        A, residual = similarity(p0, p)
+        assert residual < 0.01
+        zooms.append(np.hypot(*A[:, 0]))
+        crop = cv2.warpAffine(src.image, A, (f.camera.width, f.camera.height), flags=cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_REPLICATE)
+        assert np.abs(crop.astype(float) - f.image).mean() < 6.0
+    assert zooms[0] == pytest.approx(1.0, abs=1e-6) and zooms[-1] > 2.0
+    # towards the front-left seat corner: the last frame's centre lies between the chair's centre and it
+    last = frames[-1]
+    p = project(last.camera, last.gt, chair.keypoints)
+    c, seat = p.mean(0), p[chair.keypoint_names.index("seat_fl")]
+    centre = np.array([(last.camera.width - 1) / 2, (last.camera.height - 1) / 2])
+    assert np.linalg.norm(centre - seat) < np.linalg.norm(c - seat)
+
+
+def test_zoom_into_a_recording_frame_refuses_bad_input(chair_rec, tmp_path):
+    out = tmp_path / "z.mcap"
+    r = oovpipe("zoom", chair_rec, "--frame", 99, "--out", out)
+    assert "frame" in assert_one_line(r, chair_rec) and not out.exists()
+    r = oovpipe("zoom", chair_rec, "--frame", 1, "--out", out, "--towards", "nose")
+    assert "seat_fl" in assert_one_line(r, "nose") and not out.exists()
+    r = oovpipe("zoom", chair_rec, "--frame", 1, "--out", out, "--object", "screen")
+    assert_one_line(r, chair_rec, "chair") and not out.exists()
+
+
+def test_compare_takes_a_recording_with_poses(chair_rec, tmp_path):
+    """The paper's views cut from a recording's frames (visibility by the keypoints' hull): the
+    shipped s0.5 and the reference rows report every bin."""
+    out = tmp_path / "cmp"
+    r = oovpipe("compare", "s0.5", "--object", "chair", "--photos", chair_rec, "--views", 14, "--out", out)
+    assert r.returncode == 0, r.stderr
+    res = json.loads((out / "results.json").read_text())
+    assert {"s0.5", "oracle_s0.5", "epnp-gt"} <= set(res["models"]) and res["views"] == 14
+    for name, m in res["models"].items():
+        assert [row["visible"] for row in m["rows"]] == res["bins"] and sum(row["views"] for row in m["rows"]) == 14
+        assert all(row["views"] >= 1 for row in m["rows"]), (name, m["rows"])
+    # the views' ground truth is consistent: perfect maps and EPnP on the true points recover it
+    for ref in ("oracle_s0.5", "epnp-gt"):
+        whole = [row for row in res["models"][ref]["rows"] if row["visible"] in ("0.8-0.9", "0.9-1.0")]
+        assert all(row["success"] == 1.0 for row in whole), (ref, whole)
+    # ... and the frames' pixels: the shipped network's poses from the views lie near it
+    rows = res["models"]["s0.5"]["rows"]
+    assert np.nanmedian([row["rot_deg"] for row in rows]) < 8 and np.nanmedian([row["trans_pct"] for row in rows]) < 7
+    assert "oracle_s0.5" in r.stdout
