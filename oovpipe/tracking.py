@@ -241,10 +241,10 @@ class Background:
 
 def _estimate(frame: Frame, heat: Heatmaps, heatmapper: SwitchingHeatmapper, stage: PoseStage) -> tuple[Heatmaps, Estimate]:
     """The stage's estimate; where its evidence collapsed in the square around the prior pose, a
-    second look at the centre square by a stage that can re-detect."""
+    second look (the centre square, or the search's best square) by a stage that can re-detect."""
     est = stage(frame, heat)
     if est.collapsed and hasattr(stage, "redetect"):
-        centre = heatmapper.second_look(frame, heat)
+        centre = heatmapper.second_look(frame, heat, est.pose)
         again = None if centre is None else stage.redetect(frame, centre, est)
         if again is not None:
             return centre, again

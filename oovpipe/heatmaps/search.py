@@ -71,12 +71,15 @@ def run_crops(net: Heatmapper, frame: Frame, affines: list[np.ndarray]) -> list[
 
 
 def detect(net: Heatmapper, frame: Frame, cfg: SearchConfig = SearchConfig(),
-           seen: Heatmaps | None = None) -> Heatmaps:
+           seen: Heatmaps | None = None, extent: float = 0.0) -> Heatmaps:
     """The maps of the square that sees the object best (``score``), with its affine.
 
     :param net: the network (any heatmapper: ``__call__(frame, A)``).
     :param seen: maps of this frame already made (the square around the prior pose, or the centre
         square): a candidate beside the others, and not run again where it is the centre square.
+    :param extent: the object's size in frame px as last seen (at a jump): grids of squares
+        smaller than it are not searched (a jump moves a hand-held object more than it scales
+        it; a close-up, larger than the frame, gets the centre square alone, as before).
     """
     W, H = frame.camera.width, frame.camera.height
     centre_A = input_affine(W, H, net.N)
@@ -89,7 +92,8 @@ def detect(net: Heatmapper, frame: Frame, cfg: SearchConfig = SearchConfig(),
         return best
     if seen is not None and seen is not centre and score(seen) > best_score:
         best, best_score = seen, score(seen)
-    for s in sorted((s for s in cfg.scales if s < 1), reverse=True):   # larger squares first: fewer of them
+    scales = [s for s in cfg.scales if s < 1 and s * min(W, H) >= extent]
+    for s in sorted(scales, reverse=True):   # larger squares first: fewer of them
         for heat in run_crops(net, frame, grid_crops(W, H, net.N, s, cfg.overlap)):
             sc = score(heat)
             if sc > best_score:

@@ -88,13 +88,19 @@ class SwitchingHeatmapper:
             heat = replace(heat, support=((support(frame, A_s), weight),))
         return heat
 
-    def second_look(self, frame: Frame, heat: Heatmaps) -> Heatmaps | None:
+    def second_look(self, frame: Frame, heat: Heatmaps, pose: Pose | None = None) -> Heatmaps | None:
         """The same network's maps of the square where it sees the object best over the frame
-        (``detect``: the centre square first), for a stage whose evidence collapsed in the square
-        around the prior pose (the object may have jumped out of it); None where that is the
-        square ``heat`` came from."""
+        (``detect``: the centre square first, then squares that hold the object at its size under
+        ``pose``, the stage's estimate), for a stage whose evidence collapsed in the square around
+        the prior pose (the object may have jumped out of it); None where that is the square
+        ``heat`` came from."""
         net = self.in_view if heat.role == "in_view" else self.main
-        found = detect(net, frame, self.cfg.search, seen=replace(heat, support=()))
+        extent = np.inf
+        if pose is not None:
+            uv = project_ahead(frame.camera, pose, self.obj.keypoints)
+            if np.isfinite(uv).all():
+                extent = float(np.ptp(uv, axis=0).max())
+        found = detect(net, frame, self.cfg.search, seen=replace(heat, support=()), extent=extent)
         if np.allclose(found.A, heat.A):
             return None
         return replace(found, role=heat.role)
