@@ -245,16 +245,20 @@ class ParticleFilter:
         return Estimate(pose, score, {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w,
                                       "ess": float(len(w))}, reinit=True)
 
-    def _on_corners(self, frame: Frame, pose: Pose, reinit: bool) -> tuple[Pose, bool]:
-        """(the estimate polished on a chessboard target's corners, whether it rests on them).
-        After a frame that rested on them, the polish starts from that frame's pose: the
-        heatmaps of a periodic pattern in a close-up can put the estimate a square off. Else the
-        pixels pick among the polished pose, its twin and their shifts by a square, which rest
-        on the same corners (once: the next frames follow)."""
-        if self.locked and not reinit and self.last is not None:
-            followed, used = corner_follow(frame.image, self.camera, self.obj, self.last)
-            if used >= MIN_CORNERS:
-                return followed, True
+    def _follow_corners(self, frame: Frame, reinit: bool) -> Pose | None:
+        """After a frame that rested on a chessboard target's corners, the pose on this frame's
+        corners polished from that frame's pose (the heatmaps of a periodic pattern in a close-up
+        can put the estimate a square off; the board cannot move by a square between frames), or
+        None where they are not found (or the target is not followed)."""
+        if not (self.corners and self.locked and not reinit and self.last is not None):
+            return None
+        followed, used = corner_follow(frame.image, self.camera, self.obj, self.last)
+        return followed if used >= MIN_CORNERS else None
+
+    def _on_corners(self, frame: Frame, pose: Pose) -> tuple[Pose, bool]:
+        """(the estimate polished on a chessboard target's corners, whether it rests on them):
+        the pixels pick among the polished pose, its twin and their shifts by a square, which
+        rest on the same corners (once: the next frames follow, ``_follow_corners``)."""
         polished, used = corner_polish(frame.image, self.camera, self.obj, pose)
         return polished, used >= MIN_CORNERS
 
@@ -289,16 +293,21 @@ class ParticleFilter:
         t_est = w @ self.t
         q_est = average_quaternions(self.q, w)
         pose = Pose.from_quat(q_est, t_est)
-        if self._polish_now(heat, pose):
-            pose = self._refine(heat, pose)
-            if self.planar:
-                pose = self._other_tilt(heat, pose)
-        locked = False
-        if self.corners:
-            polished, locked = self._on_corners(frame, pose, reinit)
-            if polished is not pose:
-                self._shift_cloud(pose, polished)
-                pose = polished
+        followed = self._follow_corners(frame, reinit)
+        locked = followed is not None
+        if locked:   # the target's corners followed from the last pose decide; no heatmap polish needed
+            self._shift_cloud(pose, followed)
+            pose = followed
+        else:
+            if self._polish_now(heat, pose):
+                pose = self._refine(heat, pose)
+                if self.planar:
+                    pose = self._other_tilt(heat, pose)
+            if self.corners:
+                polished, locked = self._on_corners(frame, pose)
+                if polished is not pose:
+                    self._shift_cloud(pose, polished)
+                    pose = polished
         score = self._score(heat, pose)
         jumped = collapsed = False
         recent = np.median(self.scores) if self.scores else None
