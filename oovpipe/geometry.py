@@ -202,9 +202,17 @@ class PoseError:
     reproj_px: float
 
 
+TRACKED_ROT_DEG = 5.0     # a pose is tracked (a view's pose succeeds) within both of these limits
+TRACKED_TRANS_PCT = 5.0
+
+
+def rotation_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """The angle of the rotation that takes ``Rb`` to ``Ra`` (deg)."""
+    return float(np.degrees(np.arccos(np.clip((np.trace(Ra @ Rb.T) - 1) / 2, -1.0, 1.0))))
+
+
 def pose_error(est: Pose, gt: Pose, camera: Camera, pts_obj: np.ndarray) -> PoseError:
-    dR = est.R @ gt.R.T
-    rot = np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1.0, 1.0)))
+    rot = rotation_deg(est.R, gt.R)
     dt = float(np.linalg.norm(est.t - gt.t))
     dist = float(np.linalg.norm(gt.t))
     reproj = float(np.linalg.norm(project(camera, est, pts_obj) - project(camera, gt, pts_obj), axis=1).mean())

@@ -16,7 +16,7 @@ import numpy as np
 from oovpipe.evaluate.bins import PAPER
 from oovpipe.evaluate.heatmap_accuracy import run_network
 from oovpipe.evaluate.views import ViewSet, make_photo_views, make_test_views, save_npz
-from oovpipe.geometry import Camera, Pose, apply_affine, in_image, pose_error, project
+from oovpipe.geometry import TRACKED_ROT_DEG, TRACKED_TRANS_PCT, Camera, Pose, apply_affine, in_image, pose_error, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.switching import single
 from oovpipe.models import oracle_name, search_path
@@ -28,7 +28,6 @@ from oovpipe.pose.target import corner_polish
 from oovpipe.synth.views import FULL_HFOV, gaussian_heatmaps
 
 FAIL_ROT_DEG = 30.0
-SUCCESS_ROT_DEG, SUCCESS_TRANS_PCT = 5.0, 5.0   # a view's pose "succeeds" within both
 
 
 @dataclass(frozen=True)
@@ -72,7 +71,7 @@ def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str, image: 
         pose = refine(heat, camera, obj, start, OptimiserConfig())[0]
         if is_planar(obj.keypoints):   # a plane's other tilt projects nearly alike: keep the one the maps hold better
             pose = max([pose] + [refine(heat, camera, obj, p, OptimiserConfig())[0] for p in other_tilts(camera, obj, pose)],
-                       key=lambda p: float(heat.sample(project(camera, p, obj.keypoints)[None])[0].mean()))
+                       key=lambda p: heat.score_at(camera, p, obj.keypoints))
         return (resolve_twin(image, camera, obj, pose, heat.A) if image is not None else pose), used_prior
     from oovpipe.frame import Frame
     from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
@@ -223,7 +222,7 @@ def metrics(poses: dict, tv: ViewSet, obj: ObjectModel) -> list[dict]:
         add[i] = np.linalg.norm(est.apply(verts) - gt.apply(verts), axis=1).mean()
         proj5[i] = np.linalg.norm(project(cam, est, verts) - project(cam, gt, verts), axis=1).mean()
     fail = ~poses["ok"] | (rot > FAIL_ROT_DEG)
-    success = poses["ok"] & (np.nan_to_num(rot, nan=np.inf) < SUCCESS_ROT_DEG) & (np.nan_to_num(tr, nan=np.inf) < SUCCESS_TRANS_PCT)
+    success = poses["ok"] & (np.nan_to_num(rot, nan=np.inf) < TRACKED_ROT_DEG) & (np.nan_to_num(tr, nan=np.inf) < TRACKED_TRANS_PCT)
     bins = PAPER.of(tv.visible)
     rows = []
     for b, label in enumerate(PAPER.labels):

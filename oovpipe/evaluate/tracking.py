@@ -10,13 +10,10 @@ import numpy as np
 
 from oovpipe.evaluate.bins import FRAMES
 from oovpipe.frame import Frame
-from oovpipe.geometry import Pose, PoseError, pose_error, project, visible_fraction
+from oovpipe.geometry import TRACKED_ROT_DEG, TRACKED_TRANS_PCT, Pose, PoseError, pose_error, project, visible_fraction
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
-
-TRACKED_ROT_DEG = 5.0
-TRACKED_TRANS_PCT = 5.0
 
 
 def truth(frame: Frame, pose: Pose | None, obj: ObjectModel) -> tuple[PoseError | None, float | None]:

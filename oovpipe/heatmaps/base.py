@@ -90,6 +90,13 @@ class Heatmaps:
         """Heatmap px [..., 2] -> frame px."""
         return apply_affine(invert_affine(self.A), canvas_to_input(pts_heat, self.s, self.N, self.M))
 
+    def score_at(self, camera, pose, points: np.ndarray) -> float:
+        """The mean of the maps at ``pose``'s projections of ``points`` [n x 3] (its keypoints): how
+        well a pose explains these heatmaps, the score every stage reports."""
+        from oovpipe.geometry import project
+
+        return float(self.sample(project(camera, pose, points)[None])[0].mean())
+
     def sample(self, pts_frame: np.ndarray, maps: np.ndarray | None = None, off: np.ndarray | None = None) -> np.ndarray:
         """Bilinear values of map i at point i. ``pts_frame``: [P x n x 2] -> [P x n]; off-map
         points read 0, or ``off[i]`` for map i when given ([n]: what an off-canvas point is worth).

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from oovpipe.frame import Frame
-from oovpipe.geometry import Camera, Pose, project, quat_from_rotvec, quat_to_matrix
+from oovpipe.geometry import Camera, Pose, quat_from_rotvec, quat_to_matrix
 from oovpipe.heatmaps.base import Heatmaps, bilinear_cells, framed_cells, padded_maps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
@@ -321,7 +321,7 @@ class Optimiser:
             reinit = True
         pose, cost = refine(heat, frame.camera, self.obj, self.last, self.cfg,
                             self.cfg.blur_sigmas if reinit else self.cfg.track_sigmas)
-        score = float(heat.sample(project(frame.camera, pose, self.obj.keypoints)[None])[0].mean())
+        score = heat.score_at(frame.camera, pose, self.obj.keypoints)
         self.weak = self.weak + 1 if score < self.cfg.lost_score else 0
         lost = self.weak >= self.cfg.lost_frames
         if lost:

@@ -17,7 +17,6 @@ from oovpipe.geometry import (
     average_quaternions,
     in_image,
     project_ahead,
-    project_batch,
     quat_from_rotvec,
     quat_multiply,
     quat_to_matrix,
@@ -264,7 +263,7 @@ class ParticleFilter:
 
     def _score(self, heat: Heatmaps, pose: Pose) -> float:
         """The mean heatmap value at the pose's projected keypoints."""
-        return float(heat.sample(project_batch(self.camera.K, pose.R[None], pose.t[None], self.obj.keypoints))[0].mean())
+        return heat.score_at(self.camera, pose, self.obj.keypoints)
 
     def _init_from(self, frame: Frame, heat: Heatmaps) -> bool:
         pose, _ = pose_from_heatmaps(heat, frame.camera, self.obj, self.cfg.pnp, image=frame.image)

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from oovpipe.frame import Frame
-from oovpipe.geometry import Camera, Pose, project
+from oovpipe.geometry import Camera, Pose, project, rotation_deg
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
@@ -46,10 +46,6 @@ def is_planar(pts3: np.ndarray, ratio: float = PLANAR_RATIO) -> bool:
         return True
     sv = np.linalg.svd(pts3 - pts3.mean(0), compute_uv=False)
     return bool(sv[-1] <= ratio * sv[0])
-
-
-def _rotation_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    return float(np.degrees(np.arccos(np.clip((np.trace(Ra @ Rb.T) - 1) / 2, -1.0, 1.0))))
 
 
 def _residuals(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray):
@@ -136,7 +132,7 @@ def choose_planar(solutions: list[tuple[np.ndarray, np.ndarray, float]], front: 
         return None
     best = ok[0]
     if prefer is not None and len(ok) > 1 and ok[1][2] - ok[0][2] < tie_px:
-        best = min(ok[:2], key=lambda s: _rotation_deg(s[0], prefer.R))
+        best = min(ok[:2], key=lambda s: rotation_deg(s[0], prefer.R))
     return best[0], best[1]
 
 
@@ -242,7 +238,7 @@ def other_tilts(camera: Camera, obj: ObjectModel, pose: Pose) -> list[Pose]:
     uv = project(camera, pose, obj.keypoints)
     out = []
     for R, t, _ in _planar_poses(obj.keypoints, uv, camera.K, *plane_frame(obj.keypoints)):
-        if np.arccos(np.clip((np.trace(R @ pose.R.T) - 1) / 2, -1, 1)) > np.radians(2):
+        if rotation_deg(R, pose.R) > 2.0:
             out.append(Pose(R, t))
     return out
 

@@ -16,7 +16,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from oovpipe.geometry import Camera, Pose, project
+from oovpipe.geometry import Camera, Pose, rotation_deg
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.peaks import find_peaks
 from oovpipe.objects import ObjectModel
@@ -100,8 +100,7 @@ def pose_from_pairs(heat: Heatmaps, camera: Camera, obj: ObjectModel, min_confid
         pose = solve(np.array(pts3), np.array(pts2))
         if pose is None:
             continue
-        uv = project(camera, pose, obj.keypoints)
-        score = float(heat.sample(uv[None])[0].mean())
+        score = heat.score_at(camera, pose, obj.keypoints)
         if score > best_score:
             best, best_score = pose, score
     return best
@@ -165,7 +164,4 @@ def nearer(pose: Pose, obj: ObjectModel, ref: Pose) -> Pose:
         return pose
     other = twin(pose, obj)
 
-    def angle(p: Pose) -> float:
-        return float(np.arccos(np.clip((np.trace(p.R @ ref.R.T) - 1) / 2, -1, 1)))
-
-    return other if angle(other) < angle(pose) else pose
+    return other if rotation_deg(other.R, ref.R) < rotation_deg(pose.R, ref.R) else pose
