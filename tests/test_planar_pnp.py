@@ -10,7 +10,8 @@ from oovpipe.frame import Frame
 from oovpipe.geometry import Pose, pose_error, project
 from oovpipe.heatmaps.oracle import OracleHeatmapper
 from oovpipe.objects import load_object
-from oovpipe.pose.pnp import PnPConfig, PnPFromPeaks, choose_planar, is_planar, pose_from_heatmaps, solve_pnp
+from oovpipe.pose.pnp import PnPConfig, PnPFromPeaks, pose_from_heatmaps
+from oovpipe.pose.solvers import choose_planar, is_planar, solve_pnp
 from oovpipe.synth.views import FullView, full_view_camera, random_viewpoint, sample_affine
 
 PLATE = """

@@ -14,7 +14,7 @@ from oovpipe.io.mcap_sink import RecordingWriter, check_recordable
 from oovpipe.io.mcap_source import McapSource
 from oovpipe.io.undistort import Undistorter, distort_points, undistort_points
 from oovpipe.objects import load_object
-from oovpipe.pose.pnp import solve_pnp
+from oovpipe.pose.solvers import solve_pnp
 from oovpipe.synth.render import RenderConfig, render
 
 W, H = 320, 240

@@ -23,7 +23,8 @@ from oovpipe.models import oracle_name, search_path
 from oovpipe.nn.provenance import steps_label
 from oovpipe.objects import ObjectModel, load_object
 from oovpipe.pose.optimiser import OptimiserConfig, refine
-from oovpipe.pose.pnp import PnPConfig, is_planar, other_tilts, pose_from_heatmaps, solve_pnp
+from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
+from oovpipe.pose.solvers import is_planar, other_tilts, solve_pnp
 from oovpipe.pose.target import corner_polish
 from oovpipe.synth.views import FULL_HFOV, gaussian_heatmaps
 

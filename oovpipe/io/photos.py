@@ -20,7 +20,7 @@ from oovpipe.geometry import Camera, Pose, project
 from oovpipe.io.capture import image_files, read_image
 from oovpipe.io.undistort import Undistorter, distort_points
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.pnp import solve_pnp
+from oovpipe.pose.solvers import solve_pnp
 
 SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3)
 

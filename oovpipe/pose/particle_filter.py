@@ -27,7 +27,8 @@ from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate
 from oovpipe.pose.optimiser import OptimiserConfig, refine
-from oovpipe.pose.pnp import PnPConfig, is_planar, other_tilts, pose_from_heatmaps
+from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
+from oovpipe.pose.solvers import is_planar, other_tilts
 from oovpipe.pose.symmetry import appearance_match, symmetrized
 from oovpipe.pose.target import MIN_CORNERS, corner_follow, corner_polish
 

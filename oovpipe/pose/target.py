@@ -12,7 +12,7 @@ import numpy as np
 
 from oovpipe.geometry import Camera, Pose, apply_affine, invert_affine, project
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.pnp import other_tilts, solve_pnp
+from oovpipe.pose.solvers import other_tilts, solve_pnp
 
 CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
 MIN_CORNERS = 6
