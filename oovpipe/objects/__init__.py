@@ -374,6 +374,16 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
 BUILTINS = ("chair", "screen", "keyboard", "chessboard", "cube")
 
 
+def object_file(name_or_path: str | Path) -> Path:
+    """The TOML file of a built-in name (``BUILTINS``) or of a path, checked to exist."""
+    if str(name_or_path) in BUILTINS:
+        return Path(str(resources.files("oovpipe.objects").joinpath("data", f"{name_or_path}.toml")))
+    path = Path(name_or_path)
+    if not path.is_file():
+        raise UserError(f"{path}: no such object file; give a built-in ({', '.join(BUILTINS)}) or a TOML file")
+    return path
+
+
 def load_object(name_or_path: str | Path) -> ObjectModel:
     """A built-in name (``BUILTINS``) or a path to a TOML file."""
     if str(name_or_path) in BUILTINS:
