@@ -196,3 +196,15 @@ train-screen-corners:
 # (reconstructed from the recipes above and the commits; the chessboard's from its checkpoints)
 stamp-provenance:
     {{bin}}python scripts/stamp_provenance.py
+
+# ViSP's cube (14 points) on synthetic renders only: the cube textured from its real frames 0-79
+# (textures/cube, `oovpipe texture`; GPL-2, and so are these models: models/README.md) in its
+# widened envelope, with a real camera's look on every sample; s0.5 from scratch, then s1 from
+# it, 1 thread (the machine is shared). Issue 29 item 4 (a).
+cube := "--full-views 6000 --close-fraction 0.6 --threads 1 --camera-look --val-every 500"
+
+train-cube-synth:
+    {{bin}}oovpipe train textures/cube/cube.toml --s 0.5 --steps 3000 {{cube}} --out checkpoints/cube_s0.5.pt
+    {{bin}}oovpipe export checkpoints/cube_s0.5.pt models/cube_s0.5.onnx --recipe train-cube-synth
+    {{bin}}oovpipe train textures/cube/cube.toml --s 1 --steps 1500 --lr 1e-3 {{cube}} --init-from checkpoints/cube_s0.5.pt --out checkpoints/cube_s1.pt
+    {{bin}}oovpipe export checkpoints/cube_s1.pt models/cube_s1.onnx --recipe train-cube-synth
