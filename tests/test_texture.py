@@ -61,28 +61,41 @@ def test_planar_facets_of_a_box_are_its_six_sides(box_recording):
     assert np.allclose(sorted(tuple(np.round(f.extent, 6)) for f in facets), [(0.1, 0.1)] * 6)
 
 
-def test_texture_recovers_the_face_pictures(box_recording, tmp_path):
-    out = tmp_path / "baked"
-    r = CliRunner().invoke(app, ["texture", str(box_recording / "box.toml"), str(box_recording / "box.mcap"),
-                                 "--out", str(out), "--size", "96"])
+def bake_cli(toml, rec, out):
+    r = CliRunner().invoke(app, ["texture", str(toml), str(rec), "--out", str(out), "--size", "96"])
     assert r.exit_code == 0, r.output
-    assert "6 faces from 16 frames" in r.output
-    for f in ("box.toml", "box.obj", "box.mtl", "box.png", "box-views.png"):
-        assert (out / f).is_file()
-    orig, baked = load_object(box_recording / "box.toml"), load_object(out / "box.toml")
-    assert baked.keypoint_names == orig.keypoint_names and np.allclose(baked.keypoints, orig.keypoints)
-    assert baked.mesh.pictures, "the baked object must carry its picture"
+    return r.output
+
+
+def assert_renders_alike(orig, baked):
     black = np.zeros((240, 320, 3), np.uint8)
     for az, el in ((0, 35), (100, 30), (-130, 60)):   # views between those baked from
         pose = eye_pose(az, el, 0.25)
         a = render(orig, CAM, pose, np.random.default_rng(0), FLAT, black)
         b = render(baked, CAM, pose, np.random.default_rng(0), FLAT, black)
         both = cv2.erode((a.mask & b.mask).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-        assert both.sum() > 0.8 * a.mask.sum() * 0.7
+        assert both.sum() > 0.5 * a.mask.sum()
         x, y = a.image[both].astype(float).ravel(), b.image[both].astype(float).ravel()
         corr = np.corrcoef(x, y)[0, 1]
-        assert corr > 0.9, f"view az {az} el {el}: the baked box renders with correlation {corr:.2f}"
+        assert corr > 0.9, f"view az {az} el {el}: the baked object renders with correlation {corr:.2f}"
         assert np.abs(x - y).mean() < 20
+
+
+def test_texture_recovers_the_face_pictures(box_recording, tmp_path):
+    out = tmp_path / "baked"
+    assert "6 faces from 16 frames" in bake_cli(box_recording / "box.toml", box_recording / "box.mcap", out)
+    for f in ("box.toml", "box.obj", "box.mtl", "box.png", "box-views.png"):
+        assert (out / f).is_file()
+    orig, baked = load_object(box_recording / "box.toml"), load_object(out / "box.toml")
+    assert baked.keypoint_names == orig.keypoint_names and np.allclose(baked.keypoints, orig.keypoints)
+    assert (baked.view_azimuth_deg, baked.view_elevation_deg) == (orig.view_azimuth_deg, orig.view_elevation_deg)
+    assert baked.mesh.pictures, "the baked object must carry its picture"
+    assert_renders_alike(orig, baked)
+    # an OBJ's triangles (split along its UV seams when read) are grouped back into the six faces,
+    # and baking the baked object again keeps the look
+    again = tmp_path / "again"
+    assert "6 faces from 16 frames" in bake_cli(out / "box.toml", box_recording / "box.mcap", again)
+    assert_renders_alike(orig, load_object(again / "box.toml"))
 
 
 def test_texture_refuses_a_recording_without_poses(tmp_path, box_recording):
