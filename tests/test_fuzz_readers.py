@@ -263,7 +263,7 @@ def test_fuzz_coco(reader, work, coco_base):
         def read(path):
             return coco_full_views(obj, path)
     else:
-        from oovpipe.io.photos import coco_photos
+        from oovpipe.labels import coco_photos
 
         def read(path):
             return coco_photos(path, cam, obj)

@@ -12,7 +12,8 @@ import pytest
 from oovpipe.errors import UserError
 from oovpipe.geometry import Camera, Pose, pose_error
 from oovpipe.io.calibration import load_calibration, save_calibration
-from oovpipe.io.photos import coco_photos, label_folder, write_coco
+from oovpipe.io.photos import write_coco
+from oovpipe.labels import coco_photos, label_folder
 from oovpipe.objects import load_object
 from oovpipe.synth.render import RenderConfig, render
 

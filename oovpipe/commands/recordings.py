@@ -80,7 +80,8 @@ def zoom(
 
     from oovpipe.io.calibration import load_calibration
     from oovpipe.io.capture import image_size
-    from oovpipe.io.photos import label_photo, recording_photos
+    from oovpipe.io.photos import recording_photos
+    from oovpipe.labels import label_photo
     from oovpipe.objects import load_object
     from oovpipe.synth.photo_approach import write_zoom_recording
 
@@ -234,8 +235,8 @@ def record(
     if ground_truth:
         import cv2
 
-        from oovpipe.io.photos import chessboard_pose
         from oovpipe.io.undistort import Undistorter
+        from oovpipe.labels import chessboard_pose
         from oovpipe.objects import load_object
 
         target = load_object(object) if object else None
@@ -305,8 +306,9 @@ def label(
     import numpy as np
 
     from oovpipe.io.calibration import load_calibration
-    from oovpipe.io.capture import image_size
-    from oovpipe.io.photos import image_files, label_folder, write_coco
+    from oovpipe.io.capture import image_files, image_size
+    from oovpipe.io.photos import write_coco
+    from oovpipe.labels import label_folder
     from oovpipe.objects import load_object
 
     obj = load_object(object)

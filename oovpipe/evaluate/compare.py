@@ -98,7 +98,7 @@ def _classic(tv: ViewSet, obj: ObjectModel, N: int) -> dict:
     view's field of view at the camera's own resolution (from the photo where there is one, else
     the N x N view), IPPE on the corners mapped back; it needs the whole pattern in view."""
     from oovpipe.geometry import invert_affine
-    from oovpipe.io.photos import chessboard_pose
+    from oovpipe.labels import chessboard_pose
 
     V = len(tv.images)
     R, t, ok = np.zeros((V, 3, 3)), np.zeros((V, 3)), np.zeros(V, bool)
@@ -133,7 +133,9 @@ def photo_views(cfg: CompareConfig, obj: ObjectModel, N: int, progress=None) -> 
 
     from oovpipe.errors import UserError
     from oovpipe.io.calibration import load_calibration
-    from oovpipe.io.photos import image_files, load_photos, recording_photos
+    from oovpipe.io.capture import image_files
+    from oovpipe.io.photos import recording_photos
+    from oovpipe.labels import load_photos
 
     src = Path(cfg.photos)
     recording = src.suffix.lower() == ".mcap"

@@ -25,7 +25,7 @@ import numpy as np
 
 from oovpipe.errors import UserError
 from oovpipe.frame import Frame
-from oovpipe.objects import Mesh, ObjectModel
+from oovpipe.objects.model import Mesh, ObjectModel
 
 
 @dataclass(frozen=True)

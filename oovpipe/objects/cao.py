@@ -33,6 +33,7 @@ import numpy as np
 
 from oovpipe.errors import UserError
 from oovpipe.geometry import quat_from_rotvec, quat_to_matrix
+from oovpipe.objects.model import TEXTURES, Mesh
 
 MAX_ITEMS = 100_000   # ViSP's own limit per section (maxDataCAO)
 _LOAD = re.compile(r'^[lL]oad\s*\(\s*"([^"]+)"(.*)\)')
@@ -209,7 +210,6 @@ def _joined(points: list[np.ndarray], faces: list[list[int]]) -> tuple[np.ndarra
 def cao_mesh(path: str | Path, color=(160, 160, 160)):
     """The ``.cao`` model as a ``Mesh``: each polygon a fan of triangles, UVs in metres on its plane
     (u along its first edge), one colour, no texture."""
-    from oovpipe.objects import TEXTURES, Mesh
 
     v, polygons = read_cao(path)
     tris, uvs = [], []
