@@ -1,8 +1,13 @@
+import contextlib
+import logging
+import os
 import re
 import shutil
 import subprocess
 import sys
+import traceback
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -11,6 +16,75 @@ from oovpipe.objects import load_object
 from oovpipe.synth.sequence import synthesize
 
 ROOT = Path(__file__).resolve().parents[1]
+REQUIRE_TORCH = os.environ.get("OOVPIPE_REQUIRE_TORCH", "") not in ("", "0")
+_torch_skips: list[str] = []
+
+
+def pytest_configure(config):
+    """``OOVPIPE_REQUIRE_TORCH=1`` (CI): a torch that does not import stops the run at once, and a
+    test or module skipped for want of torch fails it (``pytest.importorskip("torch")`` would
+    otherwise turn some 50 tests into quiet skips)."""
+    if REQUIRE_TORCH:
+        try:
+            import torch  # noqa: F401
+        except Exception as e:  # noqa: BLE001 - whatever breaks the import, CI must say so
+            raise pytest.UsageError(f"OOVPIPE_REQUIRE_TORCH is set but torch does not import: {e!r}") from None
+
+
+def _note_torch_skip(report) -> None:
+    if REQUIRE_TORCH and report.skipped and "torch" in str(report.longrepr):
+        _torch_skips.append(report.nodeid)
+
+
+def pytest_runtest_logreport(report):
+    _note_torch_skip(report)
+
+
+def pytest_collectreport(report):
+    _note_torch_skip(report)
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _torch_skips:
+        terminalreporter.write_line(f"OOVPIPE_REQUIRE_TORCH: {len(_torch_skips)} skipped for want of torch: "
+                                    + ", ".join(_torch_skips[:10]), red=True)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _torch_skips and session.exitstatus == 0:
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+@pytest.fixture(scope="session", autouse=True)
+def render_cache(tmp_path_factory):
+    """One cache of rendered full views for the whole session (training's ``runs/cache``), in a
+    temporary folder: every in-process training of the same object, count and seed renders its
+    views once, and no test writes under the working directory."""
+    from oovpipe.nn import dataset
+
+    d = tmp_path_factory.mktemp("render_cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(dataset, "CACHE_DIR", d)
+        yield d
+
+
+@pytest.fixture(scope="session")
+def recording():
+    """Decoded frames of the shipped recordings, decoded once per session:
+    ``recording("chair", 200)`` is the first 200 frames of recordings/chair.mcap (a list; do not
+    change its frames)."""
+    from oovpipe.io.mcap_source import McapSource
+
+    cache: dict[tuple[str, int | None], list] = {}
+
+    def frames(name: str, max_frames: int | None = None) -> list:
+        if (name, max_frames) not in cache:
+            longer = [v for (n, m), v in cache.items() if n == name and (m is None or (max_frames or 1e9) <= m)]
+            cache[name, max_frames] = (longer[0][:max_frames] if longer else
+                                       list(McapSource(ROOT / "recordings" / f"{name}.mcap", max_frames=max_frames)))
+        return cache[name, max_frames]
+
+    return frames
 
 
 @pytest.fixture(scope="session")
@@ -35,14 +109,7 @@ def tiny_model(tmp_path_factory) -> Path:
 
     d = tmp_path_factory.mktemp("models")
     cfg = TrainConfig(config="tiny", steps=2, batch=2, full_views=10, val_views=4, val_every=2, threads=1)
-    import os
-
-    cwd = os.getcwd()
-    os.chdir(d)  # the full-view cache goes under runs/cache here
-    try:
-        train(cfg, d / "chair_s0.5.pt", resume=False)
-    finally:
-        os.chdir(cwd)
+    train(cfg, d / "chair_s0.5.pt", resume=False)
     (d / "models").mkdir()
     export(d / "chair_s0.5.pt", d / "models" / "chair_s0.5.onnx")
     return d / "models" / "chair_s0.5.onnx"
@@ -61,13 +128,52 @@ def about(path, fragment: str) -> str:
     return rf"^{re.escape(str(path))}\b.*{re.escape(fragment)}"
 
 
-def oovpipe(*args, cwd=None, timeout: float = 180) -> subprocess.CompletedProcess:
+class Run(NamedTuple):
+    """What a command gave: its exit code, stdout and stderr (as ``subprocess.CompletedProcess`` names them)."""
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+class _StderrAtEmit(logging.Handler):
+    """Logging's warnings onto whatever ``sys.stderr`` is when they are emitted (the runner's), as
+    the console script's ``logging.basicConfig`` puts them on its stderr."""
+
+    def emit(self, record):
+        sys.stderr.write(self.format(record) + "\n")
+
+
+def oovpipe(*args, cwd=None, env=None) -> Run:
+    """A command as a user runs it, in this process: typer's ``CliRunner`` on ``oovpipe.cli.app``,
+    stdout and stderr apart, logged warnings on stderr and an unexpected exception's traceback
+    there too (a real process would print one). ``console`` starts the real console script, for
+    what needs a process (signals, what C libraries write to fd 2, the entry point itself)."""
+    from typer.testing import CliRunner
+
+    from oovpipe.cli import app
+
+    handler = _StderrAtEmit(logging.WARNING)
+    handler.setFormatter(logging.Formatter("%(levelname)s: %(message)s"))
+    root = logging.getLogger()
+    root.addHandler(handler)
+    try:
+        with contextlib.chdir(cwd) if cwd is not None else contextlib.nullcontext():
+            r = CliRunner().invoke(app, [str(a) for a in args], env=env)
+    finally:
+        root.removeHandler(handler)
+    stderr = r.stderr
+    if r.exception is not None and not isinstance(r.exception, SystemExit):
+        stderr += "Traceback (most recent call last):\n" + "".join(traceback.format_exception(r.exception))
+    return Run(r.exit_code, r.stdout, stderr)
+
+
+def console(*args, cwd=None, timeout: float = 180) -> subprocess.CompletedProcess:
     """The console script as a user runs it: ``python -m oovpipe ARGS`` in a subprocess."""
     return subprocess.run([sys.executable, "-m", "oovpipe", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout, cwd=cwd)
 
 
-def assert_one_line(r: subprocess.CompletedProcess, *names) -> str:
+def assert_one_line(r: Run | subprocess.CompletedProcess, *names) -> str:
     """Exit 2 and exactly one non-empty line on stderr, no traceback, naming each of ``names``."""
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert r.returncode == 2, (r.returncode, r.stderr[-3000:])
@@ -78,7 +184,7 @@ def assert_one_line(r: subprocess.CompletedProcess, *names) -> str:
 
 
 def rerun_run(*args: str) -> subprocess.CompletedProcess:
-    exe = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
+    exe = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
     return subprocess.run([exe, *args], capture_output=True, text=True, timeout=120)
 
 
@@ -89,7 +195,6 @@ def rerun_verify(path: Path) -> subprocess.CompletedProcess:
 def rrd_rows(path: Path) -> dict[str, int]:
     """What an .rrd holds, by ``rerun rrd print``: rows per entity and archetype, summed over its
     chunks, e.g. ``{"/world/camera:Transform3D": 12, "/world/camera/image:EncodedImage": 12, ...}``."""
-    import re
     from collections import Counter
 
     r = rerun_run("rrd", "print", str(path))
@@ -110,19 +215,12 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
 def tiny_chessboard_model(tmp_path_factory) -> Path:
     """A tiny-config chessboard ReNet trained for 2 steps and exported."""
     pytest.importorskip("torch")
-    import os
-
     from oovpipe.nn.export import export
     from oovpipe.nn.train import TrainConfig, train
 
     d = tmp_path_factory.mktemp("chessboard_models")
     cfg = TrainConfig(object="chessboard", config="tiny", steps=2, batch=2, full_views=10, val_views=4, val_every=2,
                       threads=1)
-    cwd = os.getcwd()
-    os.chdir(d)
-    try:
-        train(cfg, d / "chessboard_s0.5.pt", resume=False)
-    finally:
-        os.chdir(cwd)
+    train(cfg, d / "chessboard_s0.5.pt", resume=False)
     export(d / "chessboard_s0.5.pt", d / "chessboard_s0.5.onnx")
     return d / "chessboard_s0.5.onnx"

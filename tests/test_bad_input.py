@@ -1,13 +1,14 @@
 """Bad user files beyond calibrations (tests/test_calibration_input.py): object TOML and its mesh,
 ONNX models, checkpoints, COCO JSON for training, capture sources, a recording without ground
-truth. Each runs the console script and sees exit 2 and one line on stderr naming the file."""
+truth. Each runs the command (in-process, ``conftest.oovpipe``; the real console script where OpenCV
+writes to the process's stderr) and sees exit 2 and one line on stderr naming the file."""
 
 import json
 
 import cv2
 import numpy as np
 import pytest
-from conftest import assert_one_line, oovpipe
+from conftest import assert_one_line, console, oovpipe
 
 from oovpipe.geometry import Camera
 from oovpipe.io.calibration import save_calibration
@@ -203,10 +204,10 @@ def test_video_or_camera_that_does_not_open(what, message, tmp_path):
     source = ["--camera", "97"] if what == "camera-index" else ["--video", video]
     named = "camera 97" if what == "camera-index" else video
     out = tmp_path / "r.mcap"
-    line = assert_one_line(oovpipe("record", *source, "--calib", _calibration(tmp_path), "--out", out), named)
+    line = assert_one_line(console("record", *source, "--calib", _calibration(tmp_path), "--out", out), named)
     assert message in line
     assert not out.exists() and not list(tmp_path.glob("*.part"))
-    line = assert_one_line(oovpipe("track", *source, "--calib", _calibration(tmp_path), "--object", "chair",
+    line = assert_one_line(console("track", *source, "--calib", _calibration(tmp_path), "--object", "chair",
                                    "--oracle", "--no-log"), named)
     assert message in line
 

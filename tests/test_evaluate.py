@@ -26,20 +26,14 @@ def test_views_are_stratified_seeded_and_reload(tmp_path):
     assert np.array_equal(c.images, a.images) and np.allclose(c.R, a.R) and c.object == "chair"
 
 
-def test_compare_end_to_end(tiny_model, tmp_path):
+def test_compare_end_to_end(tiny_model, tmp_path, monkeypatch):
     models = tmp_path / "models"
     models.mkdir()
     shutil.copy(tiny_model, models / "chair_s0.5.onnx")
     shutil.copy(tiny_model, models / "chair_s0.5b.onnx")
     out = tmp_path / "cmp"
-    import os
-
-    cwd = os.getcwd()
-    os.chdir(tmp_path)
-    try:
-        r = runner.invoke(app, ["compare", "s0.5", "s0.5b", "--views", "14", "--out", str(out)])
-    finally:
-        os.chdir(cwd)
+    monkeypatch.chdir(tmp_path)   # the short names s0.5 and s0.5b are looked up under ./models
+    r = runner.invoke(app, ["compare", "s0.5", "s0.5b", "--views", "14", "--out", str(out)])
     assert r.exit_code == 0, r.output
     res = json.loads((out / "results.json").read_text())
     assert set(res["models"]) == {"s0.5", "s0.5b", "oracle_s0.5", "epnp-gt"}

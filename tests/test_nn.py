@@ -66,14 +66,13 @@ def test_lite_and_hourglass_shapes():
     assert 0.7 < ph / pr < 1.5  # sized to compare fairly
 
 
-def test_train_resume_export_and_onnx_matches_torch(tmp_path, monkeypatch):
+def test_train_resume_export_and_onnx_matches_torch(tmp_path):
     from oovpipe.heatmaps.onnx import OnnxHeatmapper
     from oovpipe.heatmaps.torch import TorchHeatmapper
     from oovpipe.nn.export import export
     from oovpipe.nn.train import TrainConfig, build_model, load_checkpoint, train
     from oovpipe.objects import load_object
 
-    monkeypatch.chdir(tmp_path)
     cfg = TrainConfig(config="tiny", steps=4, batch=2, full_views=10, val_views=4, val_every=2, threads=1)
     ck = tmp_path / "c.pt"
     train(TrainConfig(**{**cfg.__dict__, "steps": 4}), ck, resume=False, picture=tmp_path / "batch.png")
@@ -169,7 +168,7 @@ def test_model_for_another_object_is_a_clear_error(tiny_model):
         m.check_object(load_object("screen"))
 
 
-def test_coco_training_data(tmp_path, monkeypatch):
+def test_coco_training_data(tmp_path):
     """COCO keypoints JSON + image folder: the real-image path gives the same batches."""
     import cv2
 
@@ -216,10 +215,9 @@ def test_torchrun_ddp_two_processes(tmp_path):
     assert load_checkpoint(out)["step"] == 3
 
 
-def test_training_is_seeded_and_reproducible(tmp_path, monkeypatch):
+def test_training_is_seeded_and_reproducible(tmp_path):
     from oovpipe.nn.train import TrainConfig, load_checkpoint, train
 
-    monkeypatch.chdir(tmp_path)
     cfg = TrainConfig(config="tiny", steps=2, batch=2, full_views=10, val_views=4, val_every=2, threads=1)
     train(cfg, tmp_path / "a.pt", resume=False)
     train(cfg, tmp_path / "b.pt", resume=False)
@@ -235,7 +233,6 @@ def test_bf16_and_fp32_training_and_a_bad_precision(tmp_path, monkeypatch):
     from oovpipe.nn.export import export
     from oovpipe.nn.train import TrainConfig, load_checkpoint, resolve_precision, train
 
-    monkeypatch.chdir(tmp_path)
     cfg = TrainConfig(config="tiny", steps=1, batch=2, full_views=10, val_views=4, val_every=1, threads=1, lr=1e-3)
     for p in ("fp32", "bf16"):
         train(TrainConfig(**{**cfg.__dict__, "precision": p}), tmp_path / f"{p}.pt", resume=False)
@@ -253,7 +250,7 @@ def test_bf16_and_fp32_training_and_a_bad_precision(tmp_path, monkeypatch):
 
 
 
-def test_init_from_a_shipped_onnx_goes_on_from_its_weights(tiny_model, tiny_checkpoint, tmp_path, monkeypatch):
+def test_init_from_a_shipped_onnx_goes_on_from_its_weights(tiny_model, tiny_checkpoint, tmp_path):
     """A ReNet .onnx (whose checkpoint is gone) starts a training: its folded BatchNorms and
     reordered GRU gates read back into torch give its heatmaps, in training mode too, and the new
     model's provenance goes on from the runs in its metadata."""
@@ -278,7 +275,6 @@ def test_init_from_a_shipped_onnx_goes_on_from_its_weights(tiny_model, tiny_chec
         assert np.abs(model(torch.from_numpy(x)).numpy() - want).max() < 1e-3   # batch statistics = running ones
     assert meta["object"] == "chair"
 
-    monkeypatch.chdir(tmp_path)
     cfg = TrainConfig(config="tiny", steps=1, batch=2, full_views=10, val_views=4, val_every=1, threads=1,
                       lr=1e-9, init_from=str(tiny_model))
     train(cfg, tmp_path / "more.pt", resume=False)

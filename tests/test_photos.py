@@ -2,12 +2,11 @@
 saved as JPEG photos with their calibration, then labelled, cut into views and compared."""
 
 import json
-import subprocess
-import sys
 
 import cv2
 import numpy as np
 import pytest
+from conftest import oovpipe
 
 from oovpipe.errors import UserError
 from oovpipe.geometry import Camera, Pose, pose_error
@@ -101,14 +100,9 @@ def test_coco_labels_of_another_object_are_refused(photo_dir, tmp_path):
         coco_photos(tmp_path / "labels.json", cam, board)
 
 
-def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "oovpipe", *map(str, args)], capture_output=True, text=True,
-                          timeout=300, cwd=cwd)
-
-
 def test_compare_on_photos_with_references(photo_dir, tmp_path, tiny_chessboard_model):
     out = tmp_path / "cmp"
-    r = run_cli("compare", tiny_chessboard_model, "--object", "chessboard", "--photos", photo_dir,
+    r = oovpipe("compare", tiny_chessboard_model, "--object", "chessboard", "--photos", photo_dir,
                 "--calib", photo_dir / "calibration.yaml", "--views", 28, "--out", out)
     assert r.returncode == 0, r.stderr
     res = json.loads((out / "results.json").read_text())
@@ -132,7 +126,7 @@ def test_bad_photo_input_is_one_line(photo_dir, tmp_path, tiny_chessboard_model,
         cv2.imwrite(str(folder / "a.jpg"), np.zeros((100, 120, 3), np.uint8))
     args = ["compare", tiny_chessboard_model, "--object", "chessboard", "--photos", folder, "--views", 7,
             "--out", tmp_path / "cmp"] + ([] if case == "nocalib" else ["--calib", calib])
-    r = run_cli(*args)
+    r = oovpipe(*args)
     assert r.returncode == 2
     lines = [x for x in r.stderr.strip().splitlines() if x.strip()]
     assert len(lines) == 1 and match in lines[0], r.stderr
@@ -140,7 +134,7 @@ def test_bad_photo_input_is_one_line(photo_dir, tmp_path, tiny_chessboard_model,
 
 def test_label_cli_writes_coco_and_split(photo_dir, tmp_path):
     out = tmp_path / "labels.json"
-    r = run_cli("label", photo_dir, "--calib", photo_dir / "calibration.yaml", "--out", out, "--split", 0.75)
+    r = oovpipe("label", photo_dir, "--calib", photo_dir / "calibration.yaml", "--out", out, "--split", 0.75)
     assert r.returncode == 0, r.stderr
     train = json.loads((tmp_path / "labels-train.json").read_text())
     test = json.loads((tmp_path / "labels-test.json").read_text())
@@ -156,7 +150,7 @@ def test_zoom_recording_has_exact_ground_truth_and_is_tracked(photo_dir, tmp_pat
     from oovpipe.io.mcap_source import McapSource
 
     rec = tmp_path / "zoom.mcap"
-    r = run_cli("zoom", photo_dir / "photo00.jpg", "--calib", photo_dir / "calibration.yaml", "--out", rec,
+    r = oovpipe("zoom", photo_dir / "photo00.jpg", "--calib", photo_dir / "calibration.yaml", "--out", rec,
                 "--frames", 40)
     assert r.returncode == 0, r.stderr
     board = load_object("chessboard")
@@ -177,12 +171,12 @@ def test_zoom_recording_has_exact_ground_truth_and_is_tracked(photo_dir, tmp_pat
         checked += 1
     assert checked >= 2
     out = tmp_path / "summary.json"
-    r = run_cli("track", rec, "--oracle", "--no-log", "--summary-json", out)
+    r = oovpipe("track", rec, "--oracle", "--no-log", "--summary-json", out)
     assert r.returncode == 0, r.stderr
     summary = json.loads(out.read_text())
     assert summary["all"]["tracked"] >= 0.95, summary["all"]
     # and by default, the shipped networks: into the close-up the board's own corners carry it
-    r = run_cli("track", rec, "--no-log", "--summary-json", out)
+    r = oovpipe("track", rec, "--no-log", "--summary-json", out)
     assert r.returncode == 0, r.stderr
     summary = json.loads(out.read_text())
     assert summary["all"]["tracked"] >= 0.95, summary["all"]
@@ -192,12 +186,12 @@ def test_photos_recorded_with_their_targets_pose_are_tracked_jump_by_jump(photo_
     """record --ground-truth labels each photo by its corners; track re-detects the board at every
     jump from one photo to the next (perfect heatmaps: every photo within 5 deg / 5%)."""
     rec = tmp_path / "photos.mcap"
-    r = run_cli("record", "--images", photo_dir, "--calib", photo_dir / "calibration.yaml", "--out", rec,
+    r = oovpipe("record", "--images", photo_dir, "--calib", photo_dir / "calibration.yaml", "--out", rec,
                 "--object", "chessboard", "--ground-truth")
     assert r.returncode == 0, r.stderr
     assert f"{len(POSES)} with the target's pose" in r.stdout
     out = tmp_path / "summary.json"
-    r = run_cli("track", rec, "--oracle", "--no-log", "--summary-json", out)
+    r = oovpipe("track", rec, "--oracle", "--no-log", "--summary-json", out)
     assert r.returncode == 0, r.stderr
     s = json.loads(out.read_text())["all"]
     assert s["frames"] == len(POSES) and s["tracked"] == 1.0, s
