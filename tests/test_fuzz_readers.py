@@ -221,6 +221,9 @@ def test_fuzz_mesh_file(work):
     obj_text = "v 0 0 0\nv 0.4 0 0\nv 0 0.4 0\nv 0 0 0.4\nvt 0 0\nvt 1 0\nf 1/1 2/2 3/1\nf 1 3 4\nf 1 2 4\n"
     (work / "m.toml").write_text('name = "m"\nmesh = "m.obj"\n[keypoints]\nnames = ["a", "b", "c", "d"]\n'
                                  "points = [[0, 0, 0], [0.4, 0, 0], [0, 0.4, 0], [0, 0, 0.4]]\n")
+    (work / "m.obj").write_text(obj_text)
+    base = load_object(work / "m.toml")     # the base loads: the mutations start from a good mesh
+    assert base.name == "m" and base.mesh.vertices.shape == (4, 3) and len(base.mesh.faces) == 3
 
     @FUZZ
     @given(st.one_of(text_mutations(obj_text), mutations(obj_text.encode())))

@@ -1,7 +1,10 @@
 """Ctrl-C (SIGINT) and kill (SIGTERM) while a command works: the outputs written so far are valid
 (``rerun rrd verify``, a finished MCAP, a checkpoint that resumes), no ``.part`` file is left,
 and the command says what it did. Each test starts the console script, waits until it is at
-work (its output file grows), sends the signal and checks what is left."""
+work (its output file grows), sends the signal and checks what is left.
+
+All but one are ``slow`` (each runs a real process for seconds, some train); ``test_synth_stopped``
+stays in the fast suite as its end-to-end check of a signal."""
 
 import json
 import os
@@ -73,6 +76,7 @@ def no_part_files(folder: Path) -> list[Path]:
     return [p for p in folder.rglob("*") if ".part" in p.name]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
 def test_track_stopped(sig, tmp_path):
     rrd, est, js = tmp_path / "t.rrd", tmp_path / "est.mcap", tmp_path / "s.json"
@@ -99,6 +103,7 @@ def test_track_stopped(sig, tmp_path):
     assert n <= stats.message_count <= n + 1   # the signal may land between writing a pose and counting it
 
 
+@pytest.mark.slow
 def test_replay_stopped(tmp_path):
     rrd = tmp_path / "r.rrd"
     code, out, err = stop_when(start("replay", CHAIR, "--rrd", rrd), size_over(rrd, 300_000), signal.SIGTERM)
@@ -113,6 +118,7 @@ def test_replay_stopped(tmp_path):
     assert not no_part_files(tmp_path)
 
 
+@pytest.mark.slow
 def test_record_images_stopped(tmp_path):
     """Ctrl-C is how a recording ends: exit 0, a finished MCAP of the frames so far."""
     d = tmp_path / "imgs"
@@ -147,6 +153,7 @@ def test_synth_stopped(tmp_path):
     assert not no_part_files(tmp_path)
 
 
+@pytest.mark.slow
 def test_compare_stopped(tiny_model, tmp_path):
     """Stopped while it computes poses: the caches it kept are whole and load."""
     from oovpipe.evaluate.views import ViewSet
@@ -166,6 +173,7 @@ def test_compare_stopped(tiny_model, tmp_path):
     assert not (out / "results.json").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
 def test_train_stopped_and_resumed(sig, tmp_path):
     pytest.importorskip("torch")

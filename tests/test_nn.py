@@ -84,11 +84,17 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path):
     assert load_checkpoint(ck)["step"] == 4
     with pytest.raises(UserError, match="another config"):
         train(TrainConfig(**{**cfg.__dict__, "lr": 1e-4}), ck, resume=True)
-    # weights carry over to an object with another number of points, all but the output layer
+    # weights carry over to an object with another number of points, all but the output layer; the
+    # chair's first layer is marked (shifted by 0.25, where neither a fresh start of the same seed
+    # nor a few steps of lr 2e-3 put it), so that only an init from it lands there
+    w = "encoder.0.0.weight"
+    chw = {**first["model"], w: first["model"][w] + 0.25}
+    marked_ck = tmp_path / "c-marked.pt"
+    torch.save({**first, "model": chw}, marked_ck)
     kb = tmp_path / "kb.pt"
-    train(TrainConfig(**{**cfg.__dict__, "object": "keyboard", "steps": 1, "val_every": 1, "init_from": str(ck)}), kb,
-          resume=False)
-    kbw, chw = load_checkpoint(kb)["model"], first["model"]
+    train(TrainConfig(**{**cfg.__dict__, "object": "keyboard", "steps": 1, "val_every": 1, "init_from": str(marked_ck)}),
+          kb, resume=False)
+    kbw = load_checkpoint(kb)["model"]
     # its provenance: both runs, the first one's file by hash, 4 + 1 steps in all
     from oovpipe.nn.provenance import file_sha256, read
 
@@ -96,20 +102,21 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path):
     export(kb, kb_onnx, recipe="train-kb")
     prov = read(OnnxHeatmapper(kb_onnx, threads=1).metadata)
     assert (prov["total_steps"], prov["runs"], prov["recipe"]) == (5, 2, "train-kb")
-    assert prov["init_from"] == "c.pt" and prov["init_sha256"] == file_sha256(ck)
+    assert prov["init_from"] == "c-marked.pt" and prov["init_sha256"] == file_sha256(marked_ck)
     assert [r["steps"] for r in prov["history"]] == [4, 1] and [r["object"] for r in prov["history"]] == ["chair", "keyboard"]
     n_kb = len(load_object("keyboard").keypoints)
     assert kbw["head.weight"].shape[0] == n_kb != 10 and chw["head.weight"].shape[0] == 10
-    fresh = build_model("renet", "tiny", n_kb).state_dict()["encoder.0.0.weight"]
-    moved = (kbw["encoder.0.0.weight"] - chw["encoder.0.0.weight"]).abs().max()
-    assert moved < 1e-2 < (fresh - chw["encoder.0.0.weight"]).abs().max()  # started from the chair's weights
+    assert (kbw[w] - chw[w]).abs().max() <= cfg.lr                # one step from the chair's (marked) weights
+    fresh = build_model("renet", "tiny", n_kb).state_dict()[w]
+    assert (fresh - chw[w]).abs().max() > 0.1                     # which a fresh start is not near
     # ... and to an object with a point added: the output rows of the points both name carry over
     text = (ROOT / "oovpipe" / "objects" / "data" / "chair.toml").read_text()
     text = text.replace('"back_tl", "back_tr"]', '"back_tl", "seat_f", "back_tr"]')
     text = text.replace("[-0.23, 0.23, 0.92], [0.23, 0.23, 0.92]]", "[-0.23, 0.23, 0.92], [0.0, -0.23, 0.46], [0.23, 0.23, 0.92]]")
     (tmp_path / "chair11.toml").write_text(text)
     marked = dict(first)
-    marked["model"] = {**chw, "head.weight": torch.arange(1.0, 11.0).reshape(10, 1, 1, 1).expand_as(chw["head.weight"]).clone()}
+    head = first["model"]["head.weight"]
+    marked["model"] = {**first["model"], "head.weight": torch.arange(1.0, 11.0).reshape(10, 1, 1, 1).expand_as(head).clone()}
     torch.save(marked, tmp_path / "marked.pt")   # row j of the chair's output layer holds j + 1
     c11 = tmp_path / "c11.pt"
     train(TrainConfig(**{**cfg.__dict__, "object": str(tmp_path / "chair11.toml"), "steps": 1, "val_every": 1,
@@ -198,6 +205,7 @@ def test_coco_training_data(tmp_path):
         coco_full_views(obj, tmp_path / "bad.json")
 
 
+@pytest.mark.slow
 def test_torchrun_ddp_two_processes(tmp_path):
     """The same train command under torchrun (DDP, gloo on the CPU) for a few steps; --standalone
     rendezvous on a free port of its own, so that two test runs (or a training) side by side do not
@@ -228,10 +236,13 @@ def test_training_is_seeded_and_reproducible(tmp_path):
 
 
 def test_bf16_and_fp32_training_and_a_bad_precision(tmp_path, monkeypatch):
-    """bf16 (autocast; what ``auto`` picks on CPUs with AVX512-BF16 / AMX) keeps fp32 weights, lands
-    close to the fp32 run after one step, and its checkpoint exports to ONNX matching torch."""
+    """bf16 (autocast; what ``auto`` picks on CPUs with AVX512-BF16 / AMX) keeps fp32 weights, gives
+    the fp32 step's loss and gradients within bf16's precision, and its checkpoint exports to ONNX
+    matching torch; ``auto`` follows the hardware."""
+    import copy
+
     from oovpipe.nn.export import export
-    from oovpipe.nn.train import TrainConfig, load_checkpoint, resolve_precision, train
+    from oovpipe.nn.train import TrainConfig, build_model, load_checkpoint, resolve_precision, train, train_step
 
     cfg = TrainConfig(config="tiny", steps=1, batch=2, full_views=10, val_views=4, val_every=1, threads=1, lr=1e-3)
     for p in ("fp32", "bf16"):
@@ -239,15 +250,45 @@ def test_bf16_and_fp32_training_and_a_bad_precision(tmp_path, monkeypatch):
     a, b = (load_checkpoint(tmp_path / f"{p}.pt") for p in ("fp32", "bf16"))
     assert [h["precision"] for h in a["history"] + b["history"]] == ["fp32", "bf16"]
     assert all(v.dtype != torch.bfloat16 for v in b["model"].values())  # master weights stay fp32
-    w = "encoder.0.0.weight"  # same seed, same start: one Adam step moves each weight by <= lr
+    w = "encoder.0.0.weight"
     assert not torch.equal(a["model"][w], b["model"][w])  # bf16 really ran
-    assert (a["model"][w] - b["model"][w]).abs().max() <= 2 * cfg.lr
     assert export(tmp_path / "bf16.pt", tmp_path / "m.onnx")["max_abs_diff"] < 1e-4
-    assert resolve_precision("fp32", torch.device("cpu")) == "fp32"
-    assert resolve_precision("auto", torch.device("cpu")) in ("fp32", "bf16")
-    with pytest.raises(UserError, match="unknown precision 'fp16'"):
-        resolve_precision("fp16", torch.device("cpu"))
 
+    # one step's gradients, bf16 against fp32, from the same weights, batch and dropout masks (plain
+    # SGD with lr 1 moves each weight by its gradient; Adam's first step moves every weight by about
+    # lr whatever its gradient is, so the weights after it cannot tell)
+    torch.manual_seed(0)
+    net = build_model("renet", "tiny", 10).train()
+    rng = np.random.default_rng(0)
+    x = torch.from_numpy(rng.random((2, 3, 64, 64), dtype=np.float32))
+    yy, xx = np.mgrid[0:64, 0:64]
+    centres = rng.uniform(8, 56, (2, 10, 2))
+    y = torch.from_numpy(np.exp(-((xx - centres[..., :1, None]) ** 2 + (yy - centres[..., 1:, None]) ** 2) / 8.0)
+                         .astype(np.float32))
+    grads, losses = {}, {}
+    for bf16 in (False, True):
+        m = copy.deepcopy(net)
+        before = [q.detach().clone() for q in m.parameters()]
+        torch.manual_seed(1)
+        losses[bf16] = train_step(m, torch.optim.SGD(m.parameters(), lr=1.0), x, y, bf16, cfg.pos_weight).item()
+        grads[bf16] = torch.cat([(q0 - q.detach()).flatten() for q0, q in zip(before, m.parameters())])
+    g32, g16 = grads[False], grads[True]
+    assert g32.norm() > 0 and abs(losses[True] - losses[False]) < 0.02 * losses[False], losses
+    rel = float((g16 - g32).norm() / g32.norm())
+    assert rel < 0.25, rel    # measured: 0.10; the fp32 step on another batch 0.93, other dropout masks 0.75
+    assert float(torch.nn.functional.cosine_similarity(g16, g32, dim=0)) > 0.97
+
+    cpu = torch.device("cpu")
+    assert resolve_precision("fp32", cpu) == "fp32" and resolve_precision("bf16", cpu) == "bf16"
+    for avx512_bf16, amx, want in ((False, False, "fp32"), (True, False, "bf16"), (False, True, "bf16")):
+        monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda v=avx512_bf16: v)
+        monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda v=amx: v)
+        assert resolve_precision("auto", cpu) == want, (avx512_bf16, amx)
+    for native, want in ((True, "bf16"), (False, "fp32")):
+        monkeypatch.setattr(torch.cuda, "is_bf16_supported", lambda v=native: v)
+        assert resolve_precision("auto", torch.device("cuda")) == want
+    with pytest.raises(UserError, match="unknown precision 'fp16'"):
+        resolve_precision("fp16", cpu)
 
 
 def test_init_from_a_shipped_onnx_goes_on_from_its_weights(tiny_model, tiny_checkpoint, tmp_path):

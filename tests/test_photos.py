@@ -6,7 +6,7 @@ import json
 import cv2
 import numpy as np
 import pytest
-from conftest import oovpipe
+from conftest import ROOT, oovpipe
 
 from oovpipe.errors import UserError
 from oovpipe.geometry import Camera, Pose, pose_error
@@ -100,6 +100,7 @@ def test_coco_labels_of_another_object_are_refused(photo_dir, tmp_path):
         coco_photos(tmp_path / "labels.json", cam, board)
 
 
+@pytest.mark.slow   # ~30 s: the untrained tiny model's peaks keep the planar RANSAC at its full count per view
 def test_compare_on_photos_with_references(photo_dir, tmp_path, tiny_chessboard_model):
     out = tmp_path / "cmp"
     r = oovpipe("compare", tiny_chessboard_model, "--object", "chessboard", "--photos", photo_dir,
@@ -143,6 +144,7 @@ def test_label_cli_writes_coco_and_split(photo_dir, tmp_path):
     assert len(names) == 4
 
 
+@pytest.mark.slow   # long tracking: 40 frames of 640x512, oracle and the shipped networks
 def test_zoom_recording_has_exact_ground_truth_and_is_tracked(photo_dir, tmp_path):
     """A zoom into a photo: the corners found in its frames lie where each frame's own camera and
     pose put them, the visible fraction falls to about a quarter, and perfect heatmaps and the
@@ -175,13 +177,15 @@ def test_zoom_recording_has_exact_ground_truth_and_is_tracked(photo_dir, tmp_pat
     assert r.returncode == 0, r.stderr
     summary = json.loads(out.read_text())
     assert summary["all"]["tracked"] >= 0.95, summary["all"]
-    # and by default, the shipped networks: into the close-up the board's own corners carry it
-    r = oovpipe("track", rec, "--no-log", "--summary-json", out)
+    # and by default, the shipped networks (under models/ of the repository, where track runs here):
+    # into the close-up the board's own corners carry it
+    r = oovpipe("track", rec, "--no-log", "--summary-json", out, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     summary = json.loads(out.read_text())
     assert summary["all"]["tracked"] >= 0.95, summary["all"]
 
 
+@pytest.mark.slow   # long tracking: each 640x512 photo a jump, re-detected (~4 s of CPU a frame)
 def test_photos_recorded_with_their_targets_pose_are_tracked_jump_by_jump(photo_dir, tmp_path):
     """record --ground-truth labels each photo by its corners; track re-detects the board at every
     jump from one photo to the next (perfect heatmaps: every photo within 5 deg / 5%)."""

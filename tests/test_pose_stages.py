@@ -10,7 +10,6 @@ from oovpipe.heatmaps.base import Heatmaps, input_affine
 from oovpipe.heatmaps.oracle import OracleHeatmapper
 from oovpipe.heatmaps.peaks import find_peaks
 from oovpipe.heatmaps.switching import HeatmapperChoice, SwitchingConfig, SwitchingHeatmapper
-from oovpipe.io.mcap_source import McapSource
 from oovpipe.objects import load_object
 from oovpipe.pose.registry import TRACKERS, make_stage
 from oovpipe.synth.views import gaussian_heatmaps
@@ -23,10 +22,9 @@ def composed(main, obj, in_view=None, **cfg):
 
 
 @pytest.fixture(scope="module")
-def clip():
+def clip(recording):
     """60 frames of the shipped chair recording as the camera comes close (visible 1.0 -> ~0.3)."""
-    frames = list(McapSource(ROOT / "recordings" / "chair.mcap", max_frames=200))
-    return frames[110:170]
+    return recording("chair")[110:170]
 
 
 @pytest.mark.parametrize("name", sorted(TRACKERS))
@@ -166,7 +164,7 @@ def test_off_canvas_reads_the_evidence_on_the_canvas_edge_beside_it():
     assert np.allclose(s1.evidence(s1.to_frame(np.array([[-40.0, 64.0]] * 2))[None], edge_band=6.0), 0.3, atol=1e-3)
 
 
-def test_edge_band_keeps_the_filter_off_a_network_like_canvas_edge():
+def test_edge_band_keeps_the_filter_off_a_network_like_canvas_edge(recording):
     """On maps like a network's, which put each point beyond the canvas as a weaker blob on the
     canvas edge, the plain off-canvas reading draws the pose toward those blobs (the object too
     small, too far); the edge band holds it. Keyboard frames 100-150, crossing the frame's edge."""
@@ -181,7 +179,7 @@ def test_edge_band_keeps_the_filter_off_a_network_like_canvas_edge():
             return Heatmaps(maps, h.s, h.N, h.A)
 
     obj = load_object("keyboard")
-    frames = list(McapSource(ROOT / "recordings" / "keyboard.mcap", max_frames=150))[100:150]
+    frames = recording("keyboard", 150)[100:150]
     hm = EdgeBlobs(obj)
     assert sum(((hm(f).to_heatmap(project(f.camera, f.gt, obj.keypoints)) < 0).any(1)).sum() > 0 for f in frames) > 30
     for seed in (1, 2):
@@ -217,7 +215,7 @@ def test_support_maps_count_beside_the_maps_in_the_particle_weights(clip):
     assert np.allclose(pf._weights(empty), pf._weights(empty)[0])
 
 
-def test_polish_for_keypoints_in_3d_and_for_a_plane_partly_out_of_the_frame():
+def test_polish_for_keypoints_in_3d_and_for_a_plane_partly_out_of_the_frame(recording):
     """The Newton polish is on by default for the chair (10 points in 3D) and off for the screen
     (its two points on the stand close to the display's plane: the planar pose ambiguity);
     the keyboard's flat keypoints are polished only while part of the keyboard is out of the
@@ -226,14 +224,14 @@ def test_polish_for_keypoints_in_3d_and_for_a_plane_partly_out_of_the_frame():
 
     assert keypoints_span_3d(load_object("chair"))
     assert not keypoints_span_3d(load_object("screen")) and not keypoints_span_3d(load_object("keyboard"))
-    cam = next(iter(McapSource(ROOT / "recordings" / "chair.mcap", max_frames=1))).camera
+    cam = recording("chair")[0].camera
     for name, cfg, want in (("screen", None, False), ("chair", None, True), ("chair", False, False),
                             ("screen", True, True), ("keyboard", None, None), ("keyboard", False, False)):
         pf = ParticleFilter(ParticleConfig(refine=cfg))
         pf.reset(cam, load_object(name), None)
         assert pf.refine is want
     obj = load_object("keyboard")
-    frames = list(McapSource(ROOT / "recordings" / "keyboard.mcap", max_frames=150))
+    frames = recording("keyboard", 150)
     whole, part = frames[0], frames[120]
     kp_in = [in_image(project(f.camera, f.gt, obj.keypoints), f.camera.width, f.camera.height).all() for f in (whole, part)]
     assert kp_in == [True, False]
@@ -246,7 +244,7 @@ def test_polish_for_keypoints_in_3d_and_for_a_plane_partly_out_of_the_frame():
     assert not pf._polish_now(Heatmaps(h.maps, h.s, h.N, h.A, support=((oracle_s1(part), 2.0),)), part.gt)
 
 
-def test_polish_cost_reads_the_edge_band_past_the_canvas(clip):
+def test_polish_cost_reads_the_edge_band_past_the_canvas(clip, recording):
     """The polish prices a projection past an s < 1 canvas's edge as the particle weights read
     it: at the cheapest cost within the edge band inside that edge (the network's blob of a point
     just beyond it), not at the plain off-canvas cost; s = 1 maps keep the plain price; and the
@@ -268,7 +266,7 @@ def test_polish_cost_reads_the_edge_band_past_the_canvas(clip):
             assert abs(c6[0] - band.Cp[0, 65, 1:7].min()) < 1e-5   # (framed row 65: y = 64)
     rng = np.random.default_rng(5)
     edge = 0
-    for f in list(McapSource(ROOT / "recordings" / "chair.mcap"))[150:300:30]:
+    for f in recording("chair")[150:300:30]:
         heat = OracleHeatmapper(obj)(f)
         pts = heat.to_heatmap(project(f.camera, f.gt, obj.keypoints))
         off = ~((pts >= 0) & (pts < heat.M)).all(1)
@@ -331,12 +329,12 @@ def test_object_crop_frames_the_object():
     assert np.allclose(object_crop(np.full((4, 2), np.nan), W, H, N, part=True), centre)
 
 
-def test_track_crops_around_the_object_while_it_is_whole():
+def test_track_crops_around_the_object_while_it_is_whole(recording):
     """While the whole screen is in the frame but wider than the centre square, the network's input
     is the square around it (under the previous pose), which holds all its keypoints; tracking with
     it stays exact, and --crop centre keeps the fixed square."""
     obj = load_object("screen")
-    frames = list(McapSource(ROOT / "recordings" / "screen.mcap", max_frames=110))[70:110]
+    frames = recording("screen", 110)[70:110]
     seen = []
     spy = spy_on(OracleHeatmapper(obj), seen, lambda frame, h: (h.A, project(frame.camera, frame.gt, obj.keypoints)))
     rs = run_track(frames, spy, make_stage("particle", particles=600), obj)
@@ -355,13 +353,13 @@ def test_track_crops_around_the_object_while_it_is_whole():
     assert all(np.allclose(A, centre) for A, _ in seen)
 
 
-def test_in_view_model_looks_at_the_part_of_the_object_in_the_frame():
+def test_in_view_model_looks_at_the_part_of_the_object_in_the_frame(recording):
     """As the keyboard crosses the frame's edge, the in-view s = 1 network's input is the square
     centred on its keypoints still in the frame (under the previous pose), kept inside the frame,
     not the frame's centre square; the s0.5 network keeps the centre square (as its training's
     close-ups do), and tracking on oracle maps goes on through it."""
     obj = load_object("keyboard")
-    frames = list(McapSource(ROOT / "recordings" / "keyboard.mcap", max_frames=130))[85:130]
+    frames = recording("keyboard", 150)[85:130]
     seen = []
 
     def spy(heatmapper):
@@ -470,23 +468,23 @@ def test_presets_compose_the_networks_the_readme_compares(tmp_path, monkeypatch)
     assert HeatmapperChoice().resolve(chair) == ("s0.5", "s1", False)   # the shipped models/
 
 
-def test_a_model_file_is_composed_by_its_own_s_not_its_name(tmp_path, monkeypatch):
+def test_a_model_file_is_composed_by_its_own_s_not_its_name(tmp_path):
     """--model PATH: whether the preset's s1 runs beside it is the file's own s (its metadata), so
     that an s0.5 file named like chair_s3.onnx (a seed) keeps s1 beside it and an s1 file named
     like an s0.5 has none."""
     import shutil
 
-    monkeypatch.chdir(ROOT)
+    shipped = ROOT / "models"   # the preset's s1 from there, whatever the working directory
     chair = load_object("chair")
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     s05_named_s3 = shutil.copy(ROOT / "models" / "chair_s0.5.onnx", tmp_path / "a" / "chair_s3.onnx")
     s1_named_s05 = shutil.copy(ROOT / "models" / "chair_s1.onnx", tmp_path / "b" / "chair_s0.5.onnx")
-    kept = HeatmapperChoice(model=str(s05_named_s3), threads=1).build(chair)
+    kept = HeatmapperChoice(model=str(s05_named_s3), threads=1).build(chair, models_dir=shipped)
     assert kept.s == 0.5 and kept.in_view is not None and kept.in_view.s == 1.0
-    dropped = HeatmapperChoice(model=str(s1_named_s05), threads=1).build(chair)
+    dropped = HeatmapperChoice(model=str(s1_named_s05), threads=1).build(chair, models_dir=shipped)
     assert dropped.s == 1.0 and dropped.in_view is None
-    assert HeatmapperChoice(model=str(s1_named_s05), in_view_model="s1", threads=1).build(chair).in_view is not None
+    assert HeatmapperChoice(model=str(s1_named_s05), in_view_model="s1", threads=1).build(chair, models_dir=shipped).in_view is not None
 
 
 def test_overlap_runs_the_next_frames_networks_beside_the_stage(clip):

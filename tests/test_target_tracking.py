@@ -6,6 +6,7 @@ from itertools import islice
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from oovpipe.geometry import Pose
 from oovpipe.heatmaps.switching import HeatmapperChoice
@@ -15,7 +16,8 @@ from oovpipe.pose.registry import make_stage
 from oovpipe.pose.target import corner_follow
 from oovpipe.tracking import run_track
 
-REC = Path(__file__).parent.parent / "recordings" / "chessboard.mcap"
+ROOT = Path(__file__).resolve().parent.parent
+REC = ROOT / "recordings" / "chessboard.mcap"
 
 
 def close_ups(first: int = 145, last: int = 215) -> list:
@@ -23,10 +25,11 @@ def close_ups(first: int = 145, last: int = 215) -> list:
     return list(islice(McapSource(REC), first, last))
 
 
+@pytest.mark.slow   # long tracking: 70 frames through the shipped networks
 def test_close_ups_of_the_board_are_tracked_by_default_from_a_known_start():
     frames = close_ups()
     obj = load_object("chessboard")
-    heatmapper = HeatmapperChoice(threads=2).build(obj)
+    heatmapper = HeatmapperChoice(threads=2).build(obj, models_dir=ROOT / "models")   # the shipped networks
     results = run_track(frames, heatmapper, make_stage("particle"), obj, init="gt")
     vis = np.array([r.visible for r in results])
     assert vis.min() < 0.2 and vis.max() < 0.6          # the close-ups, where heatmaps alone lost the board
