@@ -3,6 +3,7 @@
 import json
 import shutil
 
+import cv2
 import numpy as np
 from typer.testing import CliRunner
 
@@ -27,26 +28,59 @@ def test_views_are_stratified_seeded_and_reload(tmp_path):
 
 
 def test_compare_end_to_end(tiny_model, tmp_path, monkeypatch):
+    """28 views, 4 in each of the 7 visibility bins: each model's rows are those bins with their
+    views, the references behave as they must per bin, and the plot draws every model's rows."""
+    import matplotlib.figure
+
     models = tmp_path / "models"
     models.mkdir()
     shutil.copy(tiny_model, models / "chair_s0.5.onnx")
     shutil.copy(tiny_model, models / "chair_s0.5b.onnx")
     out = tmp_path / "cmp"
+    drawn = []
+    save = matplotlib.figure.Figure.savefig
+
+    def keep(fig, *args, **kw):
+        drawn.append((fig, kw.get("dpi") or fig.dpi))
+        return save(fig, *args, **kw)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", keep)
     monkeypatch.chdir(tmp_path)   # the short names s0.5 and s0.5b are looked up under ./models
-    r = runner.invoke(app, ["compare", "s0.5", "s0.5b", "--views", "14", "--out", str(out)])
+    r = runner.invoke(app, ["compare", "s0.5", "s0.5b", "--views", "28", "--out", str(out)])
     assert r.exit_code == 0, r.output
     res = json.loads((out / "results.json").read_text())
     assert set(res["models"]) == {"s0.5", "s0.5b", "oracle_s0.5", "epnp-gt"}
     assert res["models"]["oracle_s0.5"]["s"] == 0.5
-    assert res["views"] == 14 and len(res["bins"]) == 7
+    assert res["views"] == 28 and res["bins"] == ["0.3-0.4", "0.4-0.5", "0.5-0.6", "0.6-0.7", "0.7-0.8", "0.8-0.9", "0.9-1.0"]
+    for m in res["models"].values():
+        assert [row["visible"] for row in m["rows"]] == res["bins"] and [row["views"] for row in m["rows"]] == [4] * 7
     oracle = res["models"]["oracle_s0.5"]["rows"]
-    # the oracle through the optimiser recovers poses well at every visibility
-    assert np.nanmedian([row["rot_deg"] for row in oracle]) < 3.0
-    assert all(row["fail"] <= 0.5 for row in oracle)
+    # the oracle through the optimiser recovers poses in every bin (measured: 4 of 4, < 0.1 deg)
+    assert all(row["success"] >= 0.75 and row["fail"] == 0 and row["rot_deg"] < 1.0 for row in oracle), oracle
+    # EPnP on the true points in view fails where few are in view (measured: 3 of 4 in 0.3-0.4), never
+    # in the top three bins: the rows are in the bins their views' visibility gives
+    epnp = res["models"]["epnp-gt"]["rows"]
+    assert epnp[0]["fail"] >= 0.5 and all(row["fail"] == 0 for row in epnp[-3:]), epnp
     # the two copies of one model give identical rows (same views, same procedure)
     assert res["models"]["s0.5"]["rows"] == res["models"]["s0.5b"]["rows"]
-    assert (out / "plot.png").stat().st_size > 10_000
     assert any(p.name.startswith("poses-s0.5-") for p in out.iterdir())  # per-model cache
+    # the plot: a panel per error, a line per model through its rows at the bins' centres (values
+    # below a panel's floor drawn on it), saved as plot.png
+    ((fig, dpi),) = drawn
+    assert cv2.imread(str(out / "plot.png")).shape[:2] == tuple(round(v * dpi) for v in fig.get_size_inches()[::-1])
+    centres = [float(b.split("-")[0]) + 0.05 for b in res["bins"]]
+    keys = ("reproj_px", "trans_pct", "rot_deg")
+    for ax, key, word in zip(fig.axes, keys, ("reprojection", "translation", "rotation"), strict=True):
+        assert word in ax.get_title()
+        lines = {ln.get_label(): ln for ln in ax.get_lines()}
+        assert set(lines) == set(res["models"]), key
+        for name, m in res["models"].items():
+            x, y = (np.asarray(v, float) for v in lines[name].get_data())
+            want = np.array([row[key] for row in m["rows"]], float)
+            assert np.allclose(x, centres)
+            floor = np.nanmin(y)
+            assert all(np.isnan(w) and np.isnan(g) or np.isclose(g, w) or (w < g and np.isclose(g, floor))
+                       for g, w in zip(y, want)), (key, name, y, want)
 
 
 def test_evaluate_heatmaps_command(tiny_model, tmp_path):

@@ -115,8 +115,9 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path):
     text = text.replace("[-0.23, 0.23, 0.92], [0.23, 0.23, 0.92]]", "[-0.23, 0.23, 0.92], [0.0, -0.23, 0.46], [0.23, 0.23, 0.92]]")
     (tmp_path / "chair11.toml").write_text(text)
     marked = dict(first)
-    head = first["model"]["head.weight"]
-    marked["model"] = {**first["model"], "head.weight": torch.arange(1.0, 11.0).reshape(10, 1, 1, 1).expand_as(head).clone()}
+    chair_head = first["model"]["head.weight"]
+    marked["model"] = {**first["model"],
+                       "head.weight": torch.arange(1.0, 11.0).reshape(10, 1, 1, 1).expand_as(chair_head).clone()}
     torch.save(marked, tmp_path / "marked.pt")   # row j of the chair's output layer holds j + 1
     c11 = tmp_path / "c11.pt"
     train(TrainConfig(**{**cfg.__dict__, "object": str(tmp_path / "chair11.toml"), "steps": 1, "val_every": 1,

@@ -28,24 +28,26 @@ def test_user_object_with_obj_mesh(tmp_path):
 
 
 @pytest.mark.parametrize("text,field", [
-    ('name = "x"\n', "keypoints"),
-    ('name = "x"\n[keypoints]\nnames = ["a"]\n', "points"),
-    ('name = "x"\n[keypoints]\nnames = ["a", "b"]\npoints = [[0, 0, 0]]\n[[parts]]\ncenter=[0,0,0]\nsize=[1,1,1]\n', "names"),
-    ('name = "x"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0]]\n', "points"),
-    ('name = "x"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n[[parts]]\ncenter = [0, 0, 0]\n', "size"),
-    ('name = \n', "TOML"),
+    ('name = "x"\n', "missing field 'keypoints'"),
+    ('name = "x"\n[keypoints]\nnames = ["a"]\n', "[keypoints]: missing field 'points'"),
+    ('name = "x"\n[keypoints]\nnames = ["a", "b"]\npoints = [[0, 0, 0]]\n[[parts]]\ncenter=[0,0,0]\nsize=[1,1,1]\n',
+     "'keypoints.names' has 2 names for 1 points"),
+    ('name = "x"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0]]\n', "'keypoints.points' must be a list of [x, y, z]"),
+    ('name = "x"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n[[parts]]\ncenter = [0, 0, 0]\n', "[[parts]] #1: missing field 'size'"),
+    ('name = \n', "not valid TOML"),
     ('name = "x"\n[views]\nazimuth_deg = [10, -10]\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n'
-     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "views"),
+     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "'views.azimuth_deg'"),
     ('name = "x"\n[tracking]\nin_view_points = 2\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n'
-     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "in_view_points"),
+     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "'tracking.in_view_points'"),
     ('name = "x"\n[tracking]\nin_view_points = "4"\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n'
-     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "in_view_points"),
+     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "'tracking.in_view_points'"),
     ('name = "x"\n[tracking]\nhand_over = -1\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n'
-     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "hand_over"),
+     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "'tracking.hand_over'"),
     ('name = "x"\ntracking = 3\n[keypoints]\nnames = ["a"]\npoints = [[0, 0, 0]]\n'
-     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "in_view_points"),
+     '[[parts]]\ncenter = [0, 0, 0]\nsize = [1, 1, 1]\n', "'tracking.in_view_points'"),
 ])
 def test_malformed_object_names_the_field(tmp_path, text, field):
+    """The message names the field as the file spells it, quoted ('points', not a word that holds it)."""
     p = tmp_path / "bad.toml"
     p.write_text(text)
     with pytest.raises(UserError, match=about(p, field)):
