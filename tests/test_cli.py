@@ -185,10 +185,18 @@ def test_export_through_the_cli(tiny_checkpoint, tmp_path):
     assert not list(out.parent.glob("*.part*"))
 
 
-def test_console_script_has_no_traceback(tmp_path):
+def test_console_script_tracks_and_has_no_traceback(tmp_path, tiny_rec):
+    """The installed ``oovpipe`` entry point end to end in a process of its own (the other tests
+    here invoke the app in-process): a track that writes its summary, and a bad file's one line."""
+    exe = str(__import__("pathlib").Path(sys.executable).parent / "oovpipe")
+    j = tmp_path / "s.json"
+    r = subprocess.run([exe, "track", str(tiny_rec), "--oracle", "--no-log", "--particles", "200", "--summary-json", str(j)],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    summary = json.loads(j.read_text())
+    assert summary["all"]["frames"] == 12 and summary["all"]["tracked"] > 0.9, summary["all"]
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"\x00" * 20)
-    exe = str(__import__("pathlib").Path(sys.executable).parent / "oovpipe")
     r = subprocess.run([exe, "inspect", str(bad)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "Traceback" not in r.stderr and "not an MCAP file" in r.stderr
 
