@@ -6,6 +6,7 @@ import shutil
 import subprocess
 import sys
 import traceback
+import warnings
 from pathlib import Path
 from typing import NamedTuple
 
@@ -145,8 +146,8 @@ class _StderrAtEmit(logging.Handler):
 
 def oovpipe(*args, cwd=None, env=None) -> Run:
     """A command as a user runs it, in this process: typer's ``CliRunner`` on ``oovpipe.cli.app``,
-    stdout and stderr apart, logged warnings on stderr and an unexpected exception's traceback
-    there too (a real process would print one). ``console`` starts the real console script, for
+    stdout and stderr apart, logged warnings, Python warnings and an unexpected exception's
+    traceback on stderr too (a real process would print them). ``console`` starts the real console script, for
     what needs a process (signals, what C libraries write to fd 2, the entry point itself)."""
     from typer.testing import CliRunner
 
@@ -157,11 +158,15 @@ def oovpipe(*args, cwd=None, env=None) -> Run:
     root = logging.getLogger()
     root.addHandler(handler)
     try:
-        with contextlib.chdir(cwd) if cwd is not None else contextlib.nullcontext():
+        with (contextlib.chdir(cwd) if cwd is not None else contextlib.nullcontext(),
+              warnings.catch_warnings(record=True) as caught):
+            warnings.simplefilter("default")   # Python's default filters: what a process shows
+            for quiet in (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning):
+                warnings.simplefilter("ignore", quiet)
             r = CliRunner().invoke(app, [str(a) for a in args], env=env)
     finally:
         root.removeHandler(handler)
-    stderr = r.stderr
+    stderr = r.stderr + "".join(warnings.formatwarning(w.message, w.category, w.filename, w.lineno) for w in caught)
     if r.exception is not None and not isinstance(r.exception, SystemExit):
         stderr += "Traceback (most recent call last):\n" + "".join(traceback.format_exception(r.exception))
     return Run(r.exit_code, r.stdout, stderr)

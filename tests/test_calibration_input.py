@@ -1,5 +1,5 @@
-"""Bad calibrations, photo folders and image sizes: the console script prints one line on stderr
-that names the file, and exits with 2 (no traceback)."""
+"""Bad calibrations, photo folders and image sizes: the command (in-process, ``conftest.oovpipe``)
+prints one line on stderr that names the file, and exits with 2 (no traceback)."""
 
 import cv2
 import numpy as np
