@@ -242,9 +242,9 @@ class Background:
 
 def _estimate(frame: Frame, heat: Heatmaps, heatmapper: SwitchingHeatmapper, stage: PoseStage) -> tuple[Heatmaps, Estimate]:
     """The stage's estimate; where its evidence collapsed in the square around the prior pose, a
-    second look (the centre square, or the search's best square) by a stage that can re-detect."""
+    second look (the centre square, or the search's best square), which the stage may re-detect on."""
     est = stage(frame, heat)
-    if est.collapsed and hasattr(stage, "redetect"):
+    if est.collapsed:
         centre = heatmapper.second_look(frame, heat, est.pose)
         again = None if centre is None else stage.redetect(frame, centre, est)
         if again is not None:

@@ -162,6 +162,8 @@ def replay(
     target, path = rerun_target(rrd, spawn, connect, Path("runs") / f"{rec.stem}-replay.rrd")
     if path:
         path.parent.mkdir(parents=True, exist_ok=True)
+    from oovpipe.pose.base import Diagnostics
+
     stream = open_recording(target, str(path) if path else None)
     logger = RerunLogger(stream, obj, log_heatmaps=False)
     start, t0, n = None, time.monotonic(), 0
@@ -172,7 +174,7 @@ def replay(
                 if realtime:
                     start = frame.timestamp if start is None else start
                     time.sleep(max(0.0, (frame.timestamp - start) / 1e9 - (time.monotonic() - t0)))
-                logger.log_frame(frame, None, None, {}, None, None, {})
+                logger.log_frame(frame, None, None, Diagnostics(), None, None, {})
                 n += 1
                 bar.advance(task)
     except KeyboardInterrupt as e:

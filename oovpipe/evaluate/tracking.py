@@ -59,7 +59,7 @@ class Scorer:
     def __call__(self, frame: Frame, heat: Heatmaps, est: Estimate) -> None:
         err, vis = truth(frame, est.pose, self.obj)
         r = FrameResult(frame.index, frame.timestamp, est.pose, est.fresh, err, vis, est.score,
-                        est.extras.get("ess"), est.timings, est.reinit, est.lost,
+                        est.diagnostics.particles.ess if est.diagnostics.particles is not None else None, est.timings, est.reinit, est.lost,
                         heat.role == "in_view", bool(heat.support))
         self.results.append(r)
         if self.on_result is not None:

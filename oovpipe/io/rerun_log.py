@@ -21,7 +21,7 @@ from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose, PoseError, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.base import Estimate
+from oovpipe.pose.base import Diagnostics, Estimate
 
 EST_COLOR = (255, 140, 0)
 GT_COLOR = (0, 220, 90)
@@ -39,6 +39,8 @@ def blueprint() -> rrb.Blueprint:
                 rrb.Spatial3DView(name="object and camera", origin="world"),
                 rrb.TimeSeriesView(name="errors", origin="metrics/error"),
                 rrb.Horizontal(rrb.TimeSeriesView(name="visible fraction, ESS / particles", origin="metrics/run"),
+                               rrb.TimeSeriesView(name="steps that ran: how far each moved the pose (deg)",
+                                                  origin="metrics/steps"),
                                rrb.TimeSeriesView(name="frames per second", origin="metrics/fps")),
                 row_shares=[3, 2, 2],
             ),
@@ -138,10 +140,10 @@ class RerunLogger:
 
     def __call__(self, frame: Frame, heat: Heatmaps, est: Estimate) -> None:
         err, vis = truth(frame, est.pose, self.obj)
-        self.log_frame(frame, heat, est.pose, {**est.extras, "lost": est.lost}, err, vis, est.timings)
+        self.log_frame(frame, heat, est.pose, est.diagnostics, err, vis, est.timings, lost=est.lost)
 
-    def log_frame(self, frame: Frame, heat: Heatmaps | None, est_pose: Pose | None, extras: dict,
-                  err: PoseError | None, visible: float | None, timings: dict[str, float]) -> None:
+    def log_frame(self, frame: Frame, heat: Heatmaps | None, est_pose: Pose | None, diag: Diagnostics,
+                  err: PoseError | None, visible: float | None, timings: dict[str, float], lost: bool = False) -> None:
         rec = self.rec
         rec.set_time("frame", sequence=frame.index)
         rec.set_time("capture_time", timestamp=np.datetime64(int(frame.timestamp), "ns"))
@@ -182,8 +184,8 @@ class RerunLogger:
                 if frame.gt is not None:
                     rec.log("heatmaps/truth", rr.Points2D(heat.to_heatmap(project(cam, frame.gt, self.obj.keypoints)),
                                                           radii=1.0, colors=GT_COLOR))
-        if "particles_t" in extras:
-            t, q, w = extras["particles_t"], extras["particles_q"], extras["weights"]
+        if diag.particles is not None:
+            t, q, w = diag.particles.t, diag.particles.q, diag.particles.weights
             sel = np.argsort(w)[-MAX_PARTICLES_LOGGED:]
             R = Rotation.from_quat(q[sel]).as_matrix()
             centres = -np.einsum("pji,pj->pi", R, t[sel])              # camera centres, object frame
@@ -196,14 +198,19 @@ class RerunLogger:
             self._scalar("metrics/error/reprojection_px", min(err.reproj_px, 1000.0))
         if visible is not None:
             self._scalar("metrics/run/visible_fraction", visible)
-        if "ess" in extras:
-            self._scalar("metrics/run/ess_fraction", extras["ess"] / len(extras["weights"]))
+        if diag.particles is not None:
+            self._scalar("metrics/run/ess_fraction", diag.particles.ess / len(diag.particles.weights))
+        for s in diag.steps:   # which object-specific steps ran, and how far each moved the pose
+            self._scalar(f"metrics/steps/{s.name}_deg", s.rot_deg)
+        if diag.steps:
+            rec.log("steps", rr.TextLog(f"frame {frame.index}: " + ", ".join(
+                f"{s.name} moved {s.rot_deg:.2f} deg, {1000 * s.trans_m:.1f} mm" for s in diag.steps), level="DEBUG"))
         total = timings.get("frame") or timings.get("heatmaps", 0.0) + timings.get("pose", 0.0)
         if total > 0:
             self._scalar("metrics/fps/pipeline", 1.0 / total)
         if frame.index - self._flushed_at >= self.scalar_batch:
             self.flush()
-        if extras.get("lost"):
+        if lost:
             rec.log("events", rr.TextLog(f"frame {frame.index}: track lost, re-initialising", level="WARN"))
 
 

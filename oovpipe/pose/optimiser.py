@@ -17,7 +17,7 @@ from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose, quat_from_rotvec, quat_to_matrix
 from oovpipe.heatmaps.base import Heatmaps, bilinear_cells, framed_cells, padded_maps
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.base import Estimate
+from oovpipe.pose.base import Diagnostics, Estimate
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
 
 
@@ -309,6 +309,10 @@ class Optimiser:
     def reset(self, camera: Camera, obj: ObjectModel, init: Pose | None) -> None:
         self.camera, self.obj, self.last, self.weak = camera, obj, init, 0
 
+    def redetect(self, frame: Frame, heat: Heatmaps, previous: Estimate) -> Estimate | None:
+        """None: it never reports a collapse; after a loss it starts again from the peaks itself."""
+        return None
+
     def __call__(self, frame: Frame, heat: Heatmaps) -> Estimate:
         from oovpipe.pose.symmetry import symmetrized
 
@@ -329,4 +333,4 @@ class Optimiser:
             again, _ = pose_from_heatmaps(heat, frame.camera, self.obj, PnPConfig(), image=frame.image)
             pose = again or pose
         self.last = pose
-        return Estimate(pose, score, {"cost": cost}, lost=lost, reinit=reinit)
+        return Estimate(pose, score, Diagnostics(cost=float(cost)), lost=lost, reinit=reinit)

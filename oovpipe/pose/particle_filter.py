@@ -25,7 +25,7 @@ from oovpipe.geometry import (
 )
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.base import Estimate
+from oovpipe.pose.base import Diagnostics, Estimate, Particles, Step
 from oovpipe.pose.optimiser import OptimiserConfig, refine
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
 from oovpipe.pose.solvers import is_planar, other_tilts
@@ -218,8 +218,8 @@ class ParticleFilter:
         spread around it: (pose, score), else None. ``on_corners_now``: ``pose`` rests on the corners too (the
         heatmaps fade in an approach, or the frame jumped to another view): the image must then
         look more like the candidate (a lattice turned or shifted also rests on corners)."""
-        cand, extras = pose_from_heatmaps(heat, frame.camera, self.obj, self.cfg.pnp, prefer=pose, image=frame.image)
-        on_corners = extras.get("corners", 0) >= MIN_CORNERS
+        cand, fit = pose_from_heatmaps(heat, frame.camera, self.obj, self.cfg.pnp, prefer=pose, image=frame.image)
+        on_corners = fit.corners >= MIN_CORNERS
         if cand is None or (self.corners and not on_corners):   # a target in view shows its corners
             return None
         if self._score(heat, cand) < max(margin * score, self.cfg.lost_score):
@@ -241,9 +241,9 @@ class ParticleFilter:
             return None
         pose, score = found
         self.scores[-1:] = [score]
-        w = self.w
-        return Estimate(pose, score, {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w,
-                                      "ess": float(len(w))}, reinit=True)
+        steps = (*previous.diagnostics.steps, Step.between("redetect", previous.pose, pose)) if previous.pose is not None else ()
+        return Estimate(pose, score, Diagnostics(Particles(self.t.copy(), self.q.copy(), self.w, float(len(self.w))),
+                                                 steps=steps), reinit=True)
 
     def _follow_corners(self, frame: Frame, reinit: bool) -> Pose | None:
         """After a frame that rested on a chessboard target's corners, the pose on this frame's
@@ -293,21 +293,27 @@ class ParticleFilter:
         t_est = w @ self.t
         q_est = average_quaternions(self.q, w)
         pose = Pose.from_quat(q_est, t_est)
+        steps: list[Step] = []
+
+        def step(name: str, new: Pose) -> Pose:
+            steps.append(Step.between(name, pose, new))
+            return new
+
         followed = self._follow_corners(frame, reinit)
         locked = followed is not None
         if locked:   # the target's corners followed from the last pose decide; no heatmap polish needed
             self._shift_cloud(pose, followed)
-            pose = followed
+            pose = step("corners", followed)
         else:
             if self._polish_now(heat, pose):
-                pose = self._refine(heat, pose)
+                pose = step("polish", self._refine(heat, pose))
                 if self.planar:
-                    pose = self._other_tilt(heat, pose)
+                    pose = step("tilt", self._other_tilt(heat, pose))
             if self.corners:
                 polished, locked = self._on_corners(frame, pose)
                 if polished is not pose:
                     self._shift_cloud(pose, polished)
-                    pose = polished
+                    pose = step("corners", polished)
         score = self._score(heat, pose)
         jumped = collapsed = False
         recent = np.median(self.scores) if self.scores else None
@@ -323,10 +329,10 @@ class ParticleFilter:
             if found is None:
                 collapsed = True
             else:
-                pose, score = found
+                pose, score = step("redetect", found[0]), found[1]
                 w, ess, jumped, reinit = self.w, float(len(self.w)), True, True
         self.scores = (self.scores + [score])[-self.cfg.score_window:]
-        extras = {"particles_t": self.t.copy(), "particles_q": self.q.copy(), "weights": w, "ess": float(ess)}
+        diag = Diagnostics(particles=Particles(self.t.copy(), self.q.copy(), w, float(ess)), steps=tuple(steps))
         if self.last is not None:
             dR = rotvec_from_matrix(pose.R @ self.last.R.T)
             self.velocity = (pose.t - self.last.t, dR)
@@ -345,4 +351,4 @@ class ParticleFilter:
             self.weak = 0
             if not self._init_from(frame, heat):
                 self._spread(pose, 4 * self.cfg.init_trans, 4 * self.cfg.init_rot_deg)
-        return Estimate(pose, score, extras, lost=lost, reinit=reinit, collapsed=collapsed)
+        return Estimate(pose, score, diag, lost=lost, reinit=reinit, collapsed=collapsed)

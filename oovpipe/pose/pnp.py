@@ -6,7 +6,7 @@ pick the twin (``pose/symmetry.py``); a printed target's pose is polished on its
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -14,7 +14,7 @@ from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.base import Estimate
+from oovpipe.pose.base import Diagnostics, Estimate, PeakFit
 from oovpipe.pose.solvers import solve_pnp_ransac
 from oovpipe.pose.symmetry import nearer, pose_from_pairs, resolve_twin, symmetrized
 from oovpipe.pose.target import corner_polish
@@ -32,17 +32,17 @@ class PnPConfig:
 
 def pose_from_heatmaps(heat: Heatmaps, camera: Camera, obj: ObjectModel, cfg: PnPConfig = PnPConfig(),
                        guess: Pose | None = None, prefer: Pose | None = None, image: np.ndarray | None = None,
-                       image_affine: np.ndarray | None = None) -> tuple[Pose | None, dict]:
-    """PnP on the confident peaks; returns (pose or None, extras with peaks, confidence, inliers,
-    and with an ``image`` of a target, the corners the pose rests on: ``pose.target``).
+                       image_affine: np.ndarray | None = None) -> tuple[Pose | None, PeakFit]:
+    """PnP on the confident peaks; returns (pose or None, the fit: peaks, confidence, inliers and,
+    with an ``image`` of a target, the corners the pose rests on).
     ``guess`` and ``prefer``: see ``solve_pnp_ransac``. For an object with a symmetry, ``image``
     (``camera``'s, or its crop by ``image_affine``) tells the pose from its twin, else ``prefer``."""
     heat = symmetrized(heat, obj)
     peaks, conf = heat.peaks()
     ok = conf >= cfg.min_confidence
-    extras = {"peaks": peaks, "confidence": conf, "used": ok}
+    fit = PeakFit(peaks, conf, ok)
     if ok.sum() < cfg.min_inliers:
-        return None, extras
+        return None, fit
     frame_px_per_heat_px = 1.0 / (heat.s * abs(heat.A[0, 0]) * heat.M / heat.N)
     if obj.symmetry is not None:
         # a keypoint's peak may be its twin's: the pairs' peaks either way, then the twin by the image
@@ -53,24 +53,24 @@ def pose_from_heatmaps(heat: Heatmaps, camera: Camera, obj: ObjectModel, cfg: Pn
             return None if found is None else found[0]
 
         pose = pose_from_pairs(heat, camera, obj, cfg.min_confidence, solve)
+        corners = 0
         if pose is not None and image is not None:
             # the pixels tell the twins apart only at a precise pose: a target's corners give one first
-            polished, extras["corners"] = corner_polish(image, camera, obj, pose, image_affine)
+            polished, corners = corner_polish(image, camera, obj, pose, image_affine)
             pose = resolve_twin(image, camera, obj, pose, image_affine) if polished is pose else polished
         elif pose is not None and prefer is not None:
             pose = nearer(pose, obj, prefer)
-        extras["inliers"] = np.flatnonzero(ok)
-        return pose, extras
+        return pose, replace(fit, inliers=np.flatnonzero(ok), corners=corners)
     found = solve_pnp_ransac(obj.keypoints[ok], peaks[ok], camera.K, cfg.ransac_px * frame_px_per_heat_px,
                              guess=guess, prefer=prefer, front=obj.keypoints, min_inliers=cfg.min_inliers,
                              tie_px=cfg.ambiguous_px * frame_px_per_heat_px, iterations=cfg.ransac_iterations)
     if found is None:
-        return None, extras
+        return None, fit
     pose, inl = found
-    extras["inliers"] = np.flatnonzero(ok)[inl]
+    corners = 0
     if image is not None and obj.target_corners is not None:
-        pose, extras["corners"] = corner_polish(image, camera, obj, pose, image_affine)
-    return pose, extras
+        pose, corners = corner_polish(image, camera, obj, pose, image_affine)
+    return pose, replace(fit, inliers=np.flatnonzero(ok)[inl], corners=corners)
 
 
 class PnPFromPeaks:
@@ -84,8 +84,12 @@ class PnPFromPeaks:
 
     def __call__(self, frame: Frame, heat: Heatmaps) -> Estimate:
         # the previous pose only breaks a planar target's tie between IPPE's two poses
-        pose, extras = pose_from_heatmaps(heat, frame.camera, self.obj, self.cfg, prefer=self.last)
+        pose, fit = pose_from_heatmaps(heat, frame.camera, self.obj, self.cfg, prefer=self.last)
         if pose is None:
-            return Estimate(None, 0.0, extras)
+            return Estimate(None, 0.0, Diagnostics(peaks=fit))
         self.last = pose
-        return Estimate(pose, float(extras["confidence"][extras["inliers"]].mean()), extras)
+        return Estimate(pose, float(fit.confidence[fit.inliers].mean()), Diagnostics(peaks=fit))
+
+    def redetect(self, frame: Frame, heat: Heatmaps, previous: Estimate) -> Estimate | None:
+        """None: every frame is a detection from its own peaks already."""
+        return None
