@@ -279,6 +279,55 @@ def record(
                  f", {labelled} with a reference pose (by {reference.by})" if reference is not None else "")
     typer.echo(f"wrote {out}: {n} frames" + with_pose + (" (stopped)" if stopped else ""))
 
+def _frames_dir(out: Path) -> Path:
+    return out.with_name(out.stem + "_frames")
+
+
+def _parse_frames(text: str | None) -> list[int] | None:
+    """``0-79,100`` -> [0, ..., 79, 100]; None stays None."""
+    if text is None:
+        return None
+    out = []
+    try:
+        for part in text.split(","):
+            a, _, b = part.strip().partition("-")
+            out.extend(range(int(a), int(b) + 1) if b else [int(a)])
+    except ValueError:
+        raise typer.BadParameter(f"--frames {text!r}: give indices and ranges, e.g. 0-79,100") from None
+    return out
+
+
+def _frames_as_photos(rec: Path, object_name: str | None, frames: str | None, out: Path):
+    """The recording's frames with poses as labelled photos, each written as a PNG (whole files
+    only: written to a temporary name and renamed) for a COCO file to name."""
+    import os
+    from dataclasses import replace
+
+    import cv2
+
+    from oovpipe.io.mcap_source import McapSource
+    from oovpipe.io.photos import recording_photos
+    from oovpipe.objects import load_object
+
+    obj = load_object(object_name or McapSource(rec).object_name or _object_needed(rec))
+    labelled, camera = recording_photos(rec, obj, _parse_frames(frames))
+    folder = _frames_dir(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for ph in labelled:
+        k = int(str(ph.path).rsplit("#", 1)[1])
+        png = folder / f"frame_{k:06d}.png"
+        tmp = png.with_name(png.stem + ".part.png")
+        cv2.imwrite(str(tmp), cv2.cvtColor(ph.image, cv2.COLOR_RGB2BGR))
+        os.replace(tmp, png)
+        written.append(replace(ph, path=png))
+    return written, camera, obj
+
+
+def _object_needed(rec: Path) -> str:
+    raise UserError(f"{rec}: the recording names no object; pass --object NAME|FILE.toml")
+
+
 def _live_frames(camera, video, images, cam, max_frames):
     from oovpipe.io.capture import folder_frames, video_frames
 
@@ -291,10 +340,18 @@ def _live_frames(camera, video, images, cam, max_frames):
     return video_frames(camera if camera is not None else str(video), cam, max_frames, undistort=False)
 
 def label(
-    photos: Annotated[Path, typer.Argument(help="Folder of photos of a self-labelling target (a printed chessboard).")],
-    calib: Annotated[Path, typer.Option(help="Calibration of the camera that took them (OpenCV or ROS YAML, ViSP XML).")],
     out: Annotated[Path, typer.Option(help="COCO keypoints JSON to write.")],
-    object: Annotated[str, typer.Option(help="Object with a [target] (built-in chessboard or a TOML file).")] = "chessboard",
+    photos: Annotated[Path | None, typer.Argument(help="Folder of photos of a self-labelling target (a printed "
+                                                       "chessboard); or give --from-poses.")] = None,
+    calib: Annotated[Path | None, typer.Option(help="Calibration of the camera that took the photos (OpenCV or ROS "
+                                                    "YAML, ViSP XML).")] = None,
+    object: Annotated[str | None, typer.Option(help="Object: with a [target] for photos (default chessboard); for "
+                                                    "--from-poses the recording's.")] = None,
+    from_poses: Annotated[Path | None, typer.Option(help="Label a recording's frames by their poses (/object/pose, "
+                                                         "e.g. from 'record --poses'): each frame written as a PNG "
+                                                         "beside OUT, every keypoint labelled, in view or not.")] = None,
+    frames: Annotated[str | None, typer.Option(help="With --from-poses: the frames, e.g. 0-79 or 0-79,100 [default: "
+                                                    "every frame with a pose].")] = None,
     split: Annotated[float | None, typer.Option(min=0.0, max=1.0, help="Also write OUT-train.json / OUT-test.json "
                                                                   "with this share of the photos for training.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the split.")] = 0,
@@ -303,7 +360,8 @@ def label(
     (undistorted, findChessboardCorners, IPPE), then every keypoint of the object projected, in view
     or not, as COCO keypoints (raw photo px) for 'train --data' and 'compare --photos'.
 
-    Example: [bold]oovpipe label photos/ --calib cal.yaml --out photos/labels.json --split 0.8[/bold]
+    Examples: [bold]oovpipe label photos/ --calib cal.yaml --out photos/labels.json --split 0.8[/bold];
+    [bold]oovpipe label --from-poses cube.mcap --frames 0-79 --out labels/cube-0-79.json[/bold]
     """
     import numpy as np
 
@@ -313,7 +371,17 @@ def label(
     from oovpipe.labels import label_folder
     from oovpipe.objects import load_object
 
-    obj = load_object(object)
+    if from_poses is not None:
+        if photos is not None:
+            raise typer.BadParameter("give a folder of photos or --from-poses, not both")
+        labelled, camera, obj = _frames_as_photos(from_poses, object, frames, out)
+        write_coco(labelled, camera, obj, out)
+        typer.echo(f"labelled {len(labelled)} frames of {from_poses} by their poses; wrote {out} and "
+                   f"{len(labelled)} PNGs in {_frames_dir(out)}")
+        return
+    if photos is None or calib is None:
+        raise typer.BadParameter("give a folder of photos and --calib, or --from-poses REC.mcap")
+    obj = load_object(object or "chessboard")
     camera = load_calibration(calib, image_size(photos))   # the photos' size for a ViSP XML without one
     files = image_files(photos)
     with progress() as bar:
