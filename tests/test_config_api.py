@@ -53,9 +53,10 @@ def test_a_bad_setting_is_named(settings, message):
 def test_the_filter_uses_its_nested_polish_and_pnp_configs(monkeypatch):
     """``polish.*`` and ``pnp.*`` reach the calls the particle filter makes (not a default config of its own)."""
     from oovpipe.pose import particle_filter
+    from oovpipe.pose.steps import polish as polish_step
 
     seen = {}
-    real_refine, real_pnp = particle_filter.refine, particle_filter.pose_from_heatmaps
+    real_refine, real_pnp = polish_step.refine, particle_filter.pose_from_heatmaps
 
     def refine(heat, camera, obj, pose, cfg, *args):
         seen["polish"] = cfg
@@ -65,7 +66,7 @@ def test_the_filter_uses_its_nested_polish_and_pnp_configs(monkeypatch):
         seen["pnp"] = cfg
         return real_pnp(heat, camera, obj, cfg, **kw)
 
-    monkeypatch.setattr(particle_filter, "refine", refine)
+    monkeypatch.setattr(polish_step, "refine", refine)
     monkeypatch.setattr(particle_filter, "pose_from_heatmaps", pnp)
     obj = load_object("chair")
     frames = list(McapSource(ROOT / "recordings" / "chair.mcap", max_frames=3))

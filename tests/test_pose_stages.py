@@ -232,6 +232,8 @@ def test_polish_for_keypoints_in_3d_and_for_a_plane_partly_out_of_the_frame(reco
         pf = ParticleFilter(ParticleConfig(refine=cfg))
         pf.reset(cam, load_object(name), None)
         assert pf.refine is want
+        polish = [st for st in pf.steps if st.name == "polish"]   # the composed step agrees
+        assert (polish[0].when if polish else "never") == {True: "always", None: "partial", False: "never"}[want]
     obj = load_object("keyboard")
     frames = recording("keyboard", 150)
     whole, part = frames[0], frames[120]
@@ -240,10 +242,11 @@ def test_polish_for_keypoints_in_3d_and_for_a_plane_partly_out_of_the_frame(reco
     oracle, oracle_s1 = OracleHeatmapper(obj), OracleHeatmapper(obj, s=1.0)
     pf = ParticleFilter()
     pf.reset(part.camera, obj, None)
+    (polish,) = [st for st in pf.steps if st.name == "polish"]
     h = oracle(part)
-    assert pf._polish_now(h, part.gt) and not pf._polish_now(oracle(whole), whole.gt)
-    assert not pf._polish_now(oracle_s1(part), part.gt)                          # the in-view maps
-    assert not pf._polish_now(Heatmaps(h.maps, h.s, h.N, h.A, support=((oracle_s1(part), 2.0),)), part.gt)
+    assert polish.now(pf, h, part.gt) and not polish.now(pf, oracle(whole), whole.gt)
+    assert not polish.now(pf, oracle_s1(part), part.gt)                          # the in-view maps
+    assert not polish.now(pf, Heatmaps(h.maps, h.s, h.N, h.A, support=((oracle_s1(part), 2.0),)), part.gt)
 
 
 def test_polish_cost_reads_the_edge_band_past_the_canvas(clip, recording):

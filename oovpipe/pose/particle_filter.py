@@ -15,8 +15,6 @@ from oovpipe.geometry import (
     Camera,
     Pose,
     average_quaternions,
-    in_image,
-    project_ahead,
     quat_from_rotvec,
     quat_multiply,
     quat_to_matrix,
@@ -26,11 +24,13 @@ from oovpipe.geometry import (
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Diagnostics, Estimate, Particles, Step
-from oovpipe.pose.optimiser import OptimiserConfig, refine
+from oovpipe.pose.optimiser import OptimiserConfig
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
-from oovpipe.pose.solvers import is_planar, other_tilts
+from oovpipe.pose.solvers import is_planar
+from oovpipe.pose.steps import FrameContext, steps_for
+from oovpipe.pose.steps.polish import Polish, keypoints_span_3d  # noqa: F401  (keypoints_span_3d: imported from here too)
 from oovpipe.pose.symmetry import appearance_match, symmetrized
-from oovpipe.pose.target import MIN_CORNERS, corner_follow, corner_polish
+from oovpipe.pose.target import MIN_CORNERS
 
 WEIGHTINGS = ("sum", "loglik")
 MOTIONS = ("random_walk", "constant_velocity")
@@ -73,18 +73,6 @@ class ParticleConfig:
             raise UserError(f"particle tracker: particles {self.particles}; give at least 1")
 
 
-def keypoints_span_3d(obj: ObjectModel, ratio: float = 0.1) -> bool:
-    """Whether the keypoints are far from coplanar (smallest over largest singular value of the
-    centred points above ``ratio``). For four coplanar points (a keyboard's corners) the heatmap
-    cost has a flat valley along the target's tilt, the planar pose ambiguity: polishing the
-    filter's estimate of a whole one there follows the heatmaps' noise, and the filter's own mean
-    is better (``ParticleFilter._polish_now``). The
-    screen's two points on its stand lie close to its display's plane, so it counts as coplanar too."""
-    k = obj.keypoints - obj.keypoints.mean(0)
-    sv = np.linalg.svd(k, compute_uv=False)
-    return bool(len(k) >= 6 and sv[-1] > ratio * sv[0])
-
-
 class ParticleFilter:
     """The paper's tracker. The weight of a particle is its summed heatmap evidence to the power
     ``power``: the sharper the weights, the nearer the weighted mean comes to the best particles,
@@ -92,19 +80,23 @@ class ParticleFilter:
 
     reads_support = True
 
-    def __init__(self, cfg: ParticleConfig = ParticleConfig()):
+    def __init__(self, cfg: ParticleConfig = ParticleConfig(), steps: tuple | None = None):
+        """``steps``: the object-specific steps (``pose.steps``); None: ``steps_for`` the object at
+        ``reset``; ``()``: the paper's filter alone."""
         self.cfg = cfg
         self.rng = np.random.default_rng(cfg.seed)
+        self.composed = steps
 
     def reset(self, camera: Camera, obj: ObjectModel, init: Pose | None) -> None:
         self.camera, self.obj = camera, obj
         self.planar = is_planar(obj.keypoints)
         if keypoints_span_3d(obj):
             by_object = True
-        else:   # in a plane: ``_polish_now`` decides per frame; only near one: never
+        else:   # in a plane: the polish decides per frame (``steps.polish``); only near one: never
             by_object = None if self.planar else False
         self.refine = by_object if self.cfg.refine is None else self.cfg.refine
         self.corners = (obj.target_corners is not None) if self.cfg.corners is None else self.cfg.corners
+        self.steps = steps_for(obj, self.cfg.refine, self.cfg.corners) if self.composed is None else self.composed
         self.t = self.q = None
         self._R, self._R_of = None, None   # rotation matrices of the particles, for the q they are of
         self.velocity = (np.zeros(3), np.zeros(3))
@@ -153,33 +145,6 @@ class ParticleFilter:
         w[behind] = 0
         return w
 
-    def _polish_now(self, heat: Heatmaps, pose: Pose) -> bool:
-        """Whether to polish this frame's estimate: as asked (``refine``, the object's TOML); else
-        always where the keypoints span 3D, never where they lie nearly in a plane (a screen on its
-        stand), and for a planar target only while part of it is out of the frame and the maps
-        are s < 1 alone: there they place the points out of view, with the edge band, and the tilt
-        valley of a whole plane seen from afar is gone; on the in-view s = 1 maps, or with their
-        support, the polish would follow the points in view alone."""
-        if self.refine is not None:
-            return self.refine
-        if heat.s >= 1 or heat.support:
-            return False
-        uv = project_ahead(self.camera, pose, self.obj.keypoints)
-        return not in_image(uv, self.camera.width, self.camera.height).all()
-
-    def _refine(self, heat: Heatmaps, pose: Pose) -> Pose:
-        """The particles sample the pose space too coarsely for the last pixel: a few Newton steps
-        on the cost images from the weighted mean, and the whole cloud moved by the same correction
-        (left-multiplied, in camera axes), so that the next frame starts from the polished pose."""
-        prior = None
-        if self.cfg.refine_prior > 0:
-            sd = np.r_[np.full(3, np.radians(self.cfg.rot_noise_deg)), np.full(3, self.cfg.trans_noise)]
-            prior = self.cfg.refine_prior / sd**2
-        cfg = self.cfg.polish
-        better, _ = refine(heat, self.camera, self.obj, pose, cfg, cfg.track_sigmas, prior)
-        self._shift_cloud(pose, better)
-        return better
-
     def _shift_cloud(self, old: Pose, new: Pose) -> None:
         """Move every particle by the correction that takes ``old`` to ``new`` (left-multiplied, in camera axes)."""
         dR = new.R @ old.R.T
@@ -193,23 +158,6 @@ class ParticleFilter:
         cum = np.cumsum(w)
         cum[-1] = 1.0
         return np.minimum(np.searchsorted(cum, (self.rng.random() + np.arange(P)) / P), P - 1)
-
-    def _other_tilt(self, heat: Heatmaps, pose: Pose) -> Pose:
-        """A plane seen from afar looks nearly the same tilted either way (IPPE's two poses): the
-        other one of the estimate's projections, polished, replaces it (and the cloud follows)
-        when it scores higher."""
-        best, best_score = pose, self._score(heat, pose)
-        for other in other_tilts(self.camera, self.obj, pose):
-            if (other.apply(self.obj.keypoints)[:, 2] <= 0).any():
-                continue
-            cfg = self.cfg.polish
-            other, _ = refine(heat, self.camera, self.obj, other, cfg, cfg.track_sigmas)
-            sc = self._score(heat, other)
-            if sc > best_score:
-                best, best_score = other, sc
-        if best is not pose:
-            self._shift_cloud(pose, best)
-        return best
 
     def _redetect(self, frame: Frame, heat: Heatmaps, pose: Pose | None, score: float,
                   on_corners_now: bool = False, margin: float = 2.0) -> tuple[Pose, float] | None:
@@ -228,7 +176,10 @@ class ParticleFilter:
                                                     <= appearance_match(frame.image, self.camera, self.obj, pose)):
             return None
         self._spread(cand, self.cfg.init_trans, self.cfg.init_rot_deg)
-        cand = self._refine(heat, cand) if self.refine and not on_corners else cand
+        if self.refine and not on_corners:   # the polish moves the fresh cloud along
+            polished = Polish("always")(self, FrameContext(frame, heat, True), cand)
+            self._shift_cloud(cand, polished)
+            cand = polished
         self.velocity, self.last, self.locked = (np.zeros(3), np.zeros(3)), cand, on_corners
         return cand, self._score(heat, cand)
 
@@ -245,22 +196,9 @@ class ParticleFilter:
         return Estimate(pose, score, Diagnostics(Particles(self.t.copy(), self.q.copy(), self.w, float(len(self.w))),
                                                  steps=steps), reinit=True)
 
-    def _follow_corners(self, frame: Frame, reinit: bool) -> Pose | None:
-        """After a frame that rested on a chessboard target's corners, the pose on this frame's
-        corners polished from that frame's pose (the heatmaps of a periodic pattern in a close-up
-        can put the estimate a square off; the board cannot move by a square between frames), or
-        None where they are not found (or the target is not followed)."""
-        if not (self.corners and self.locked and not reinit and self.last is not None):
-            return None
-        followed, used = corner_follow(frame.image, self.camera, self.obj, self.last)
-        return followed if used >= MIN_CORNERS else None
-
-    def _on_corners(self, frame: Frame, pose: Pose) -> tuple[Pose, bool]:
-        """(the estimate polished on a chessboard target's corners, whether it rests on them):
-        the pixels pick among the polished pose, its twin and their shifts by a square, which
-        rest on the same corners (once: the next frames follow, ``_follow_corners``)."""
-        polished, used = corner_polish(frame.image, self.camera, self.obj, pose)
-        return polished, used >= MIN_CORNERS
+    def score(self, heat: Heatmaps, pose: Pose) -> float:
+        """The mean heatmap value at the pose's projected keypoints (for the steps)."""
+        return self._score(heat, pose)
 
     def _score(self, heat: Heatmaps, pose: Pose) -> float:
         """The mean heatmap value at the pose's projected keypoints."""
@@ -274,81 +212,94 @@ class ParticleFilter:
         return True
 
     def __call__(self, frame: Frame, heat: Heatmaps) -> Estimate:
+        """The paper's filter: predict, weigh, estimate, resample; between the estimate and the
+        resampling the object's steps (``self.steps``) and, where the score collapsed, a re-detection."""
         self.camera = frame.camera
         heat = symmetrized(heat, self.obj)   # a point may show where its twin is: weigh either
-        reinit = False
-        if self.t is None:
-            if not self._init_from(frame, heat):
-                return Estimate(None, 0.0)
-            reinit = True
-        else:
-            self._move()
+        reinit = self.t is None
+        if reinit and not self._init_from(frame, heat):
+            return Estimate(None, 0.0)
+        if not reinit:
+            self._move()                                   # 1. predict
+        w, ess = self._weigh(heat)                         # 2. weigh
+        pose = self._mean(w)                               # 3. estimate
+        ctx = FrameContext(frame, heat, reinit)
+        pose, steps = self._run_steps(ctx, pose)
+        pose, score, found = self._check(ctx, pose, steps)
+        if found:   # re-detected: the cloud was spread afresh around the pose
+            w, ess, reinit = self.w, float(len(self.w)), True
+        diag = Diagnostics(particles=Particles(self.t.copy(), self.q.copy(), w, float(ess)), steps=tuple(steps))
+        if not found:
+            self._resample_cloud(w)                        # 4. resample
+            self.locked = ctx.locked
+        lost = self._follow(frame, heat, pose, score, ctx.locked)
+        return Estimate(pose, score, diag, lost=lost, reinit=reinit, collapsed=ctx.collapsed)
+
+    def _weigh(self, heat: Heatmaps) -> tuple[np.ndarray, float]:
+        """The particles' normalised weights (uniform where none has evidence) and their ESS."""
         w = self._weights(heat)
         total = w.sum()
-        if not np.isfinite(total) or total <= 0:
-            w = np.full(len(w), 1.0 / len(w))
-        else:
-            w = w / total
-        ess = 1.0 / np.sum(w**2)
-        t_est = w @ self.t
-        q_est = average_quaternions(self.q, w)
-        pose = Pose.from_quat(q_est, t_est)
-        steps: list[Step] = []
+        w = np.full(len(w), 1.0 / len(w)) if not np.isfinite(total) or total <= 0 else w / total
+        return w, float(1.0 / np.sum(w**2))
 
-        def step(name: str, new: Pose) -> Pose:
-            steps.append(Step.between(name, pose, new))
-            return new
+    def _mean(self, w: np.ndarray) -> Pose:
+        """The weighted mean pose of the cloud."""
+        return Pose.from_quat(average_quaternions(self.q, w), w @ self.t)
 
-        followed = self._follow_corners(frame, reinit)
-        locked = followed is not None
-        if locked:   # the target's corners followed from the last pose decide; no heatmap polish needed
-            self._shift_cloud(pose, followed)
-            pose = step("corners", followed)
-        else:
-            if self._polish_now(heat, pose):
-                pose = step("polish", self._refine(heat, pose))
-                if self.planar:
-                    pose = step("tilt", self._other_tilt(heat, pose))
-            if self.corners:
-                polished, locked = self._on_corners(frame, pose)
-                if polished is not pose:
-                    self._shift_cloud(pose, polished)
-                    pose = step("corners", polished)
-        score = self._score(heat, pose)
-        jumped = collapsed = False
+    def _run_steps(self, ctx: FrameContext, pose: Pose) -> tuple[Pose, list[Step]]:
+        """Each of the object's steps in turn on the estimate, the cloud moved along by each change."""
+        ran = []
+        for step in self.steps:
+            new = step(self, ctx, pose)
+            if new is None:
+                continue
+            ran.append(Step.between(step.name, pose, new))
+            if new is not pose:
+                self._shift_cloud(pose, new)
+                pose = new
+        return pose, ran
+
+    def _check(self, ctx: FrameContext, pose: Pose, steps: list[Step]) -> tuple[Pose, float, bool]:
+        """(pose, score, re-detected). Where the score collapsed (a cut, the next photo), PnP on this
+        frame's peaks re-detects the object, taken when it explains the heatmaps clearly better. A
+        pose on a target's own corners stands while the heatmaps fade (an approach) and is questioned
+        only when they no longer see the object there at all (a jump to another view)."""
+        score = self._score(ctx.heat, pose)
         recent = np.median(self.scores) if self.scores else None
-        # a pose on the target's own corners stands while the heatmaps fade (an approach), and is
-        # questioned only when they no longer see the object there at all (a jump to another view)
         weak = score < self.cfg.lost_score
         fell = recent is not None and score < self.cfg.collapse * recent
-        unlocked = self.locked and not locked   # the corners followed so far are not there: a jump?
-        if not reinit and (weak or unlocked or (fell and not locked)):
-            # the score collapsed: the camera may have jumped (a cut, the next photo); PnP on this
-            # frame's peaks re-detects the object, taken when it explains the heatmaps clearly better
-            found = self._redetect(frame, heat, pose, score, locked, margin=1.0 if unlocked else 2.0)
+        unlocked = self.locked and not ctx.locked   # the corners followed so far are not there: a jump?
+        found = None
+        ctx.collapsed = False
+        if not ctx.reinit and (weak or unlocked or (fell and not ctx.locked)):
+            found = self._redetect(ctx.frame, ctx.heat, pose, score, ctx.locked, margin=1.0 if unlocked else 2.0)
             if found is None:
-                collapsed = True
+                ctx.collapsed = True
             else:
-                pose, score = step("redetect", found[0]), found[1]
-                w, ess, jumped, reinit = self.w, float(len(self.w)), True, True
+                steps.append(Step.between("redetect", pose, found[0]))
+                pose, score = found
         self.scores = (self.scores + [score])[-self.cfg.score_window:]
-        diag = Diagnostics(particles=Particles(self.t.copy(), self.q.copy(), w, float(ess)), steps=tuple(steps))
+        return pose, score, found is not None
+
+    def _resample_cloud(self, w: np.ndarray) -> None:
+        idx = self._resample(w)
+        cached = self._R_of is self.q
+        self.t, self.q = self.t[idx], self.q[idx]
+        if cached:
+            self._R, self._R_of = self._R[idx], self.q
+
+    def _follow(self, frame: Frame, heat: Heatmaps, pose: Pose, score: float, locked: bool) -> bool:
+        """The velocity, the last pose, and the weak-frame count; True (lost) after ``lost_frames``
+        weak frames in a row, when the filter re-initialises from this frame's peaks (and the
+        tracker looks at the centre square next frame)."""
         if self.last is not None:
             dR = rotvec_from_matrix(pose.R @ self.last.R.T)
             self.velocity = (pose.t - self.last.t, dR)
         self.last = pose
-        if not jumped:
-            idx = self._resample(w)
-            cached = self._R_of is self.q
-            self.t, self.q = self.t[idx], self.q[idx]
-            if cached:
-                self._R, self._R_of = self._R[idx], self.q
-        if not jumped:   # (a re-detection set it)
-            self.locked = locked
         self.weak = self.weak + 1 if score < self.cfg.lost_score and not locked else 0
         lost = self.weak >= self.cfg.lost_frames
-        if lost:  # re-initialise from this frame's peaks, and look at the centre square next frame
+        if lost:
             self.weak = 0
             if not self._init_from(frame, heat):
                 self._spread(pose, 4 * self.cfg.init_trans, 4 * self.cfg.init_rot_deg)
-        return Estimate(pose, score, diag, lost=lost, reinit=reinit, collapsed=collapsed)
+        return lost

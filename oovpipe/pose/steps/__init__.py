@@ -1,0 +1,60 @@
+"""The particle filter's object-specific steps, run on each frame's estimate between the paper's
+weighing and resampling: what a target's corners, a plane's tilt or 3D keypoints need beyond the
+filter. ``steps_for`` composes them per object; a filter given ``steps=()`` is the paper's alone.
+
+A step is ``name`` and ``__call__(filt, ctx, pose) -> Pose | None``: the estimate after it (the
+filter moves its cloud along where it changed), or None where it did not run on this frame. ``ctx`` carries what the
+steps of one frame tell each other (``FrameContext``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from oovpipe.frame import Frame
+from oovpipe.geometry import Pose
+from oovpipe.heatmaps.base import Heatmaps
+
+
+@dataclass
+class FrameContext:
+    """One frame's state across its steps: ``reinit`` (the filter started afresh on it),
+    ``locked`` (the pose rests on a target's corners), ``settled`` (a step fixed the pose: the
+    later ones do not run), ``polished`` (the heatmap polish ran)."""
+
+    frame: Frame
+    heat: Heatmaps
+    reinit: bool
+    locked: bool = False
+    settled: bool = False
+    polished: bool = False
+    collapsed: bool = False   # (set by the filter: the score collapsed and no re-detection took)
+
+
+class FilterStep(Protocol):
+    name: str
+
+    def __call__(self, filt, ctx: FrameContext, pose: Pose) -> Pose | None: ...
+
+
+def steps_for(obj, refine: bool | None, corners: bool | None) -> tuple[FilterStep, ...]:
+    """The steps ``obj`` needs, in order: a printed target's corners followed from the last frame;
+    the Newton polish (``refine``: True, False, or None: always where the keypoints span 3D, for a
+    plane while it is partly out of the frame, near a plane never); a plane's other tilt after the
+    polish; the target's corner polish. ``corners`` None: when the object has a ``[target]``."""
+    from oovpipe.pose.solvers import is_planar
+    from oovpipe.pose.steps.corners import CornerFollow, CornerPolish
+    from oovpipe.pose.steps.polish import Polish, polish_by_shape
+    from oovpipe.pose.steps.tilt import TiltFlip
+
+    on_target = (obj.target_corners is not None) if corners is None else corners
+    when = polish_by_shape(obj) if refine is None else ("always" if refine else "never")
+    out: list = [CornerFollow()] if on_target else []
+    if when != "never":
+        out.append(Polish(when))
+        if is_planar(obj.keypoints):
+            out.append(TiltFlip())
+    if on_target:
+        out.append(CornerPolish())
+    return tuple(out)
