@@ -92,7 +92,7 @@ def evaluate_heatmaps(
 def compare(
     model_names: Annotated[list[str], typer.Argument(metavar="models", show_default=False,
                                                      help="Model names (s1 s0.5 hourglass_s0.5 ...) or .onnx paths.")],
-    object: Annotated[str, typer.Option(help="Object.")] = "chair",
+    object: Annotated[str | None, typer.Option(help="Object [default: the --photos recording's, else chair].")] = None,
     views: Annotated[int, typer.Option(min=7, help="Test views, stratified over visibility 0.3-1.0.")] = 2500,
     seed: Annotated[int, typer.Option(help="Seed of the views (every model sees the same).")] = 0,
     tracker: Annotated[Tracker, typer.Option(help="Pose stage per view.")] = Tracker.optimise,
@@ -100,7 +100,8 @@ def compare(
     references: Annotated[bool, typer.Option(help="Add reference rows: oracle_s<s> (perfect maps per s), epnp-gt.")] = True,
     threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 2,
     photos: Annotated[Path | None, typer.Option(help="Views cut from real photos instead of renders: a folder of "
-                                                     "photos of a self-labelling target, or a COCO keypoints JSON.")] = None,
+                                                     "photos of a self-labelling target, a COCO keypoints JSON, or "
+                                                     "a recording whose frames carry poses.")] = None,
     calib: Annotated[Path | None, typer.Option(help="With --photos: the calibration of their camera.")] = None,
     polish: Annotated[bool, typer.Option(help="Also a row per model with each pose polished on the corners of a "
                                               "chessboard target in the view (MODEL+corners).")] = False,
@@ -121,6 +122,11 @@ def compare(
     from oovpipe.evaluate.compare import CompareConfig
     from oovpipe.evaluate.compare import compare as run_compare
 
+    if object is None and photos is not None and photos.suffix.lower() == ".mcap":
+        from oovpipe.io.mcap_source import McapSource
+
+        object = McapSource(photos).object_name
+    object = object or "chair"
     out = out or Path("runs") / f"compare-{object}-{tracker.value}{'-photos' if photos else ''}"
     cfg = CompareConfig(models=tuple(model_names), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
                         references=references, threads=threads, photos=photos, calib=calib, polish=polish,
