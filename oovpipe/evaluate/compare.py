@@ -22,8 +22,8 @@ from oovpipe.heatmaps.switching import single
 from oovpipe.models import oracle_name, search_path
 from oovpipe.nn.provenance import steps_label
 from oovpipe.objects import ObjectModel, load_object
-from oovpipe.pose.optimiser import OptimiserConfig, refine
-from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
+from oovpipe.pose.optimiser import refine
+from oovpipe.pose.pnp import pose_from_heatmaps
 from oovpipe.pose.solvers import is_planar, other_tilts, solve_pnp
 from oovpipe.pose.target import corner_polish
 from oovpipe.synth.views import FULL_HFOV, gaussian_heatmaps
@@ -59,25 +59,27 @@ def prior_pose(obj: ObjectModel) -> Pose:
 
 def _solve(heat: Heatmaps, camera: Camera, obj: ObjectModel, stage: str, image: np.ndarray | None = None) -> tuple[Pose | None, bool]:
     """Pose for one view; returns (pose, used_prior). Initial pose: PnP from peaks, else the prior.
-    For an object with a symmetry the view's ``image`` (a crop by ``heat.A``) tells the pose from its twin."""
+    For an object with a symmetry the view's ``image`` (a crop by ``heat.A``) tells the pose from its
+    twin. The stages and their configs come from the registry, as ``track`` builds them."""
+    from oovpipe.pose.registry import make_stage, stage_config
     from oovpipe.pose.symmetry import resolve_twin, symmetrized
 
     heat = symmetrized(heat, obj)
-    init, _ = pose_from_heatmaps(heat, camera, obj, PnPConfig())
+    init, _ = pose_from_heatmaps(heat, camera, obj, stage_config("pnp", {}))
     used_prior = init is None
     if stage == "pnp":
         return (resolve_twin(image, camera, obj, init, heat.A) if image is not None else init), used_prior
     start = init if init is not None else prior_pose(obj)
     if stage == "optimise":
-        pose = refine(heat, camera, obj, start, OptimiserConfig())[0]
+        cfg = stage_config("optimise", {})
+        pose = refine(heat, camera, obj, start, cfg)[0]
         if is_planar(obj.keypoints):   # a plane's other tilt projects nearly alike: keep the one the maps hold better
-            pose = max([pose] + [refine(heat, camera, obj, p, OptimiserConfig())[0] for p in other_tilts(camera, obj, pose)],
+            pose = max([pose] + [refine(heat, camera, obj, p, cfg)[0] for p in other_tilts(camera, obj, pose)],
                        key=lambda p: heat.score_at(camera, p, obj.keypoints))
         return (resolve_twin(image, camera, obj, pose, heat.A) if image is not None else pose), used_prior
     from oovpipe.frame import Frame
-    from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
 
-    pf = ParticleFilter(ParticleConfig(particles=500, init_trans=0.05, init_rot_deg=8.0))
+    pf = make_stage("particle", particles=500, init_trans=0.05, init_rot_deg=8.0)
     pf.reset(camera, obj, start)
     frame = Frame(0, 0, np.zeros((1, 1, 3), np.uint8), camera)
     est = None

@@ -66,12 +66,13 @@ def evaluate_recording(model: SwitchingHeatmapper, src, progress=None, obj=None)
     from oovpipe.errors import UserError
     from oovpipe.evaluate.tracking import TRACKED_ROT_DEG, TRACKED_TRANS_PCT
     from oovpipe.geometry import pose_error, visible_fraction
-    from oovpipe.pose.optimiser import OptimiserConfig, refine
+    from oovpipe.pose.optimiser import refine
+    from oovpipe.pose.registry import stage_config
 
     path = src.path
     obj = obj or load_object(model.object_name)
     maps, kp, vis, held = [], [], [], []
-    cfg = OptimiserConfig()
+    cfg = stage_config("optimise", {})   # the optimise stage's config, as track builds it
     spent = 0.0   # in the network (and its crop), not in the cost minimisation
     for i, f in enumerate(src):
         if f.gt is None:
