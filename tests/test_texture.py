@@ -117,3 +117,12 @@ def test_texture_refuses_frames_without_poses(tmp_path, box_recording):
     assert r.exit_code == 2
     assert "no frame in the selection carries a pose" in r.output and len(r.output.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_texture_refuses_an_atlas_too_large(tmp_path, box_recording):
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["texture", str(box_recording / "box.toml"), str(box_recording / "box.mcap"),
+                                 "--out", str(out), "--size", "8192"])
+    assert r.exit_code == 2
+    assert "6 planar faces" in r.output and "--size" in r.output and len(r.output.strip().splitlines()) == 1
+    assert not out.exists()

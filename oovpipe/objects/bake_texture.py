@@ -27,6 +27,8 @@ from oovpipe.errors import UserError
 from oovpipe.frame import Frame
 from oovpipe.objects import Mesh, ObjectModel
 
+MAX_ATLAS_TEXELS = 64 * 2**20   # 8192 x 8192: beyond it a curved mesh's triangles, not faces
+
 
 @dataclass(frozen=True)
 class Facet:
@@ -148,6 +150,10 @@ def bake(obj: ObjectModel, frames: Iterable[Frame], cfg: BakeConfig = BakeConfig
     if cfg.size - 2 * cfg.margin < 4:
         raise UserError(f"texture size {cfg.size} px leaves no room inside its {cfg.margin} px margin; give 16 px or more")
     facets = planar_facets(obj.mesh)
+    if len(facets) * cfg.size**2 > MAX_ATLAS_TEXELS:
+        raise UserError(f"object {obj.name}: {len(facets)} planar faces of {cfg.size} px each would make an atlas beyond "
+                        f"{MAX_ATLAS_TEXELS // 2**20} Mpx; texture bakes meshes of a few planar polygons (a .cao model, "
+                        "a box): give a smaller --size or a mesh of fewer faces")
     facet_of = np.full(len(obj.mesh.faces), -1, np.int64)
     for i, fa in enumerate(facets):
         facet_of[fa.triangles] = i
