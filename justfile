@@ -206,3 +206,20 @@ train-cube-synth:
     {{bin}}oovpipe export checkpoints/cube_s0.5.pt models/cube_s0.5.onnx --recipe train-cube-synth
     {{bin}}oovpipe train textures/cube/cube.toml --s 1 --steps 1500 --lr 1e-3 {{cube}} --init-from checkpoints/cube_s0.5.pt --out checkpoints/cube_s1.pt
     {{bin}}oovpipe export checkpoints/cube_s1.pt models/cube_s1.onnx --recipe train-cube-synth
+
+# ViSP's real cube sequence as a recording, with ViSP's reference poses on frames 0-109, and its
+# frames 0-79 labelled by those poses (development data, never in the repository: Debian's
+# visp-images-data, GPL-2; the poses in ../shared/data/visp-cube)
+visp := "/usr/share/visp-images-data/ViSP-images/mbt"
+
+cube-recording:
+    test -d {{visp}} || (apt-get update -q && apt-get install -y -q visp-images-data)
+    {{bin}}oovpipe record --images {{visp}}/cube --calib {{visp}}/cube.xml --poses ../shared/data/visp-cube/reference_0-109.txt --object cube --out runs/cube/cube.mcap
+    {{bin}}oovpipe label --from-poses runs/cube/cube.mcap --frames 0-79 --out runs/cube/labels-0-79.json
+
+# Issue 29 item 4 (b), the paper's way: the synthetic s0.5 fine-tuned on the labelled real frames
+# 0-79 (the same turns, zooms and crops as the synthetic views), 1 thread; frames 80-109 stay apart
+# (python scripts/cube_heldout.py MODEL tracks them from the true pose of frame 80)
+train-cube-real: cube-recording
+    {{bin}}oovpipe train cube --s 0.5 --data runs/cube/labels-0-79.json --init-from models/cube_s0.5.onnx --steps 1500 --lr 1e-3 --threads 1 --val-every 250 --out checkpoints/cube_s0.5_real.pt
+    {{bin}}oovpipe export checkpoints/cube_s0.5_real.pt runs/cube/cube_s0.5_real.onnx --recipe train-cube-real
