@@ -7,24 +7,8 @@ from typing import Annotated
 
 import typer
 
+from oovpipe.commands.common import parse_frames
 from oovpipe.errors import UserError
-
-
-def parse_frames(spec: str | None) -> set[int] | None:
-    """``"0-79"`` or ``"0-79,90,100-109"`` (inclusive) -> frame indices; None: every frame."""
-    if spec is None:
-        return None
-    out: set[int] = set()
-    try:
-        for part in spec.split(","):
-            a, _, b = part.strip().partition("-")
-            lo, hi = int(a), int(b) if b else int(a)
-            if lo < 0 or hi < lo:
-                raise ValueError
-            out.update(range(lo, hi + 1))
-    except ValueError:
-        raise typer.BadParameter(f"{spec!r}: give frame indices as FIRST-LAST (inclusive), e.g. 0-79 or 0-79,90") from None
-    return out
 
 
 def texture(

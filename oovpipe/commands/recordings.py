@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from oovpipe.commands.common import PosesBy, Trajectory, progress, rerun_target
+from oovpipe.commands.common import PosesBy, Trajectory, parse_frames, progress, rerun_target
 from oovpipe.errors import UserError
 
 
@@ -283,20 +283,6 @@ def _frames_dir(out: Path) -> Path:
     return out.with_name(out.stem + "_frames")
 
 
-def _parse_frames(text: str | None) -> list[int] | None:
-    """``0-79,100`` -> [0, ..., 79, 100]; None stays None."""
-    if text is None:
-        return None
-    out = []
-    try:
-        for part in text.split(","):
-            a, _, b = part.strip().partition("-")
-            out.extend(range(int(a), int(b) + 1) if b else [int(a)])
-    except ValueError:
-        raise typer.BadParameter(f"--frames {text!r}: give indices and ranges, e.g. 0-79,100") from None
-    return out
-
-
 def _frames_as_photos(rec: Path, object_name: str | None, frames: str | None, out: Path):
     """The recording's frames with poses as labelled photos, each written as a PNG (whole files
     only: written to a temporary name and renamed) for a COCO file to name."""
@@ -310,7 +296,7 @@ def _frames_as_photos(rec: Path, object_name: str | None, frames: str | None, ou
     from oovpipe.objects import load_object
 
     obj = load_object(object_name or McapSource(rec).object_name or _object_needed(rec))
-    labelled, camera = recording_photos(rec, obj, _parse_frames(frames))
+    labelled, camera = recording_photos(rec, obj, parse_frames(frames))
     folder = _frames_dir(out)
     folder.mkdir(parents=True, exist_ok=True)
     written = []

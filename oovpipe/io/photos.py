@@ -10,6 +10,7 @@ Photos are undistorted once with the calibration; poses and keypoints refer to t
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -76,7 +77,7 @@ def coco_annotations(coco_json: Path, obj: ObjectModel):
         yield path, kp
 
 
-def recording_photos(rec: Path, obj: ObjectModel, frames: list[int] | None = None,
+def recording_photos(rec: Path, obj: ObjectModel, frames: Iterable[int] | None = None,
                      camera: Camera | None = None) -> tuple[list[LabelledPhoto], Camera]:
     """The frames of an MCAP recording that carry a pose (``/object/pose``) as labelled photos
     (undistorted, as its source yields them; ``path``: ``REC#k``), and their pinhole camera.
