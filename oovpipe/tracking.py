@@ -18,6 +18,7 @@ from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose
 from oovpipe.heatmaps.base import Heatmapper, Heatmaps
 from oovpipe.heatmaps.switching import SwitchingHeatmapper
+from oovpipe.io.undistort import Undistortion
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Estimate, PoseStage
 
@@ -73,7 +74,7 @@ class Tracker:
             if hasattr(sink, "open"):
                 sink.open(obj)
         self.count, self.last, self.prior = 0, None, None
-        self._undistort: dict = {}
+        self._undistort = Undistortion()
 
     def heatmaps(self, frame: Frame, prior: Pose | None = None) -> Heatmaps:
         """The frame's heatmaps, the network and its input square chosen under ``prior``."""
@@ -87,14 +88,7 @@ class Tracker:
             image = np.repeat(image[:, :, None], 3, axis=2)
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise ValueError(f"image must be [H x W x 3] (or [H x W]) uint8, not {image.shape} {image.dtype}")
-        frame = Frame(self.count, self.count if timestamp is None else int(timestamp), image, camera, gt)
-        if camera.distortion is not None:
-            from oovpipe.io.undistort import Undistorter, _key
-
-            key = _key(camera)
-            if key not in self._undistort:
-                self._undistort[key] = Undistorter(camera)
-            frame = self._undistort[key].frame(frame)
+        frame = self._undistort(Frame(self.count, self.count if timestamp is None else int(timestamp), image, camera, gt))
         t = time.perf_counter()
         heat = self.heatmaps(frame, self.prior)
         return self._step(frame, heat, {"heatmaps": time.perf_counter() - t})

@@ -154,16 +154,25 @@ def _key(camera: Camera) -> tuple:
             camera.width, camera.height)
 
 
+class Undistortion:
+    """Frames undistorted, with a pinhole camera; a frame whose camera has no distortion passes as
+    it is. One ``Undistorter`` per distinct calibration (a ROS bag repeats its CameraInfo with
+    every image)."""
+
+    def __init__(self):
+        self._by_camera: dict[tuple, Undistorter] = {}
+
+    def __call__(self, frame: Frame) -> Frame:
+        if frame.camera.distortion is None:
+            return frame
+        key = _key(frame.camera)
+        if key not in self._by_camera:
+            self._by_camera[key] = Undistorter(frame.camera)
+        return self._by_camera[key].frame(frame)
+
+
 def undistort_frames(frames: Iterable[Frame]) -> Iterator[Frame]:
-    """Each frame undistorted, with a pinhole camera; frames whose camera has no distortion pass
-    as they are. One ``Undistorter`` per distinct calibration (a ROS bag repeats its CameraInfo
-    with every image)."""
-    cache: dict[tuple, Undistorter] = {}
+    """Each frame undistorted (``Undistortion``)."""
+    undistorted = Undistortion()
     for f in frames:
-        if f.camera.distortion is None:
-            yield f
-            continue
-        key = _key(f.camera)
-        if key not in cache:
-            cache[key] = Undistorter(f.camera)
-        yield cache[key].frame(f)
+        yield undistorted(f)
