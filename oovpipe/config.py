@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, fields, is_dataclass
 from oovpipe.errors import UserError
 from oovpipe.heatmaps.switching import SwitchingConfig
 from oovpipe.pose.registry import TRACKERS
-from oovpipe.settings import get_field, parse_settings, set_field  # noqa: F401  (parse_settings: for the CLI)
+from oovpipe.settings import get_field, set_field
 
 INITS = ("pnp", "gt")
 
@@ -154,14 +154,12 @@ def _path(cfg: TrackConfig, key: str, where: str) -> tuple[str, ...]:
         path = ("switching", *parts)
     else:
         path = ("stage", *parts)
-    obj = cfg
-    for i, p in enumerate(path):
-        if not is_dataclass(obj) or p not in {f.name for f in fields(obj)}:
-            known = ", ".join(names(cfg))
-            raise UserError(f"{key}: the {cfg.tracker} tracker has no such option ({where or 'a setting'}); "
-                            f"known settings: {known}")
-        obj = getattr(obj, p)
-        if is_dataclass(obj) and i == len(path) - 1:
-            raise UserError(f"{key} is a group ({where or 'a setting'}); set one of its fields, e.g. "
-                            f"{key}.{fields(obj)[0].name}=VALUE")
+    try:
+        value = get_field(cfg, path)
+    except KeyError:
+        raise UserError(f"{key}: the {cfg.tracker} tracker has no such option ({where or 'a setting'}); "
+                        f"known settings: {', '.join(names(cfg))}") from None
+    if is_dataclass(value):
+        raise UserError(f"{key} is a group ({where or 'a setting'}); set one of its fields, e.g. "
+                        f"{key}.{fields(value)[0].name}=VALUE")
     return path

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import typing
-from dataclasses import replace
+from dataclasses import fields, is_dataclass, replace
 
 from oovpipe.errors import UserError
 
@@ -20,9 +20,11 @@ def parse_settings(items: list[str]) -> dict[str, str]:
     return out
 
 
-
-def get_field(obj, path):
+def get_field(obj, path: tuple[str, ...]):
+    """The value ``path`` names in nested config dataclasses; KeyError where a part is no field."""
     for p in path:
+        if not is_dataclass(obj) or p not in {f.name for f in fields(obj)}:
+            raise KeyError(p)
         obj = getattr(obj, p)
     return obj
 

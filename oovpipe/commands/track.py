@@ -146,7 +146,7 @@ def track(
     [bold]oovpipe track recordings/chair.mcap --model s1 --tracker optimise --set iterations=30[/bold];
     [bold]oovpipe track --camera 0 --calib cam.yaml --object chair --record runs/live.mcap[/bold]
     """
-    from oovpipe.config import parse_settings
+    from oovpipe.settings import parse_settings
 
     if rec is None and camera is None and video is None:
         raise typer.BadParameter("give a recording, --camera or --video")

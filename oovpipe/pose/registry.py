@@ -23,17 +23,17 @@ def make_stage(name: str, **options):
 def stage_config(name: str, options: dict):
     """``TRACKERS[name]``'s config with ``options`` set (nested fields by a dotted name,
     ``polish.iterations``), each value checked against its field's type."""
-    from dataclasses import fields, is_dataclass
+    from dataclasses import fields
 
-    from oovpipe.settings import set_field
+    from oovpipe.settings import get_field, set_field
 
     cfg = TRACKERS[name][1]()
     for key, value in options.items():
-        path, obj = tuple(key.split(".")), cfg
-        for p in path:
-            if not is_dataclass(obj) or p not in {f.name for f in fields(obj)}:
-                known = ", ".join(f.name for f in fields(cfg))
-                raise UserError(f"{key}: the {name} tracker has no such option; its fields (--set FIELD=VALUE): {known}")
-            obj = getattr(obj, p)
+        path = tuple(key.split("."))
+        try:
+            get_field(cfg, path)
+        except KeyError:
+            known = ", ".join(f.name for f in fields(cfg))
+            raise UserError(f"{key}: the {name} tracker has no such option; its fields (--set FIELD=VALUE): {known}") from None
         cfg = set_field(cfg, path, value, f"--set {key}={value}")
     return cfg
