@@ -222,7 +222,8 @@ def test_polish_for_keypoints_in_3d_and_for_a_plane_partly_out_of_the_frame(reco
     (its two points on the stand close to the display's plane: the planar pose ambiguity);
     the keyboard's flat keypoints are polished only while part of the keyboard is out of the
     frame and the maps are s < 1 alone; --refine/--no-refine override it."""
-    from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter, keypoints_span_3d
+    from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
+    from oovpipe.pose.steps.polish import keypoints_span_3d
 
     assert keypoints_span_3d(load_object("chair"))
     assert not keypoints_span_3d(load_object("screen")) and not keypoints_span_3d(load_object("keyboard"))

@@ -67,7 +67,7 @@ class ObjectModel:
     target_corners: tuple[int, int] | None = None
     target_square: float = 0.0
     # whether the particle filter polishes its estimate on the heatmaps ([tracking] refine; None:
-    # where the keypoints span 3D, and for coplanar ones as ``pose.particle_filter.ParticleFilter._polish_now`` says)
+    # by the keypoints' shape, ``pose.steps.polish.polish_by_shape``)
     refine: bool | None = None
     # a near-symmetry ([keypoints] symmetric = names): the index of the keypoint each one becomes
     # under it (a chessboard turned by 180 degrees); the pose stages read a point with its twin

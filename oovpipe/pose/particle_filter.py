@@ -26,9 +26,8 @@ from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Diagnostics, Estimate, Particles, Step
 from oovpipe.pose.optimiser import OptimiserConfig
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
-from oovpipe.pose.solvers import is_planar
 from oovpipe.pose.steps import FrameContext, steps_for
-from oovpipe.pose.steps.polish import Polish, keypoints_span_3d  # noqa: F401  (keypoints_span_3d: imported from here too)
+from oovpipe.pose.steps.polish import Polish, polish_by_shape
 from oovpipe.pose.symmetry import appearance_match, symmetrized
 from oovpipe.pose.target import MIN_CORNERS
 
@@ -53,9 +52,8 @@ class ParticleConfig:
     lost_frames: int = 5          # this many weak frames in a row: re-initialise
     collapse: float = 0.5         # a score below this share of the recent median: try to re-detect now
     score_window: int = 10        # frames in that median
-    refine: bool | None = None    # polish the estimate by the optimiser's Newton steps (None: when
-                                  # the keypoints are not coplanar, see ``keypoints_span_3d``; coplanar
-                                  # ones while partly out of the frame on s < 1 maps, see ``_polish_now``)
+    refine: bool | None = None    # polish the estimate by the optimiser's Newton steps (None: by the
+                                  # keypoints' shape, ``pose.steps.polish.polish_by_shape``)
     off_canvas: bool = True       # an off-canvas projection reads 1 - the map's maximum, not 0
     edge_band: float = 6.0        # ... or the map's evidence this near the canvas edge (heatmap px at
                                   # M = 128; 0: off; see ``Heatmaps.framed_off``)
@@ -89,14 +87,11 @@ class ParticleFilter:
 
     def reset(self, camera: Camera, obj: ObjectModel, init: Pose | None) -> None:
         self.camera, self.obj = camera, obj
-        self.planar = is_planar(obj.keypoints)
-        if keypoints_span_3d(obj):
-            by_object = True
-        else:   # in a plane: the polish decides per frame (``steps.polish``); only near one: never
-            by_object = None if self.planar else False
-        self.refine = by_object if self.cfg.refine is None else self.cfg.refine
+        # the polish: True always, None per frame (a plane partly out of view), False never
+        by_shape = {"always": True, "partial": None, "never": False}[polish_by_shape(obj)]
+        self.refine = by_shape if self.cfg.refine is None else self.cfg.refine
         self.corners = (obj.target_corners is not None) if self.cfg.corners is None else self.cfg.corners
-        self.steps = steps_for(obj, self.cfg.refine, self.cfg.corners) if self.composed is None else self.composed
+        self.steps = steps_for(obj, self.cfg.refine, self.corners) if self.composed is None else self.composed
         self.t = self.q = None
         self._R, self._R_of = None, None   # rotation matrices of the particles, for the q they are of
         self.velocity = (np.zeros(3), np.zeros(3))
