@@ -259,6 +259,8 @@ def run_record(o: TrackOptions, object_name: str, cfg, tracker) -> dict:
     import sys
     from importlib.metadata import PackageNotFoundError, version
 
+    from oovpipe.nn.provenance import file_sha256  # (no torch there)
+
     try:
         ours = version("oovpipe")
     except PackageNotFoundError:
@@ -269,20 +271,10 @@ def run_record(o: TrackOptions, object_name: str, cfg, tracker) -> dict:
             continue
         path = getattr(net, "path", None)
         nets.append({"role": role, "s": net.s, "N": net.N, "path": str(Path(path).resolve()) if path else None,
-                     "sha256": _sha256(path) if path else None, "kind": type(net).__name__})
+                     "sha256": file_sha256(path, 64) if path else None, "kind": type(net).__name__})
     return {"oovpipe": ours, "command": ["oovpipe", *sys.argv[1:]], "input": str(o.source.rec or "live"),
             "object": object_name, "object_keypoints": list(tracker.object.keypoint_names), "preset": o.preset,
             "settings_given": {k: v for k, v in o.settings.items()}, "networks": nets, "config": cfg.as_dict()}
-
-
-def _sha256(path) -> str:
-    import hashlib
-
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _write_json(path: Path, data: dict) -> None:

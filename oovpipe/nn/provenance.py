@@ -8,13 +8,14 @@ import json
 from pathlib import Path
 
 
-def file_sha256(path: str | Path) -> str:
-    """The first 16 hex digits of a file's SHA-256: enough to tell two weights files apart."""
+def file_sha256(path: str | Path, digits: int = 16) -> str:
+    """The first ``digits`` hex digits of a file's SHA-256 (16: enough to tell two weights files
+    apart; 64: the whole digest)."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
-    return h.hexdigest()[:16]
+    return h.hexdigest()[:digits]
 
 
 def run_record(train_config: dict, steps: int, wall_s: float | None, out: str | Path, precision: str | None = None,
