@@ -13,6 +13,7 @@ import typing
 from dataclasses import dataclass, field, fields, is_dataclass
 
 from oovpipe.errors import UserError
+from oovpipe.heatmaps.switching import PRESETS as NETWORK_PRESETS
 from oovpipe.heatmaps.switching import SwitchingConfig
 from oovpipe.pose.registry import TRACKERS
 from oovpipe.settings import get_field, set_field
@@ -55,12 +56,13 @@ class TrackConfig:
         return dataclasses.asdict(self)
 
 
-# name -> settings over the defaults (and over the object's [tracking]), as --set would give them
+# name -> settings over the defaults (and over the object's [tracking]), as --set would give them:
+# the network compositions of ``heatmaps.switching.PRESETS`` (one table of them), where a preset
+# may also set any other field
 PRESETS: dict[str, dict[str, object]] = {
-    "default": {},
-    "s0.5-alone": {"in_view_model": "none"},
-    "oracle": {"oracle": True},
-}
+    name: {**({"model": main} if main != TrackConfig.model else {}),
+           **({"in_view_model": "none"} if in_view is None else {}), **({"oracle": True} if oracle else {})}
+    for name, (main, in_view, oracle) in NETWORK_PRESETS.items()}
 
 
 def resolve(obj=None, preset: str = "default", settings: dict | None = None) -> TrackConfig:
