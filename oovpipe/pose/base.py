@@ -8,7 +8,7 @@ from typing import Protocol
 import numpy as np
 
 from oovpipe.frame import Frame
-from oovpipe.geometry import Camera, Pose
+from oovpipe.geometry import Camera, Pose, rotation_deg
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 
@@ -48,8 +48,6 @@ class Step:
 
     @staticmethod
     def between(name: str, before: Pose, after: Pose) -> Step:
-        from oovpipe.geometry import rotation_deg
-
         return Step(name, rotation_deg(after.R, before.R), float(np.linalg.norm(after.t - before.t)))
 
 
