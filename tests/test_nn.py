@@ -206,6 +206,69 @@ def test_coco_training_data(tmp_path):
         coco_full_views(obj, tmp_path / "bad.json")
 
 
+def test_full_view_keeps_a_small_object_at_the_photos_resolution():
+    """A small object's full view is a FULL_SIZE square of the photo around it at scale 1 (its
+    close-ups as sharp as the photo); a large one, or one partly out of view, is scaled down as the
+    whole photo was."""
+    from oovpipe.nn.dataset import full_view_affine
+    from oovpipe.synth.views import FULL_SIZE
+
+    small = np.array([[560.0, 420], [620, 420], [620, 470], [560, 470]])   # near a 640 x 480 photo's corner
+    A = full_view_affine(small, 480, 640)
+    assert np.allclose(A[:, :2], np.eye(2))
+    mapped = small @ A[:, :2].T + A[:, 2]
+    assert (mapped >= 0).all() and (mapped < FULL_SIZE).all()   # kept inside, the square moved onto the photo
+    assert np.allclose(-A[:, 2] + [0, 0], [640 - FULL_SIZE, 480 - FULL_SIZE])
+    big = np.array([[100.0, 50], [500, 50], [500, 400], [100, 400]])
+    whole = np.array([[FULL_SIZE / 640, 0, 0], [0, FULL_SIZE / 640, (FULL_SIZE - 480 * FULL_SIZE / 640) / 2]])
+    assert np.allclose(full_view_affine(big, 480, 640), whole)
+    assert np.allclose(full_view_affine(small + [0, 20], 480, 640), whole)   # a point below the photo
+
+
+def _coco(tmp_path, name, count):
+    """A COCO file of ``count`` copies of one drawn keyboard, every keypoint labelled."""
+    import cv2
+
+    from oovpipe.objects import load_object
+
+    obj = load_object("keyboard")
+    img = np.full((200, 300, 3), 90, np.uint8)
+    cv2.rectangle(img, (60, 70), (240, 130), (220, 220, 220), -1)
+    cv2.imwrite(str(tmp_path / "kb.png"), img)
+    xy = obj.keypoints[:, :2]
+    px = np.stack([150 + xy[:, 0] / 0.22 * 90, 100 - xy[:, 1] / 0.07 * 30], 1)
+    labels = [v for u, w in px.round().astype(int).tolist() for v in (u, w, 2)]
+    coco = {"images": [{"id": i, "file_name": "kb.png", "width": 300, "height": 200} for i in range(count)],
+            "categories": [{"id": 1, "name": "keyboard", "keypoints": list(obj.keypoint_names)}],
+            "annotations": [{"id": i, "image_id": i, "category_id": 1, "keypoints": labels} for i in range(count)]}
+    (tmp_path / name).write_text(json.dumps(coco))
+    return tmp_path / name
+
+
+def test_labelled_photos_mixed_with_renders_and_validated_on_others(tmp_path):
+    """``val_data``: every view of ``data`` trains and the other file validates; ``mix_synth``: that
+    share of each batch is drawn from renders, the rest from the photos; asked of renders, refused."""
+    from oovpipe.errors import UserError
+    from oovpipe.nn.train import TrainConfig, draw, train, training_views
+    from oovpipe.objects import load_object
+
+    obj = load_object("keyboard")
+    cfg = TrainConfig(object="keyboard", config="tiny", data=str(_coco(tmp_path, "train.json", 5)),
+                      val_data=str(_coco(tmp_path, "val.json", 3)), mix_synth=0.5, full_views=10, batch=400,
+                      steps=1, val_views=4, val_every=1, threads=1)
+    full, pools, val = training_views(obj, cfg)
+    assert len(val) == 3 and len(full) == 5 + 10
+    assert list(pools[0]) == [0, 1, 2, 3, 4] and set(pools[1]) <= set(range(5, 15)) and len(pools[1]) == 8
+    idx = draw(pools, cfg, np.random.default_rng(0))
+    share = (idx >= 5).mean()
+    assert len(idx) == 400 and 0.4 < share < 0.6
+    alone = training_views(obj, TrainConfig(**{**cfg.__dict__, "mix_synth": 0.0, "val_data": None}))
+    assert len(alone[0]) == 5 and len(alone[1]) == 1 and len(alone[2]) == 1   # the 80/20 split of 5
+    train(TrainConfig(**{**cfg.__dict__, "batch": 2}), tmp_path / "m.pt", resume=False)
+    with pytest.raises(UserError, match="mix-synth"):
+        training_views(obj, TrainConfig(object="keyboard", mix_synth=0.5, full_views=10))
+
+
 @pytest.mark.slow
 def test_torchrun_ddp_two_processes(tmp_path):
     """The same train command under torchrun (DDP, gloo on the CPU) for a few steps; --standalone

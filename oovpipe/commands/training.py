@@ -17,6 +17,10 @@ def train(
     arch: Annotated[Arch, typer.Option(help="Network architecture.")] = Arch.renet,
     config: Annotated[NetSize, typer.Option(help="Network size: lite (N=128, width 1/4) or paper (N=256).")] = NetSize.lite,
     data: Annotated[str, typer.Option(help="'synth' (rendered on the fly) or a COCO keypoints JSON.")] = "synth",
+    val_data: Annotated[Path | None, typer.Option(help="A COCO keypoints JSON of other frames to validate on (then all "
+                                                       "of --data trains) [default: a 20% split of --data].")] = None,
+    mix_synth: Annotated[float, typer.Option(min=0.0, max=0.99, help="With --data COCO.json: this share of each batch "
+                                                                     "from renders of OBJECT (as with --data synth).")] = 0.0,
     steps: Annotated[int, typer.Option(help="Optimiser steps.")] = 3000,
     batch: Annotated[int, typer.Option(help="Batch size (per process under torchrun).")] = 16,
     lr: Annotated[float, typer.Option(help="Peak learning rate of the one-cycle schedule.")] = 2e-3,
@@ -47,7 +51,8 @@ def train(
     from oovpipe.nn.train import TrainConfig
     from oovpipe.nn.train import train as run_train
 
-    cfg = TrainConfig(object=object, s=s, arch=arch.value, config=config.value, data=data, steps=steps, batch=batch,
+    cfg = TrainConfig(object=object, s=s, arch=arch.value, config=config.value, data=data,
+                      val_data=str(val_data) if val_data else None, mix_synth=mix_synth, steps=steps, batch=batch,
                       lr=lr, sigma=sigma, full_views=full_views, seed=seed, threads=threads, device=device,
                       val_every=val_every, init_from=str(init_from) if init_from else None,
                       full_circle=full_circle, close_fraction=close_fraction, precision=precision,

@@ -80,15 +80,32 @@ def coco_full_views(obj: ObjectModel, coco_json: Path) -> list[FullView]:
         bgr = cv2.imread(str(path)) if path.is_file() else None
         if bgr is None:
             raise UserError(f"{path}: cannot read image listed in {coco_json}; put it there or fix its file_name")
+        A = full_view_affine(kp[:, :2], *bgr.shape[:2])
         h, w = bgr.shape[:2]
-        scale = FULL_SIZE / max(h, w)
-        A = np.array([[scale, 0, (FULL_SIZE - scale * w) / 2], [0, scale, (FULL_SIZE - scale * h) / 2]])
         rgb = cv2.warpAffine(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), A, (FULL_SIZE, FULL_SIZE))
         alpha = cv2.warpAffine(np.full((h, w), 255, np.uint8), A, (FULL_SIZE, FULL_SIZE))
         views.append(FullView(rgb, alpha, kp[:, :2] @ A[:, :2].T + A[:, 2], None))
     if not views:
         raise UserError(f"{coco_json}: no annotation has all {len(obj.keypoint_names)} keypoints labelled")
     return views
+
+
+def full_view_affine(kp: np.ndarray, h: int, w: int) -> np.ndarray:
+    """The 2 x 3 map from an h x w photo to its FULL_SIZE full view: a square of twice the
+    keypoints' extent around them, at the photo's own resolution where that square is smaller than
+    FULL_SIZE (a small object is not shrunk, so its close-ups are as sharp as the tracker's crops of
+    the same photo), scaled down where it is larger, and the whole photo at most."""
+    inside = kp[(kp[:, 0] >= 0) & (kp[:, 0] < w) & (kp[:, 1] >= 0) & (kp[:, 1] < h)]
+    side = float(max(h, w))
+    if len(inside) == len(kp):   # the whole object in view: a square around it
+        side = float(np.clip(2 * np.ptp(kp, axis=0).max(), FULL_SIZE, side))
+    half = side / 2
+    # the square's centre: the keypoints' box centre, moved so the square stays on the photo where it fits
+    c = (kp.min(0) + kp.max(0)) / 2 if side < max(h, w) else np.array([w / 2, h / 2])
+    c = np.array([np.clip(c[0], min(half, w / 2), max(w - half, w / 2)),
+                  np.clip(c[1], min(half, h / 2), max(h - half, h / 2))])
+    scale = FULL_SIZE / side
+    return np.array([[scale, 0, FULL_SIZE / 2 - scale * c[0]], [0, scale, FULL_SIZE / 2 - scale * c[1]]])
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,8 @@ class TrainConfig:
     arch: str = "renet"
     config: str = "lite"
     data: str = "synth"              # "synth" or a COCO keypoints JSON path
+    val_data: str | None = None      # a COCO keypoints JSON validated on instead of a split of ``data``
+    mix_synth: float = 0.0           # with COCO ``data``: this share of each batch from synthetic renders
     steps: int = 3000
     batch: int = 16
     lr: float = 2e-3
@@ -210,15 +212,11 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     net = CONFIGS[cfg.config]
     N = M = net.N
     sigma = cfg.sigma * M / 128
-    if cfg.data == "synth":
-        full = synth_full_views(obj, cfg.full_views, cfg.seed, close_fraction=cfg.close_fraction,
-                                close_distance=cfg.close_distance)
-    else:
-        full = coco_full_views(obj, Path(cfg.data))
-    train_idx, val_idx = split(len(full), cfg.seed)
+    full, train_pools, val_views = training_views(obj, cfg)
     look = LookConfig() if cfg.camera_look else None
-    val_batch = make_batch(full, np.resize(val_idx, cfg.val_views), np.random.default_rng(cfg.seed + 1), cfg.s,
-                           N, M, sigma, pool="train", jitter=False, symmetry=obj.symmetry)
+    val_batch = make_batch(val_views, np.resize(np.arange(len(val_views)), cfg.val_views),
+                           np.random.default_rng(cfg.seed + 1), cfg.s, N, M, sigma, pool="train", jitter=False,
+                           symmetry=obj.symmetry)
     precision = resolve_precision(cfg.precision, device)
     # channels-last: faster convolutions on CPU (oneDNN, benchmarks/train_step.py); the state dict is the same
     model = build_model(cfg.arch, cfg.config, len(obj.keypoints)).to(device, memory_format=torch.channels_last)
@@ -232,7 +230,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     step, history, elapsed = 0, [], 0.0
     if resume and out.exists():
         ckpt = load_checkpoint(out)
-        if ckpt["train_config"] != asdict(cfg):
+        if {**asdict(TrainConfig()), **ckpt["train_config"]} != asdict(cfg):   # fields added since: defaults
             raise UserError(f"{out}: checkpoint was trained with another config; pass --out elsewhere or --no-resume")
         try:
             model.load_state_dict(ckpt["model"])
@@ -251,7 +249,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     # a signal ends the run as before, and the last validation's checkpoint is the one to resume
     with _StopRequest(world == 1) as stop:
         while step < min(cfg.steps, stop_at or cfg.steps) and stop.signal is None:
-            batch = make_batch(full, rng.choice(train_idx, cfg.batch), rng, cfg.s, N, M, sigma, look=look,
+            batch = make_batch(full, draw(train_pools, cfg, rng), rng, cfg.s, N, M, sigma, look=look,
                                symmetry=obj.symmetry)
             if picture is not None and step == 0 and rank == 0:
                 batch_picture(batch, cfg.s, picture)
@@ -279,6 +277,38 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     if world > 1:
         dist.barrier()
     return {"history": history, "elapsed_s": time.time() - t0, "step": step}
+
+
+def training_views(obj: ObjectModel, cfg: TrainConfig) -> tuple[list, list[np.ndarray], list]:
+    """The full views a run draws from, the index pools its batches draw from (one, or the real
+    frames' and the renders' with ``mix_synth``), and the full views it validates on."""
+    def renders():
+        return synth_full_views(obj, cfg.full_views, cfg.seed, close_fraction=cfg.close_fraction,
+                                close_distance=cfg.close_distance)
+    if cfg.data != "synth" and not 0 <= cfg.mix_synth < 1:
+        raise UserError(f"--mix-synth {cfg.mix_synth:g}: give a share in [0, 1) of each batch from renders")
+    if cfg.data == "synth" and cfg.mix_synth:
+        raise UserError("--mix-synth mixes renders into labelled photos: give --data COCO.json with it")
+    full = renders() if cfg.data == "synth" else coco_full_views(obj, Path(cfg.data))
+    train_idx, val_idx = split(len(full), cfg.seed)
+    if cfg.val_data:   # validated on other frames: every labelled view of ``data`` trains
+        train_idx, val_views = np.arange(len(full)), coco_full_views(obj, Path(cfg.val_data))
+    else:
+        val_views = [full[i] for i in val_idx]
+    pools = [train_idx]
+    if cfg.mix_synth:
+        synth = renders()
+        pools.append(len(full) + split(len(synth), cfg.seed)[0])
+        full = full + synth
+    return full, pools, val_views
+
+
+def draw(pools: list[np.ndarray], cfg: TrainConfig, rng: np.random.Generator) -> np.ndarray:
+    """A batch's full-view indices: from one pool, or ``mix_synth`` of them from the renders' pool."""
+    if len(pools) == 1:
+        return rng.choice(pools[0], cfg.batch)
+    k = int(rng.binomial(cfg.batch, cfg.mix_synth))
+    return np.concatenate([rng.choice(pools[0], cfg.batch - k), rng.choice(pools[1], k)])
 
 
 def _init_weights(model: nn.Module, ckpt_path: Path, names: tuple[str, ...] = (), images=None) -> list[dict]:
