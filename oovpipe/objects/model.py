@@ -75,6 +75,9 @@ class ObjectModel:
     # the in-view network's first counts of keypoints in the frame (from in_view_points on, this
     # many) that also weigh the main network's maps beside its own ([tracking] hand_over; 0: none)
     hand_over: int = 0
+    # whether the particle filter polishes its estimate on the image's edges along the mesh's
+    # outline and creases ([tracking] edges; ``pose.edges``): for an object whose mesh has sharp edges
+    edges: bool = False
 
     def target_grid(self) -> np.ndarray:
         """The target's inner corners in the object frame, in ``cv2.findChessboardCorners`` order:

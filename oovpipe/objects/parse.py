@@ -26,7 +26,7 @@ KNOWN_KEYS = {
     "keypoints": ("names", "points", "symmetric"),
     "parts": ("name", "center", "size", "color", "texture", "texture_faces", "texture_extent"),
     "views": ("azimuth_deg", "elevation_deg"),
-    "tracking": ("in_view_points", "hand_over", "refine"),
+    "tracking": ("in_view_points", "hand_over", "refine", "edges"),
     "target": ("chessboard", "square"),
 }
 
@@ -141,6 +141,9 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
     refine = tracking.get("refine") if isinstance(tracking, dict) else None
     if refine is not None and not isinstance(refine, bool):
         raise UserError(f"{where}: field 'tracking.refine' must be true or false")
+    edges = tracking.get("edges", False) if isinstance(tracking, dict) else False
+    if not isinstance(edges, bool):
+        raise UserError(f"{where}: field 'tracking.edges' must be true or false")
     hand_over = tracking.get("hand_over", 0) if isinstance(tracking, dict) else 0
     if not isinstance(hand_over, int) or isinstance(hand_over, bool) or hand_over < 0:
         raise UserError(f"{where}: field 'tracking.hand_over' must be a whole number from 0")
@@ -156,7 +159,7 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
             raise UserError(f"{where}: [target] needs chessboard = [cols, rows] (inner corners, 2 or more) "
                             "and square = side in metres") from None
     return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el, in_view, corners, square, refine,
-                       symmetry, hand_over)
+                       symmetry, hand_over, edges)
 
 
 BUILTINS = ("chair", "screen", "keyboard", "chessboard", "cube")

@@ -24,6 +24,7 @@ from oovpipe.geometry import (
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.base import Diagnostics, Estimate, Particles, Step
+from oovpipe.pose.edges import EdgeConfig
 from oovpipe.pose.optimiser import OptimiserConfig
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
 from oovpipe.pose.steps import FrameContext, steps_for
@@ -59,9 +60,11 @@ class ParticleConfig:
                                   # M = 128; 0: off; see ``Heatmaps.framed_off``)
     refine_prior: float = 0.0     # weight of the motion noise as a prior on the polish (0: none)
     corners: bool | None = None   # polish on a chessboard target's corners in the frame (None: when the object has one)
+    edges: bool | None = None     # polish on the image's edges along the mesh (None: the object's [tracking] edges)
     seed: int = 0
     polish: OptimiserConfig = OptimiserConfig()   # the polish's Newton steps (``--set polish.iterations=5``)
     pnp: PnPConfig = PnPConfig()                  # the start and re-detection from the heatmaps' peaks
+    edge: EdgeConfig = EdgeConfig()               # the edge polish's search (``--set edge.search_px=15``)
 
     def __post_init__(self):
         for name, value, choices in (("weighting", self.weighting, WEIGHTINGS), ("motion", self.motion, MOTIONS)):
@@ -91,7 +94,8 @@ class ParticleFilter:
         by_shape = {"always": True, "partial": None, "never": False}[polish_by_shape(obj)]
         self.refine = by_shape if self.cfg.refine is None else self.cfg.refine
         self.corners = (obj.target_corners is not None) if self.cfg.corners is None else self.cfg.corners
-        self.steps = steps_for(obj, self.cfg.refine, self.corners) if self.composed is None else self.composed
+        edges = obj.edges if self.cfg.edges is None else self.cfg.edges
+        self.steps = steps_for(obj, self.cfg.refine, self.corners, edges) if self.composed is None else self.composed
         self.t = self.q = None
         self._R, self._R_of = None, None   # rotation matrices of the particles, for the q they are of
         self.velocity = (np.zeros(3), np.zeros(3))

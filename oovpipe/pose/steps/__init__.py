@@ -38,13 +38,15 @@ class FilterStep(Protocol):
     def __call__(self, filt, ctx: FrameContext, pose: Pose) -> Pose | None: ...
 
 
-def steps_for(obj, refine: bool | None, corners: bool | None) -> tuple[FilterStep, ...]:
+def steps_for(obj, refine: bool | None, corners: bool | None, edges: bool = False) -> tuple[FilterStep, ...]:
     """The steps ``obj`` needs, in order: a printed target's corners followed from the last frame;
     the Newton polish (``refine``: True, False, or None: always where the keypoints span 3D, for a
     plane while it is partly out of the frame, near a plane never); a plane's other tilt after the
-    polish; the target's corner polish. ``corners`` None: when the object has a ``[target]``."""
+    polish; the target's corner polish; with ``edges``, the polish on the image's edges along the
+    mesh. ``corners`` None: when the object has a ``[target]``."""
     from oovpipe.pose.solvers import is_planar
     from oovpipe.pose.steps.corners import CornerFollow, CornerPolish
+    from oovpipe.pose.steps.edges import EdgePolish
     from oovpipe.pose.steps.polish import Polish, polish_by_shape
     from oovpipe.pose.steps.tilt import TiltFlip
 
@@ -57,4 +59,6 @@ def steps_for(obj, refine: bool | None, corners: bool | None) -> tuple[FilterSte
             out.append(TiltFlip())
     if on_target:
         out.append(CornerPolish())
+    if edges:
+        out.append(EdgePolish())
     return tuple(out)

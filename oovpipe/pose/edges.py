@@ -1,0 +1,205 @@
+"""The pose polished on the image's edges (moving edges, as in RAPiD and ViSP's model-based
+tracker): points sampled along the mesh's outline and creases at the pose are matched to the
+strongest image edges along their normals, and Gauss-Newton steps on the point-to-edge distances
+move the pose, robustly weighted (Tukey), the search narrowing each round. It needs a pose within
+a few pixels, which the heatmaps give; the edges then give the last pixel, which they do not."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from oovpipe.geometry import Camera, Pose, rotation_deg
+from oovpipe.objects import ObjectModel
+from oovpipe.objects.model import Mesh
+from oovpipe.synth.render import rasterise
+
+
+@dataclass(frozen=True)
+class EdgeConfig:
+    """The search: ``search_px`` each side of a sampled point at the first round, halved each round
+    down to 2 px; points every ``spacing_px`` along a projected edge; an image edge counts from
+    ``min_gradient`` gray levels per px across it. The result stands on ``min_points`` samples within
+    2 px of an edge and a turn of at most ``max_turn_deg``; else the polish does not run."""
+
+    search_px: float = 10.0
+    spacing_px: float = 5.0
+    rounds: int = 4
+    steps: int = 3               # Gauss-Newton steps per round
+    min_gradient: float = 12.0
+    crease_deg: float = 30.0     # mesh edges between faces this far apart count as creases
+    min_points: int = 16
+    max_turn_deg: float = 10.0
+
+
+@dataclass(frozen=True)
+class EdgeFit:
+    """``used``: samples within 2 px of an image edge at the polished pose; ``sampled``: those searched."""
+
+    pose: Pose
+    used: int
+    sampled: int
+
+
+def mesh_edges(mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every edge of the mesh once: [E x 2] vertices, [E x 2] the faces beside it (-1: none), and
+    the angle in degrees between those faces' normals (180 for a boundary edge). Vertices at the
+    same place are one (a textured mesh repeats them along its seams)."""
+    _, first, same = np.unique(np.round(mesh.vertices, 7), axis=0, return_index=True, return_inverse=True)
+    faces_at = first[same.reshape(-1)][mesh.faces]                  # each corner as the first vertex there
+    tri = mesh.vertices[mesh.faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
+    beside: dict[tuple[int, int], list[int]] = {}
+    for f, (a, b, c) in enumerate(faces_at):
+        for e in ((a, b), (b, c), (c, a)):
+            beside.setdefault((min(e), max(e)), []).append(f)
+    edges = np.array(list(beside), np.int64).reshape(-1, 2)
+    faces = np.array([(fs + [-1])[:2] for fs in beside.values()], np.int64).reshape(-1, 2)
+    two = faces[:, 1] >= 0
+    angle = np.full(len(edges), 180.0)
+    angle[two] = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n[faces[two, 0]], n[faces[two, 1]]), -1, 1)))
+    return edges, faces, angle
+
+
+def _samples(obj: ObjectModel, camera: Camera, pose: Pose, cfg: EdgeConfig, edges) -> tuple[np.ndarray, np.ndarray]:
+    """3D points along the edges seen at ``pose`` (outline: one face beside it turned to the
+    camera; crease: both, at ``crease_deg`` or more), not hidden by the mesh, and each one's edge
+    direction in 3D: ([P x 3], [P x 3])."""
+    mesh = obj.mesh
+    ev, ef, angle = edges
+    vc = pose.apply(mesh.vertices)
+    tri = vc[mesh.faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    front = np.einsum("fi,fi->f", normal, tri[:, 0]) < 0
+    f0 = front[ef[:, 0]]
+    f1 = np.where(ef[:, 1] >= 0, front[ef[:, 1]], False)
+    seen = (f0 != f1) | (f0 & f1 & (angle >= cfg.crease_deg))
+    a, b = mesh.vertices[ev[seen, 0]], mesh.vertices[ev[seen, 1]]
+    za, zb = vc[ev[seen, 0], 2], vc[ev[seen, 1], 2]
+    ok = (za > 1e-3) & (zb > 1e-3)
+    a, b, za, zb = a[ok], b[ok], za[ok], zb[ok]
+    if not len(a):
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    f = camera.K[0, 0]
+    length_px = f * np.linalg.norm(a - b, axis=1) / np.minimum(za, zb)
+    counts = np.clip((length_px / cfg.spacing_px).astype(int), 2, 200)
+    pts, dirs = [], []
+    for ai, bi, k in zip(a, b, counts):
+        s = (np.arange(k) + 0.5) / k
+        pts.append(ai + s[:, None] * (bi - ai))
+        dirs.append(np.repeat((bi - ai)[None], k, 0))
+    pts, dirs = np.concatenate(pts), np.concatenate(dirs)
+    return _unhidden(obj, camera, pose, pts, dirs)
+
+
+def _unhidden(obj, camera, pose, pts, dirs):
+    """The samples the mesh itself does not hide (depth test on a render at most 320 px wide)."""
+    scale = min(1.0, 320.0 / max(camera.width, camera.height))
+    K = camera.K.copy()
+    K[:2] *= scale
+    small = Camera(K, max(1, int(camera.width * scale)), max(1, int(camera.height * scale)))
+    _, _, depth = rasterise(obj.mesh, small, pose)
+    pc = pose.apply(pts)
+    uv = pc[:, :2] / pc[:, 2:3] * K[[0, 1], [0, 1]] + K[:2, 2]
+    x = np.clip(np.round(uv[:, 0]).astype(int), 0, small.width - 1)
+    y = np.clip(np.round(uv[:, 1]).astype(int), 0, small.height - 1)
+    near = depth.copy()
+    near[~np.isfinite(near)] = np.inf
+    near = cv2.dilate(near, np.ones((3, 3), np.uint8))   # the farthest depth around: lenient at the outline
+    tol = 0.02 * max(float(np.ptp(obj.mesh.vertices, axis=0).max()), 1e-6)
+    keep = pc[:, 2] <= near[y, x] + tol
+    return pts[keep], dirs[keep]
+
+
+def _project(K, R, t, pts):
+    pc = pts @ R.T + t
+    z = pc[:, 2]
+    uv = pc[:, :2] / z[:, None] * K[[0, 1], [0, 1]] + K[:2, 2]
+    return uv, pc
+
+
+def _search(gx, gy, uv, normal, reach: float, min_gradient: float) -> np.ndarray:
+    """For each point, the offsets along its normal (px, up to 3, strongest first; NaN: none) of the
+    local maxima of the image gradient across it within ``reach``."""
+    k = np.arange(-np.ceil(reach), np.ceil(reach) + 1, dtype=np.float32)
+    xs = (uv[:, 0:1] + k[None] * normal[:, 0:1]).astype(np.float32)
+    ys = (uv[:, 1:2] + k[None] * normal[:, 1:2]).astype(np.float32)
+    g = np.abs(cv2.remap(gx, xs, ys, cv2.INTER_LINEAR) * normal[:, 0:1]
+               + cv2.remap(gy, xs, ys, cv2.INTER_LINEAR) * normal[:, 1:2])
+    peak = np.zeros_like(g, bool)
+    peak[:, 1:-1] = (g[:, 1:-1] >= g[:, :-2]) & (g[:, 1:-1] > g[:, 2:]) & (g[:, 1:-1] >= min_gradient)
+    score = np.where(peak, g, -1.0)
+    order = np.argsort(-score, axis=1)[:, :3]
+    best = np.take_along_axis(score, order, 1)
+    # a peak's sub-pixel place: the parabola through it and its neighbours
+    left = np.take_along_axis(g, np.clip(order - 1, 0, g.shape[1] - 1), 1)
+    mid = np.take_along_axis(g, order, 1)
+    right = np.take_along_axis(g, np.clip(order + 1, 0, g.shape[1] - 1), 1)
+    denom = left - 2 * mid + right
+    sub = np.where(np.abs(denom) > 1e-6, 0.5 * (left - right) / np.where(denom == 0, 1, denom), 0.0)
+    off = k[order] + np.clip(sub, -0.5, 0.5)
+    return np.where(best > 0, off, np.nan)
+
+
+def edge_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, cfg: EdgeConfig = EdgeConfig(),
+                edges=None) -> EdgeFit:
+    """``pose`` polished on ``image``'s edges (RGB or gray, undistorted to ``camera``); ``edges``:
+    ``mesh_edges(obj.mesh)`` where the caller keeps it. The pose is ``pose`` itself where the fit
+    does not stand (see ``EdgeConfig``)."""
+    edges = mesh_edges(obj.mesh) if edges is None else edges
+    pts, dirs = _samples(obj, camera, pose, cfg, edges)
+    if len(pts) < cfg.min_points:
+        return EdgeFit(pose, 0, len(pts))
+    K = camera.K
+    uv0, _ = _project(K, pose.R, pose.t, pts)
+    margin = cfg.search_px + 4
+    x0, y0 = np.maximum(np.floor(uv0.min(0) - margin).astype(int), 0)
+    x1, y1 = np.minimum(np.ceil(uv0.max(0) + margin).astype(int) + 1, [camera.width, camera.height])
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        return EdgeFit(pose, 0, len(pts))
+    gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    roi = cv2.GaussianBlur(gray[y0:y1, x0:x1].astype(np.float32), (0, 0), 1.0)
+    gx = cv2.Sobel(roi, cv2.CV_32F, 1, 0, ksize=3) / 8   # gray levels per px
+    gy = cv2.Sobel(roi, cv2.CV_32F, 0, 1, ksize=3) / 8
+    R, t = pose.R.copy(), pose.t.copy()
+    fx, fy = K[0, 0], K[1, 1]
+    for r in range(cfg.rounds):
+        reach = max(cfg.search_px / 2**r, 2.0)
+        uv, _ = _project(K, R, t, pts)
+        tip, _ = _project(K, R, t, pts + 1e-3 * dirs / (np.linalg.norm(dirs, axis=1, keepdims=True) + 1e-12))
+        d = tip - uv
+        normal = np.stack([-d[:, 1], d[:, 0]], 1) / (np.linalg.norm(d, axis=1, keepdims=True) + 1e-12)
+        found = uv[:, None, :] + _search(gx, gy, uv - [x0, y0], normal, reach, cfg.min_gradient)[..., None] \
+            * normal[:, None, :]                                            # [P x 3 x 2], NaN: none
+        for _ in range(cfg.steps):
+            uv, pc = _project(K, R, t, pts)
+            dist = np.einsum("pkc,pc->pk", found - uv[:, None, :], normal)  # along the normal, per candidate
+            pick = np.nanargmin(np.where(np.isnan(dist), np.inf, np.abs(dist)), axis=1)
+            res = dist[np.arange(len(pts)), pick]
+            ok = np.isfinite(res)
+            if ok.sum() < cfg.min_points:
+                return EdgeFit(pose, 0, len(pts))
+            res, n, p = res[ok], normal[ok], pc[ok]
+            scale = max(1.4826 * np.median(np.abs(res)), 0.5)
+            u = res / (4.685 * scale)
+            w = np.where(np.abs(u) < 1, (1 - u**2) ** 2, 0.0)
+            z = p[:, 2]
+            # d(uv)/d(camera point), then d(camera point)/d(rotation, translation) for a turn about the camera
+            du = np.stack([fx / z, np.zeros_like(z), -fx * p[:, 0] / z**2], 1)
+            dv = np.stack([np.zeros_like(z), fy / z, -fy * p[:, 1] / z**2], 1)
+            dn = n[:, 0:1] * du + n[:, 1:2] * dv                            # [P x 3]
+            J = np.concatenate([np.cross(p, dn), dn], 1)                    # d(n . uv)/d(omega, v)
+            H = J.T @ (w[:, None] * J) + 1e-6 * np.eye(6)
+            delta = np.linalg.solve(H, J.T @ (w * res))
+            dR = cv2.Rodrigues(delta[:3])[0]
+            R, t = dR @ R, dR @ t + delta[3:]
+    uv, _ = _project(K, R, t, pts)
+    polished = Pose(R, t)
+    dist = np.einsum("pkc,pc->pk", found - uv[:, None, :], normal)
+    used = int((np.nanmin(np.where(np.isnan(dist), np.inf, np.abs(dist)), axis=1) < 2.0).sum())
+    if used < cfg.min_points or rotation_deg(R, pose.R) > cfg.max_turn_deg:
+        return EdgeFit(pose, used, len(pts))
+    return EdgeFit(polished, used, len(pts))

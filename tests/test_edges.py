@@ -1,0 +1,69 @@
+"""The edge polish (``pose/edges.py``): a pose a few degrees off is brought back onto the image's
+edges along the mesh; a fit that would turn too far, or an image without edges, leaves the pose."""
+
+import numpy as np
+import pytest
+
+from oovpipe.errors import UserError
+from oovpipe.geometry import Camera, Pose, rotation_deg
+from oovpipe.objects import load_object
+from oovpipe.pose.edges import EdgeConfig, edge_polish, mesh_edges
+from oovpipe.synth.render import render
+
+
+def _scene():
+    obj = load_object("cube")
+    camera = Camera.from_fov(320, 240, 60)
+    centre = obj.mesh.vertices.mean(0)
+    pose = Pose.look_at(centre + [0.25, -0.3, 0.22], centre)
+    image = render(obj, camera, pose, np.random.default_rng(0), background=np.full((240, 320, 3), 200, np.uint8)).image
+    return obj, camera, pose, image
+
+
+def _turned(obj, pose, deg, shift):
+    w = np.array([0.3, -0.8, 0.5])
+    R = Pose.from_rotvec(np.radians(deg) * w / np.linalg.norm(w), np.zeros(3)).R
+    c = pose.apply(obj.mesh.vertices.mean(0)[None])[0]
+    return Pose(R @ pose.R, R @ (pose.t - c) + c + shift)
+
+
+def test_a_pose_degrees_off_comes_back_onto_the_edges():
+    obj, camera, truth, image = _scene()
+    start = _turned(obj, truth, 5.0, [0.002, -0.001, 0.003])
+    fit = edge_polish(image, camera, obj, start)
+    assert fit.used >= 16 and fit.pose is not start
+    assert rotation_deg(fit.pose.R, truth.R) < 0.7, rotation_deg(fit.pose.R, truth.R)
+    assert np.linalg.norm(fit.pose.t - truth.t) < 0.002
+    # a textured mesh repeats its vertices along the seams: the same edges all the same
+    edges, faces, angle = mesh_edges(obj.mesh)
+    assert len(edges) == 18 and (angle >= 30).sum() == 12
+
+
+def test_no_edges_or_too_far_a_turn_leaves_the_pose():
+    obj, camera, truth, image = _scene()
+    start = _turned(obj, truth, 5.0, [0, 0, 0])
+    blank = edge_polish(np.full_like(image, 200), camera, obj, start)
+    assert blank.pose is start and blank.used == 0
+    assert edge_polish(image, camera, obj, start, EdgeConfig(max_turn_deg=1.0)).pose is start
+
+
+def test_the_object_asks_for_the_edge_step(tmp_path):
+    from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
+
+    cube = load_object("cube")
+    assert cube.edges and not load_object("chair").edges
+    pf = ParticleFilter(ParticleConfig(particles=10))
+    pf.reset(Camera.from_fov(320, 240), cube, None)
+    assert [s.name for s in pf.steps][-1] == "edges"
+    pf = ParticleFilter(ParticleConfig(particles=10, edges=False))
+    pf.reset(Camera.from_fov(320, 240), cube, None)
+    assert "edges" not in [s.name for s in pf.steps]
+    text = (tmp_path / "c.toml")
+    base = "name = \"box\"\n[keypoints]\nnames = [\"a\", \"b\", \"c\", \"d\"]\n" \
+           "points = [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]]\n[[parts]]\nname = \"b\"\n" \
+           "center = [0.05, 0.05, 0.05]\nsize = [0.1, 0.1, 0.1]\n"
+    text.write_text(base + "[tracking]\nedges = true\n")
+    assert load_object(str(text)).edges
+    text.write_text(base + "[tracking]\nedges = 1\n")
+    with pytest.raises(UserError, match="tracking.edges"):
+        load_object(str(text))
