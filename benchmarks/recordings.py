@@ -1,0 +1,55 @@
+"""Frames/s of ``track`` (the default command, through the CLI) on each given recording beside the
+shipped chair recording, in turn on the same load, best of ``--passes``; printed as JSON with each
+recording's frame rate over the chair's (e.g. a real recording made by ``record --images ...
+--poses ...``, whose frame rate the issue asks to be at least half the chair's).
+
+    python benchmarks/recordings.py runs/cube/cube.mcap [MORE.mcap ...] [--passes 2] [--set NAME=VALUE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def timed(rec: Path, out: Path, settings: list[str]) -> dict:
+    args = ["track", str(rec), "--no-log", "--seed", "0", "--summary-json", str(out)]
+    for s in settings:
+        args += ["--set", s]
+    r = subprocess.run([sys.executable, "-m", "oovpipe", *args], capture_output=True, text=True, cwd=ROOT)
+    if r.returncode != 0:
+        sys.exit(f"oovpipe {' '.join(args)} failed:\n{r.stderr[-2000:]}")
+    s = json.loads(out.read_text())
+    ms = s["ms_per_frame"]
+    return {"frames": s["all"]["frames"], "tracked": s["all"].get("tracked"), "fps": round(1000 / ms["frame"], 2),
+            **{f"ms_{k}": round(v, 2) for k, v in ms.items() if k in ("heatmaps", "pose", "frame")}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("recordings", nargs="+", type=Path)
+    ap.add_argument("--passes", type=int, default=2)
+    ap.add_argument("--set", dest="settings", action="append", default=[], help="passed to track for the recordings")
+    a = ap.parse_args()
+    out = Path(tempfile.mkdtemp(prefix="oovpipe-recordings-")) / "summary.json"
+    flows = {"chair": (ROOT / "recordings" / "chair.mcap", [])} | {str(r): (r.resolve(), a.settings) for r in a.recordings}
+    runs: dict = {name: [] for name in flows}
+    for _ in range(a.passes):
+        for name, (rec, settings) in flows.items():
+            runs[name].append(timed(rec, out, settings))
+    best = {name: min(rs, key=lambda r: r["ms_frame"]) for name, rs in runs.items()}
+    report = {"machine": os.uname().machine, "cpus": os.cpu_count(), "load": os.getloadavg()[0], "flows": best,
+              "fps_over_chair": {name: round(b["fps"] / best["chair"]["fps"], 3) for name, b in best.items()
+                                 if name != "chair"}}
+    print(json.dumps(report, indent=1))
+
+
+if __name__ == "__main__":
+    main()
