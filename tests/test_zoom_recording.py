@@ -92,3 +92,23 @@ def test_compare_takes_a_recording_with_poses(chair_rec, tmp_path):
     rows = res["models"]["s0.5"]["rows"]
     assert np.nanmedian([row["rot_deg"] for row in rows]) < 8 and np.nanmedian([row["trans_pct"] for row in rows]) < 7
     assert "oracle_s0.5" in r.stdout
+
+
+def test_compare_on_some_frames_of_a_recording(chair_rec, tmp_path):
+    """``--frames`` cuts the views from those frames alone (frames held apart from a training);
+    a frame without a pose, or ``--frames`` without a recording, is one line."""
+    from oovpipe.evaluate.compare import CompareConfig, photo_views
+
+    obj = load_object("chair")
+    views = {}
+    for frames in ((0, 1), None):
+        cfg = CompareConfig(models=(), object="chair", views=14, photos=chair_rec, frames=frames, out=tmp_path)
+        views[frames] = photo_views(cfg, obj, 128)
+    assert views[(0, 1)][1] != views[None][1]                 # a cache of its own
+    tv_two, tv_all = views[(0, 1)][0], views[None][0]
+    assert len(tv_two.images) == len(tv_all.images) == 14
+    assert not np.array_equal(tv_two.images, tv_all.images)
+    r = oovpipe("compare", "s0.5", "--photos", chair_rec, "--frames", "7", "--views", 14, "--out", tmp_path / "c")
+    assert_one_line(r, "7")
+    r = oovpipe("compare", "s0.5", "--frames", "0-1", "--views", 14, "--out", tmp_path / "d")
+    assert_one_line(r, "--frames")

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from oovpipe.commands.common import ModelDirs, Tracker, progress
+from oovpipe.commands.common import ModelDirs, Tracker, parse_frames, progress
 from oovpipe.errors import UserError
 
 
@@ -105,6 +105,8 @@ def compare(
     calib: Annotated[Path | None, typer.Option(help="With --photos: the calibration of their camera.")] = None,
     polish: Annotated[bool, typer.Option(help="Also a row per model with each pose polished on the corners of a "
                                               "chessboard target in the view (MODEL+corners).")] = False,
+    frames: Annotated[str | None, typer.Option(help="With a --photos recording: only these frames, e.g. 80-109 "
+                                                    "[default: every frame with a pose].")] = None,
     models: ModelDirs = None,
 ) -> None:
     """The paper's pose-recovery experiment: per visibility bin, median reprojection, translation
@@ -130,7 +132,7 @@ def compare(
     out = out or Path("runs") / f"compare-{object}-{tracker.value}{'-photos' if photos else ''}"
     cfg = CompareConfig(models=tuple(model_names), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
                         references=references, threads=threads, photos=photos, calib=calib, polish=polish,
-                        model_dirs=tuple(models or ()))
+                        model_dirs=tuple(models or ()), frames=_frames(frames, photos))
     t0 = time.time()
     try:
         with progress() as bar:
@@ -171,3 +173,14 @@ def compare(
     con.print(t)
     con.print(f"{len(res['models'])} rows x {res['views']} views in {time.time() - t0:.0f} s; wrote {out / 'results.json'} and "
               f"{out / 'plot.png'}")
+
+
+def _frames(spec: str | None, photos: Path | None) -> tuple[int, ...] | None:
+    """``--frames`` as sorted indices; refused without a recording to take them from."""
+    if spec is not None and (photos is None or photos.suffix.lower() != ".mcap"):
+        raise UserError("--frames picks frames of a recording: give --photos REC.mcap with it")
+    try:
+        picked = parse_frames(spec)
+    except typer.BadParameter as e:
+        raise UserError(str(e)) from None
+    return None if picked is None else tuple(sorted(picked))

@@ -46,6 +46,7 @@ class CompareConfig:
     photos: Path | None = None       # labelled real photos (a target's folder or a COCO JSON) instead of renders
     calib: Path | None = None        # their camera's calibration
     polish: bool = False             # also each model polished on a target's corners in the view
+    frames: tuple[int, ...] | None = None   # with a recording as ``photos``: only these frames (None: each with a pose)
 
 
 def prior_pose(obj: ObjectModel) -> Pose:
@@ -149,11 +150,13 @@ def photo_views(cfg: CompareConfig, obj: ObjectModel, N: int, progress=None) -> 
     for f in files:
         st = f.stat()
         h.update(f"{f.name}-{st.st_size}-{int(st.st_mtime)}".encode())
+    if cfg.frames is not None:
+        h.update(repr(sorted(cfg.frames)).encode())
     vpath = cfg.out / f"views-photos-{obj.name}-{cfg.views}-{cfg.seed}-N{N}-{h.hexdigest()[:8]}.npz"
     if vpath.exists():
         return ViewSet.load(vpath), vpath.name
     if recording:
-        photos, camera = recording_photos(src, obj, camera=camera)
+        photos, camera = recording_photos(src, obj, cfg.frames, camera=camera)
     else:
         photos = load_photos(src, camera, obj)
     tv = make_photo_views(photos, camera, obj, cfg.views, N, cfg.seed, progress)
