@@ -216,12 +216,15 @@ cube-recording:
     test -d {{visp}} || (apt-get update -q && apt-get install -y -q visp-images-data)
     {{bin}}oovpipe record --images {{visp}}/cube --calib {{visp}}/cube.xml --poses ../shared/data/visp-cube/reference_0-109.txt --object cube --out runs/cube/cube.mcap
     {{bin}}oovpipe label --from-poses runs/cube/cube.mcap --frames 0-79 --out runs/cube/labels-0-79.json
+    {{bin}}oovpipe label --from-poses runs/cube/cube.mcap --frames 80-109 --out runs/cube/labels-80-109.json
 
-# Issue 29 item 4 (b), the paper's way: train-cube-synth's s0.5 fine-tuned on the labelled real
-# frames 0-79 (the same turns, zooms and crops as the synthetic views), 1 thread, 26 min; frames
+# Issue 29 item 4 (b), the paper's way: train-cube-synth's s0.5 and s1 fine-tuned on the labelled
+# real frames 0-79 (the same turns, zooms and crops as the synthetic views), 1 thread; frames
 # 80-109 stay apart (python scripts/cube_heldout.py MODEL tracks them from frame 80's pose). The
-# shipped models/cube_s0.5.onnx is this run's (started from train-cube-synth's export of the same
-# weights as checkpoints/cube_s0.5.pt); run it once, after train-cube-synth.
+# shipped models/cube_s0.5.onnx and cube_s1.onnx are these runs' (each started from
+# train-cube-synth's export of the same weights as its checkpoint); run it once, after train-cube-synth.
 train-cube-real: cube-recording
     {{bin}}oovpipe train cube --s 0.5 --data runs/cube/labels-0-79.json --init-from checkpoints/cube_s0.5.pt --steps 1500 --lr 1e-3 --threads 1 --val-every 250 --out checkpoints/cube_s0.5_real.pt
     {{bin}}oovpipe export checkpoints/cube_s0.5_real.pt models/cube_s0.5.onnx --recipe train-cube-real
+    {{bin}}oovpipe train cube --s 1 --data runs/cube/labels-0-79.json --init-from checkpoints/cube_s1.pt --steps 1500 --lr 1e-3 --threads 1 --val-every 250 --out checkpoints/cube_s1_real.pt
+    {{bin}}oovpipe export checkpoints/cube_s1_real.pt models/cube_s1.onnx --recipe train-cube-real
