@@ -22,7 +22,9 @@ class EdgeConfig:
     """The search: ``search_px`` each side of a sampled point at the first round, halved each round
     down to 2 px; points every ``spacing_px`` along a projected edge; an image edge counts from
     ``min_gradient`` gray levels per px across it. The result stands on ``min_points`` samples within
-    2 px of an edge and a turn of at most ``max_turn_deg``; else the polish does not run."""
+    2 px of an edge and a turn of at most ``max_turn_deg``; else the polish does not run. The
+    filter's step also keeps its estimate where the heatmaps hold the polished pose less than
+    ``keep_score`` times as well (edges fit a symmetric object turned as well as the right way)."""
 
     search_px: float = 10.0
     spacing_px: float = 5.0
@@ -32,6 +34,7 @@ class EdgeConfig:
     crease_deg: float = 30.0     # mesh edges between faces this far apart count as creases
     min_points: int = 16
     max_turn_deg: float = 10.0
+    keep_score: float = 0.8
 
 
 @dataclass(frozen=True)

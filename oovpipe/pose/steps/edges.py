@@ -21,4 +21,6 @@ class EdgePolish:
         if self._edges[0] is not mesh:
             self._edges = (mesh, mesh_edges(mesh))
         fit = edge_polish(ctx.frame.image, filt.camera, filt.obj, pose, filt.cfg.edge, self._edges[1])
-        return None if fit.pose is pose else fit.pose
+        if fit.pose is pose or filt.score(ctx.heat, fit.pose) < filt.cfg.edge.keep_score * filt.score(ctx.heat, pose):
+            return None
+        return fit.pose
