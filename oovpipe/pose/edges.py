@@ -22,15 +22,18 @@ class EdgeConfig:
     """The search: ``search_px`` each side of a sampled point at the first round, halved each round
     down to 2 px; points every ``spacing_px`` along a projected edge; an image edge counts from
     ``min_gradient`` gray levels per px across it. The result stands on ``min_points`` samples within
-    2 px of an edge and a turn of at most ``max_turn_deg``; else the polish does not run. The
+    2 px of an edge and a turn of at most ``max_turn_deg``; else the polish does not run. Every
+    length is in px of the image scaled down until the object's part in view spans ``work_px``
+    (a close-up's edges are as wide as its blur: there they are sharp again). The
     filter's step also keeps its estimate where the heatmaps hold the polished pose less than
     ``keep_score`` times as well (edges fit a symmetric object turned as well as the right way)."""
 
     search_px: float = 10.0
+    work_px: float = 200.0       # the search runs on the image scaled so the object spans at most this many px
     spacing_px: float = 5.0
     rounds: int = 4
     steps: int = 3               # Gauss-Newton steps per round
-    min_gradient: float = 12.0
+    min_gradient: float = 5.0
     crease_deg: float = 30.0     # mesh edges between faces this far apart count as creases
     min_points: int = 16
     max_turn_deg: float = 10.0
@@ -147,12 +150,32 @@ def _search(gx, gy, uv, normal, reach: float, min_gradient: float) -> np.ndarray
     return np.where(best > 0, off, np.nan)
 
 
+def _working_scale(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, work_px: float):
+    """``image`` and ``camera`` scaled down so that the object's projection, clipped to the image,
+    spans at most ``work_px`` (the same pose holds in both)."""
+    pc = pose.apply(obj.mesh.vertices)
+    if (pc[:, 2] <= 1e-3).any():
+        return image, camera
+    uv = pc[:, :2] / pc[:, 2:3] * camera.K[[0, 1], [0, 1]] + camera.K[:2, 2]
+    lo = np.clip(uv.min(0), 0, [camera.width, camera.height])
+    hi = np.clip(uv.max(0), 0, [camera.width, camera.height])
+    scale = work_px / max(float((hi - lo).max()), 1.0)
+    if scale >= 1:
+        return image, camera
+    small = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    K = camera.K.copy()
+    K[:2, :2] *= scale
+    K[:2, 2] = scale * (K[:2, 2] + 0.5) - 0.5     # pixel centres stay pixel centres
+    return small, Camera(K, small.shape[1], small.shape[0])
+
+
 def edge_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, cfg: EdgeConfig = EdgeConfig(),
                 edges=None) -> EdgeFit:
     """``pose`` polished on ``image``'s edges (RGB or gray, undistorted to ``camera``); ``edges``:
     ``mesh_edges(obj.mesh)`` where the caller keeps it. The pose is ``pose`` itself where the fit
     does not stand (see ``EdgeConfig``)."""
     edges = mesh_edges(obj.mesh) if edges is None else edges
+    image, camera = _working_scale(image, camera, obj, pose, cfg.work_px)
     pts, dirs = _samples(obj, camera, pose, cfg, edges)
     if len(pts) < cfg.min_points:
         return EdgeFit(pose, 0, len(pts))
