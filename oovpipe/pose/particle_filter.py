@@ -23,12 +23,13 @@ from oovpipe.geometry import (
 )
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
+from oovpipe.pose.appearance import appearance_scores
 from oovpipe.pose.base import Diagnostics, Estimate, Particles, Step
 from oovpipe.pose.optimiser import OptimiserConfig
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
 from oovpipe.pose.steps import FrameContext, steps_for
 from oovpipe.pose.steps.polish import Polish, polish_by_shape
-from oovpipe.pose.symmetry import appearance_match, symmetrized
+from oovpipe.pose.symmetry import symmetrized
 from oovpipe.pose.target import MIN_CORNERS
 
 WEIGHTINGS = ("sum", "loglik")
@@ -167,9 +168,10 @@ class ParticleFilter:
             return None
         if self._score(heat, cand) < max(margin * score, self.cfg.lost_score):
             return None
-        if on_corners_now and pose is not None and (appearance_match(frame.image, self.camera, self.obj, cand)
-                                                    <= appearance_match(frame.image, self.camera, self.obj, pose)):
-            return None
+        if on_corners_now and pose is not None:
+            theirs, mine = appearance_scores(frame.image, self.camera, self.obj, [cand, pose])
+            if theirs <= mine:
+                return None
         self._spread(cand, self.cfg.init_trans, self.cfg.init_rot_deg)
         if self.refine and not on_corners:   # the polish moves the fresh cloud along
             polished = Polish("always")(self, FrameContext(frame, heat, True), cand)

@@ -13,13 +13,13 @@ from __future__ import annotations
 import itertools
 from dataclasses import replace
 
-import cv2
 import numpy as np
 
 from oovpipe.geometry import Camera, Pose, rotation_deg
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.peaks import find_peaks
 from oovpipe.objects import ObjectModel
+from oovpipe.pose.appearance import appearance_scores
 
 NMS_PX = 6   # heatmap px around a pair's first peak that its second peak may not be in
 
@@ -106,56 +106,13 @@ def pose_from_pairs(heat: Heatmaps, camera: Camera, obj: ObjectModel, min_confid
     return best
 
 
-def _render_gray(obj: ObjectModel, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
-    from oovpipe.synth.render import RenderConfig, rasterise, shade
-
-    face, uv, _ = rasterise(obj.mesh, camera, pose)
-    flat = RenderConfig(ambient=(1.0, 1.0), diffuse=(0.0, 0.0), tint=0.0, noise_std=(0.0, 0.0), blur_prob=0.0)
-    rgb = shade(obj.mesh, pose, face, uv, np.zeros((camera.height, camera.width, 3), np.uint8),
-                np.random.default_rng(0), flat)
-    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32), (face >= 0)
-
-
-MATCH_SIDE = 320   # appearance_match compares at most this many pixels along the longer side
-
-
-def _shrink(width: int, height: int) -> tuple[np.ndarray, int, int]:
-    """The 3x3 pixel map (pixel centres kept) that fits ``width`` x ``height`` into ``MATCH_SIDE``, and the new size."""
-    f = min(1.0, MATCH_SIDE / max(width, height))
-    w, h = max(1, round(width * f)), max(1, round(height * f))
-    fx, fy = w / width, h / height
-    return np.array([[fx, 0, (fx - 1) / 2], [0, fy, (fy - 1) / 2], [0, 0, 1.0]]), w, h
-
-
-def appearance_match(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, A: np.ndarray | None = None) -> float:
-    """Normalised cross-correlation of the image's gray values with the object rendered at ``pose``
-    (flat light) over the object's pixels; ``A``: the image is this affine crop of ``camera``'s view.
-    Both at most ``MATCH_SIDE`` px wide: rendering is the cost, and the pattern's squares stay several
-    pixels across."""
-    Sc, cw, ch = _shrink(camera.width, camera.height)
-    ref, mask = _render_gray(obj, Camera(Sc @ camera.K, cw, ch), pose)
-    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32) if image.ndim == 3 else image.astype(np.float32)
-    Si, w, h = _shrink(gray.shape[1], gray.shape[0])
-    if (w, h) != gray.shape[::-1]:
-        gray = cv2.resize(gray, (w, h), interpolation=cv2.INTER_AREA)
-    if A is not None or (w, h) != (cw, ch):
-        # small camera px -> full camera px -> (A) image px -> small image px
-        M = Si @ (np.vstack([A, [0, 0, 1]]) if A is not None else np.eye(3)) @ np.linalg.inv(Sc)
-        ref = cv2.warpAffine(ref, M[:2], (w, h), flags=cv2.INTER_LINEAR)
-        mask = cv2.warpAffine(mask.astype(np.uint8), M[:2], (w, h), flags=cv2.INTER_NEAREST) > 0
-    if mask.sum() < 16:
-        return 0.0
-    a, b = gray[mask] - gray[mask].mean(), ref[mask] - ref[mask].mean()
-    den = np.sqrt((a * a).sum() * (b * b).sum())
-    return float((a * b).sum() / den) if den > 0 else 0.0
-
-
 def resolve_twin(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, A: np.ndarray | None = None) -> Pose:
     """``pose`` or its twin, whichever the image looks more like; ``pose`` without a symmetry."""
     if obj.symmetry is None or pose is None:
         return pose
     other = twin(pose, obj)
-    return other if appearance_match(image, camera, obj, other, A) > appearance_match(image, camera, obj, pose, A) else pose
+    mine, its = appearance_scores(image, camera, obj, [pose, other], A)
+    return other if its > mine else pose
 
 
 def nearer(pose: Pose, obj: ObjectModel, ref: Pose) -> Pose:

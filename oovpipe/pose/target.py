@@ -12,6 +12,7 @@ import numpy as np
 
 from oovpipe.geometry import Camera, Pose, apply_affine, invert_affine, project
 from oovpipe.objects import ObjectModel
+from oovpipe.pose.appearance import appearance_scores
 from oovpipe.pose.solvers import other_tilts, solve_pnp
 
 CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
@@ -25,7 +26,7 @@ def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
     its crop by the affine ``A``), how many corners it rests on (``_resting``)); (``pose``, 0)
     when the object has no target or too few corners are found. Its twin is polished too, and of
     the result, its twin and both shifted by a square (which rest on the same corners) the pixels
-    pick one (``appearance_match``)."""
+    pick one (``pose.appearance``)."""
     if pose is None or obj.target_corners is None:
         return pose, 0
     tries = [pose] + other_tilts(camera, obj, pose)   # a board's tilt is what nine peaks fix worst
@@ -39,13 +40,13 @@ def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
     if used < MIN_CORNERS:
         return pose, 0
     # the grid shifted by a square, and the twin, rest on the same corners: the pixels decide
-    from oovpipe.pose.symmetry import appearance_match, twin
+    from oovpipe.pose.symmetry import twin
 
     q = obj.target_square
     cands = [best.compose(Pose(np.eye(3), np.array([dx * q, dy * q, 0.0]))) for dx in (-1, 0, 1) for dy in (-1, 0, 1)]
     if obj.symmetry is not None:
         cands += [twin(c, obj) for c in cands]
-    best = max(cands, key=lambda c: appearance_match(image, camera, obj, c, A))
+    best = cands[int(np.argmax(appearance_scores(image, camera, obj, cands, A)))]
     return best, _resting(used, inside)
 
 
