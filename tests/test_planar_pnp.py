@@ -139,3 +139,26 @@ def test_pnp_stage_tracks_the_plate(plate):
         est = stage(Frame(i, 0, img, cam, gt), oracle(Frame(i, 0, img, cam, gt)))
         e = pose_error(est.pose, gt, cam, plate.keypoints)
         assert e.rot_deg < 1 and e.trans_pct < 1, (i, e)
+
+
+def test_the_ransac_memo_gives_the_same_pose_as_without_it():
+    """``pose_from_pairs`` shares the samples' poses between the labellings it tries: a memo filled
+    by other calls must not change a call's answer."""
+    from oovpipe.pose.solvers import solve_pnp_ransac
+
+    rng = np.random.default_rng(3)
+    K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+    pts3 = np.c_[rng.uniform(-0.1, 0.1, (9, 2)), np.zeros(9)]
+    R = cv2.Rodrigues(np.array([0.3, -0.2, 0.1]))[0]
+    t = np.array([0.01, -0.02, 0.5])
+    pc = pts3 @ R.T + t
+    pts2 = pc[:, :2] / pc[:, 2:] * 500 + [320, 240] + rng.normal(0, 0.3, (9, 2))
+    pts2[2] += 40.0   # an outlier
+    memo: dict = {}
+    swapped = pts3[[8, 0, 4, 2, 1, 6, 5, 3, 7]]   # another labelling fills the memo first
+    solve_pnp_ransac(swapped, pts2, K, 2.0, iterations=50, memo=memo)
+    with_memo = solve_pnp_ransac(pts3, pts2, K, 2.0, iterations=50, memo=memo)
+    alone = solve_pnp_ransac(pts3, pts2, K, 2.0, iterations=50)
+    assert memo and with_memo is not None and alone is not None
+    assert np.allclose(with_memo[0].R, alone[0].R) and np.allclose(with_memo[0].t, alone[0].t)
+    assert list(with_memo[1]) == list(alone[1]) and 2 not in alone[1]

@@ -46,10 +46,12 @@ def pose_from_heatmaps(heat: Heatmaps, camera: Camera, obj: ObjectModel, cfg: Pn
     frame_px_per_heat_px = 1.0 / (heat.s * abs(heat.A[0, 0]) * heat.M / heat.N)
     if obj.symmetry is not None:
         # a keypoint's peak may be its twin's: the pairs' peaks either way, then the twin by the image
+        memo: dict = {}   # the ways share most of their RANSAC samples
+
         def solve(p3, p2):
             found = solve_pnp_ransac(p3, p2, camera.K, cfg.ransac_px * frame_px_per_heat_px, front=obj.keypoints,
                                      min_inliers=cfg.min_inliers, tie_px=cfg.ambiguous_px * frame_px_per_heat_px,
-                                     iterations=50)
+                                     iterations=50, memo=memo)
             return None if found is None else found[0]
 
         pose = pose_from_pairs(heat, camera, obj, cfg.min_confidence, solve)

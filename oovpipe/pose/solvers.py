@@ -11,6 +11,7 @@ allows, and ``choose_planar`` picks one.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from itertools import combinations
 from math import comb
 
@@ -41,6 +42,14 @@ def _residuals(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, R: np.ndarray,
     return np.linalg.norm(uv - pts2, axis=1), z
 
 
+def _residuals_batch(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray):
+    """``_residuals`` of several poses at once, R [m x 3 x 3], t [m x 3]: errors and depths [m x n]."""
+    pc = pts3 @ R.transpose(0, 2, 1) + t[:, None, :]
+    z = pc[..., 2]
+    uv = pc[..., :2] / np.maximum(z, 1e-9)[..., None] @ K[:2, :2].T + K[:2, 2]
+    return np.linalg.norm(uv - pts2, axis=2), z
+
+
 def plane_frame(pts3: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], float]:
     """((R_pl, c), tol): ``(p - c) @ R_pl.T`` puts coplanar points [n x 3] in their own plane
     z = 0 (c their centroid; R_pl's rows: the plane's two main axes and its normal,
@@ -53,15 +62,17 @@ def plane_frame(pts3: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], float]
     return (Vt, c), 1e-3 * float(np.ptp((pts3 - c) @ Vt.T, axis=0).max())
 
 
-def _rms(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(_residuals(pts3, pts2, K, R, t)[0] ** 2)))
+@lru_cache(maxsize=64)
+def _pair_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.triu_indices(n, 1)``, made once per n (the RANSAC asks for n = 4 thousands of times)."""
+    return np.triu_indices(n, 1)
 
 
 def _on_one_line(local2: np.ndarray, tol: float) -> np.ndarray | None:
     """The indices of the points [n x 2] that lie (within ``tol``) on a line holding all but at
     most one of them, or None: without four points of which no three are collinear a plane's
     homography, and so IPPE, is undetermined."""
-    i, j = np.triu_indices(len(local2), 1)
+    i, j = _pair_indices(len(local2))
     d = local2[j] - local2[i]                                        # [pairs x 2]
     norm = np.hypot(d[:, 0], d[:, 1])
     rel = local2[None, :, :] - local2[i][:, None, :]                 # [pairs x n x 2]
@@ -87,7 +98,7 @@ def _planar_poses(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, plane: tupl
     if line is None:
         flags, use = cv2.SOLVEPNP_IPPE, np.arange(len(pts3))
     elif len(line) < len(pts3):
-        off = np.setdiff1d(np.arange(len(pts3)), line)[0]
+        off = next(k for k in range(len(pts3)) if k not in line)
         # OpenCV solves the first three (a triangle, not flat) and keeps the poses the fourth allows
         flags, use = cv2.SOLVEPNP_AP3P, np.array([line[0], line[-1], off, line[1]])
     else:
@@ -101,9 +112,12 @@ def _planar_poses(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, plane: tupl
         r, t = rvecs[i].ravel(), tvecs[i].ravel()
         if np.isfinite(r).all() and np.isfinite(t).all():
             R = cv2.Rodrigues(r)[0] @ R_pl   # camera <- plane <- object
-            t = t - R @ c
-            out.append((R, t, _rms(pts3, pts2, K, R, t)))
-    return sorted(out, key=lambda s: s[2])
+            out.append((R, t - R @ c))
+    if not out:
+        return []
+    err = _residuals_batch(pts3, pts2, K, np.stack([R for R, _ in out]), np.stack([t for _, t in out]))[0]
+    rms = np.sqrt(np.mean(err**2, axis=1))
+    return sorted(((R, t, float(e)) for (R, t), e in zip(out, rms)), key=lambda s: s[2])
 
 
 def choose_planar(solutions: list[tuple[np.ndarray, np.ndarray, float]], front: np.ndarray,
@@ -121,37 +135,53 @@ def choose_planar(solutions: list[tuple[np.ndarray, np.ndarray, float]], front: 
     return best[0], best[1]
 
 
+@lru_cache(maxsize=64)
+def _samples(n: int, iterations: int) -> tuple[np.ndarray, ...]:
+    """The planar RANSAC's 4-point samples of n points: every one when there are at most
+    ``iterations``, else that many drawn from a fixed seed (the same peaks give the same pose)."""
+    if comb(n, 4) <= iterations:
+        return tuple(np.array(c) for c in combinations(range(n), 4))
+    rng = np.random.default_rng(0)
+    return tuple(rng.choice(n, 4, replace=False) for _ in range(iterations))
+
+
 def _planar_ransac(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, thr: float, tie_px: float,
-                   front: np.ndarray, prefer: Pose | None, iterations: int, min_inliers: int):
+                   front: np.ndarray, prefer: Pose | None, iterations: int, min_inliers: int,
+                   memo: dict | None = None):
     """The plane's poses from all points, then (unless one of them has every point as an inlier)
     from 4-point samples (every one when there are at most ``iterations``, else that many at
     random); the pose with the most inliers (then the least truncated error) is refitted on its
     inliers and one of the refit's poses chosen (``choose_planar``). Returns (R, t, inlier
-    indices) or None."""
+    indices) or None. ``memo``: the samples' poses by their points, shared by calls on the same
+    points under other labellings (``pose_from_pairs`` tries a pair's two peaks both ways)."""
     n = len(pts3)
     plane, tol = plane_frame(pts3)
-
-    def score(R, t):
-        r, z = _residuals(pts3, pts2, K, R, t)
-        inl = (r < thr) & (z > 0)
-        return inl, (int(inl.sum()), -float(np.minimum(r, thr).sum()))
-
     best_inl, best_key = None, None
-    for R, t, _ in _planar_poses(pts3, pts2, K, plane, tol):  # without outliers that is the answer
-        inl, key = score(R, t)
-        if best_key is None or key > best_key:
-            best_inl, best_key = inl, key
+
+    def consider(poses) -> None:
+        """Keep the first of ``poses`` (R, t, rms) with the most inliers, then the least truncated error."""
+        nonlocal best_inl, best_key
+        if not poses:
+            return
+        r, z = _residuals_batch(pts3, pts2, K, np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses]))
+        inl = (r < thr) & (z > 0)
+        counts, err = inl.sum(1), np.minimum(r, thr).sum(1)
+        for k in range(len(poses)):
+            key = (int(counts[k]), -float(err[k]))
+            if best_key is None or key > best_key:
+                best_inl, best_key = inl[k], key
+
+    consider(_planar_poses(pts3, pts2, K, plane, tol))   # without outliers that is the answer
     if best_key is None or best_key[0] < n:
-        if comb(n, 4) <= iterations:
-            samples = (np.array(c) for c in combinations(range(n), 4))
-        else:
-            rng = np.random.default_rng(0)  # fixed: the same peaks give the same pose
-            samples = (rng.choice(n, 4, replace=False) for _ in range(iterations))
-        for idx in samples:
-            for R, t, _ in _planar_poses(pts3[idx], pts2[idx], K, plane, tol):
-                inl, key = score(R, t)
-                if best_key is None or key > best_key:
-                    best_inl, best_key = inl, key
+        for idx in _samples(n, iterations):
+            p3, p2 = pts3[idx], pts2[idx]
+            key = None if memo is None else (p3.tobytes(), p2.tobytes())
+            poses = memo.get(key) if memo is not None else None
+            if poses is None:
+                poses = _planar_poses(p3, p2, K, plane, tol)
+                if memo is not None:
+                    memo[key] = poses
+            consider(poses)
             if best_key is not None and best_key[0] == n:
                 break
     if best_inl is None or best_inl.sum() < min_inliers:
@@ -166,7 +196,7 @@ def _planar_ransac(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, thr: float
 def solve_pnp_ransac(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, threshold_px: float,
                      guess: Pose | None = None, prefer: Pose | None = None, front: np.ndarray | None = None,
                      min_inliers: int = 4, tie_px: float = 1.0,
-                     iterations: int = 200) -> tuple[Pose, np.ndarray] | None:
+                     iterations: int = 200, memo: dict | None = None) -> tuple[Pose, np.ndarray] | None:
     """Robust PnP of ``pts3`` [n x 3] (object frame) seen at ``pts2`` [n x 2] (pinhole px, intrinsics
     ``K``), refined by LM on the inliers; returns (T_cam_obj, inlier indices) or None.
 
@@ -175,13 +205,15 @@ def solve_pnp_ransac(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, threshol
     :param prefer: planar points: of IPPE's two poses, when their errors are within ``tie_px``,
         the one nearer this (the previous pose); ``guess`` serves when it is not given.
     :param front: object points [m x 3] that must be ahead of the camera (default ``pts3``).
+    :param memo: planar points: the RANSAC samples' poses, shared between calls (``_planar_ransac``).
     """
     pts3, pts2 = np.asarray(pts3, np.float64), np.asarray(pts2, np.float64)
     front = pts3 if front is None else np.asarray(front, np.float64)
     if len(pts3) < max(min_inliers, 4):
         return None
     if is_planar(pts3):
-        found = _planar_ransac(pts3, pts2, K, threshold_px, tie_px, front, prefer or guess, iterations, min_inliers)
+        found = _planar_ransac(pts3, pts2, K, threshold_px, tie_px, front, prefer or guess, iterations, min_inliers,
+                               memo)
         if found is None:
             return None
         R, t, inl = found

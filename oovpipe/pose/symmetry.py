@@ -55,6 +55,12 @@ def symmetry_transform(obj: ObjectModel) -> Pose:
     return Pose(R, cb - R @ ca)
 
 
+def is_rigid(obj: ObjectModel) -> bool:
+    """Whether ``symmetry_transform`` takes every keypoint onto its twin (within 1e-6 of the object's size)."""
+    S = symmetry_transform(obj)
+    return bool(np.abs(S.apply(obj.keypoints) - obj.keypoints[list(obj.symmetry)]).max() <= 1e-6 * obj.diameter)
+
+
 def twin(pose: Pose, obj: ObjectModel) -> Pose:
     """The pose under which keypoint i appears where ``pose`` shows its twin."""
     return pose.compose(symmetry_transform(obj))
@@ -83,7 +89,10 @@ def pose_from_pairs(heat: Heatmaps, camera: Camera, obj: ObjectModel, min_confid
         peaks[(i, j)] = (heat.to_frame(p), v)
     single_p, single_v = heat.peaks()
     best, best_score = None, -np.inf
-    for ways in itertools.product((0, 1), repeat=len(pairs)):
+    # every pair swapped gives the twin of the unswapped fit, which the maps hold alike: where the
+    # symmetry is a rigid motion of the keypoints, the first pair is tried one way only
+    choices = [(0,) if is_rigid(obj) else (0, 1)] + [(0, 1)] * (len(pairs) - 1) if pairs else []
+    for ways in itertools.product(*choices):
         pts3, pts2 = [], []
         for i in singles:
             if single_v[i] >= min_confidence:
