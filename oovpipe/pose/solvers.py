@@ -145,46 +145,126 @@ def _samples(n: int, iterations: int) -> tuple[np.ndarray, ...]:
     return tuple(rng.choice(n, 4, replace=False) for _ in range(iterations))
 
 
+def _lines_of_four(local2: np.ndarray, tol: float) -> np.ndarray:
+    """``_on_one_line`` of many 4-point samples at once, local2 [S x 4 x 2]: [S x 4] bool, the
+    points on the first pair's line that holds three or four of them (all False: none does)."""
+    i, j = _pair_indices(4)
+    d = local2[:, j] - local2[:, i]                                  # [S x 6 x 2]
+    norm = np.hypot(d[..., 0], d[..., 1])
+    rel = local2[:, None, :, :] - local2[:, i][:, :, None, :]        # [S x 6 x 4 x 2]
+    dist = np.abs(d[..., None, 0] * rel[..., 1] - d[..., None, 1] * rel[..., 0]) / np.maximum(norm, 1e-12)[..., None]
+    on = (dist <= tol) & (norm > tol)[..., None]
+    full = on.sum(2) >= 3                                            # [S x 6]
+    first = np.argmax(full, axis=1)
+    return on[np.arange(len(local2)), first] & full.any(1)[:, None]
+
+
+def _rotations(rvecs: np.ndarray) -> np.ndarray:
+    """Rotation matrices [m x 3 x 3] of rotation vectors [m x 3] (Rodrigues' formula)."""
+    theta = np.linalg.norm(rvecs, axis=1)
+    k = rvecs / np.maximum(theta, 1e-300)[:, None]
+    Kx = np.zeros((len(rvecs), 3, 3))
+    Kx[:, 0, 1], Kx[:, 0, 2], Kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    Kx -= Kx.transpose(0, 2, 1)
+    s, c = np.sin(theta)[:, None, None], np.cos(theta)[:, None, None]
+    return np.eye(3) + s * Kx + (1 - c) * (Kx @ Kx)
+
+
+def _sample_poses(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, plane: tuple[np.ndarray, np.ndarray],
+                  tol: float, samples: tuple[np.ndarray, ...], memo: dict | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``_planar_poses`` of every 4-point sample: R [m x 3 x 3], t [m x 3] and the sample each
+    came from [m], a sample's poses best first. The samples' flatness, rotations and errors are
+    computed in batches, OpenCV runs once per sample not in ``memo`` (its poses by its points,
+    object frame)."""
+    R_pl, c = plane
+    local = (pts3 - c) @ R_pl.T
+    local[:, 2] = 0.0
+    idx = np.stack(samples)                                          # [S x 4]
+    keys = [(pts3[ids].tobytes(), pts2[ids].tobytes()) for ids in idx] if memo is not None else None
+    lines = _lines_of_four(local[idx, :2], tol)
+    rv, tv, of = [], [], []
+    for k, ids in enumerate(idx):
+        if keys is not None and keys[k] in memo:
+            continue
+        on = np.flatnonzero(lines[k])
+        if len(on) == 0:
+            flags, use = cv2.SOLVEPNP_IPPE, ids
+        elif len(on) == 3:
+            off = next(m for m in range(4) if m not in on)
+            # OpenCV solves the first three (a triangle, not flat) and keeps the poses the fourth allows
+            flags, use = cv2.SOLVEPNP_AP3P, ids[[on[0], on[-1], off, on[1]]]
+        else:
+            continue
+        try:
+            got, rvecs, tvecs, _ = cv2.solvePnPGeneric(local[use], pts2[use], K, None, flags=flags)
+        except cv2.error:
+            continue
+        for r, t in zip(rvecs[:got], tvecs[:got]):
+            rv.append(r.ravel()), tv.append(t.ravel()), of.append(k)
+    rv, tv, of = np.reshape(rv, (-1, 3)), np.reshape(tv, (-1, 3)), np.array(of, int)
+    fine = np.isfinite(rv).all(1) & np.isfinite(tv).all(1)
+    rv, tv, of = rv[fine], tv[fine], of[fine]
+    R = _rotations(rv) @ R_pl                                        # camera <- plane <- object
+    t = tv - R @ c
+    # best first within a sample: by the RMS on its own points
+    own = _residuals_batch_own(pts3[idx[of]], pts2[idx[of]], K, R, t)
+    order = np.lexsort((np.sqrt(np.mean(own**2, axis=1)), of))
+    R, t, of = R[order], t[order], of[order]
+    if memo is None:
+        return R, t, of
+    for k in np.unique(of):
+        memo[keys[k]] = (R[of == k], t[of == k])
+    for k in range(len(idx)):   # a sample OpenCV found no pose for is remembered too
+        memo.setdefault(keys[k], (np.zeros((0, 3, 3)), np.zeros((0, 3))))
+    got = [memo[key] for key in keys]
+    return (np.concatenate([g[0] for g in got]), np.concatenate([g[1] for g in got]),
+            np.concatenate([np.full(len(g[0]), k) for k, g in enumerate(got)]))
+
+
+def _residuals_batch_own(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Reprojection errors [m x k] of each pose's own points, pts3 [m x k x 3], pts2 [m x k x 2]."""
+    pc = pts3 @ R.transpose(0, 2, 1) + t[:, None, :]
+    uv = pc[..., :2] / np.maximum(pc[..., 2], 1e-9)[..., None] @ K[:2, :2].T + K[:2, 2]
+    return np.linalg.norm(uv - pts2, axis=2)
+
+
 def _planar_ransac(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, thr: float, tie_px: float,
                    front: np.ndarray, prefer: Pose | None, iterations: int, min_inliers: int,
                    memo: dict | None = None):
     """The plane's poses from all points, then (unless one of them has every point as an inlier)
     from 4-point samples (every one when there are at most ``iterations``, else that many at
-    random); the pose with the most inliers (then the least truncated error) is refitted on its
-    inliers and one of the refit's poses chosen (``choose_planar``). Returns (R, t, inlier
-    indices) or None. ``memo``: the samples' poses by their points, shared by calls on the same
-    points under other labellings (``pose_from_pairs`` tries a pair's two peaks both ways)."""
+    random); the first pose with the most inliers (then the least truncated error), up to the
+    first sample that has every point as an inlier, is refitted on its inliers and one of the
+    refit's poses chosen (``choose_planar``). Returns (R, t, inlier indices) or None. The samples'
+    poses are scored in one batch; ``memo``: their poses by their points, shared by calls on the
+    same points under other labellings (``pose_from_pairs`` tries a pair's two peaks both ways)."""
     n = len(pts3)
     plane, tol = plane_frame(pts3)
-    best_inl, best_key = None, None
+    whole = _planar_poses(pts3, pts2, K, plane, tol)   # without outliers that is the answer
+    R = np.stack([p[0] for p in whole]) if whole else np.zeros((0, 3, 3))
+    t = np.stack([p[1] for p in whole]) if whole else np.zeros((0, 3))
+    of = np.full(len(whole), -1)
 
-    def consider(poses) -> None:
-        """Keep the first of ``poses`` (R, t, rms) with the most inliers, then the least truncated error."""
-        nonlocal best_inl, best_key
-        if not poses:
-            return
-        r, z = _residuals_batch(pts3, pts2, K, np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses]))
+    def scored(R, t):
+        r, z = _residuals_batch(pts3, pts2, K, R, t)
         inl = (r < thr) & (z > 0)
-        counts, err = inl.sum(1), np.minimum(r, thr).sum(1)
-        for k in range(len(poses)):
-            key = (int(counts[k]), -float(err[k]))
-            if best_key is None or key > best_key:
-                best_inl, best_key = inl[k], key
+        return inl, inl.sum(1), np.minimum(r, thr).sum(1)
 
-    consider(_planar_poses(pts3, pts2, K, plane, tol))   # without outliers that is the answer
-    if best_key is None or best_key[0] < n:
-        for idx in _samples(n, iterations):
-            p3, p2 = pts3[idx], pts2[idx]
-            key = None if memo is None else (p3.tobytes(), p2.tobytes())
-            poses = memo.get(key) if memo is not None else None
-            if poses is None:
-                poses = _planar_poses(p3, p2, K, plane, tol)
-                if memo is not None:
-                    memo[key] = poses
-            consider(poses)
-            if best_key is not None and best_key[0] == n:
-                break
-    if best_inl is None or best_inl.sum() < min_inliers:
+    inl, count, err = scored(R, t)
+    if not (count == n).any():
+        Rs, ts, ofs = _sample_poses(pts3, pts2, K, plane, tol, _samples(n, iterations), memo)
+        inl_s, count_s, err_s = scored(Rs, ts)
+        inl, count, err = np.concatenate([inl, inl_s]), np.concatenate([count, count_s]), np.concatenate([err, err_s])
+        of = np.concatenate([of, ofs])
+        full = np.flatnonzero(count == n)
+        if len(full):   # the search stops at the first sample whose pose has every point
+            keep = of <= of[full[0]]
+            inl, count, err = inl[keep], count[keep], err[keep]
+    if len(count) == 0:
+        return None
+    top = np.flatnonzero(count == count.max())
+    best_inl = inl[top[np.argmin(err[top])]]
+    if best_inl.sum() < min_inliers:
         return None
     inl = np.flatnonzero(best_inl)
     chosen = choose_planar(_planar_poses(pts3[inl], pts2[inl], K, plane, tol), front, tie_px, prefer)
