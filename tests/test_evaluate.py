@@ -153,3 +153,32 @@ def test_track_compare_and_evaluate_heatmaps_share_the_tracker_heatmapper(tiny_m
     assert [k for k, _ in seen["track"]] == ["frame"] * 12 and seen["track"][0][1] == "s0.5"
     assert [k for k, _ in seen["evaluate-heatmaps"]] == ["frame"] * 12
     assert seen["compare"] and all(k == "views" for k, _ in seen["compare"]) and sum(n for _, n in seen["compare"]) == 7
+
+
+def test_a_polished_row_polishes_the_plain_rows_poses(monkeypatch):
+    """``compare --polish``: a model's ``+corners`` row is its own row's poses, each polished on
+    the corners in its view (the network and the stage do not run again); views without a pose
+    stay without one, and the row's times are the plain row's with the polish's added."""
+    from types import SimpleNamespace
+
+    from oovpipe.evaluate import compare
+    from oovpipe.geometry import Camera, Pose
+
+    seen = []
+
+    def polish(image, camera, obj, pose, A):
+        seen.append((image[0, 0, 0], pose.t.copy()))
+        return Pose(pose.R, pose.t + 1.0), 9
+
+    monkeypatch.setattr(compare, "corner_polish", polish)
+    V = 3
+    tv = SimpleNamespace(images=np.arange(V, dtype=np.uint8)[:, None, None, None] * np.ones((1, 4, 4, 3), np.uint8),
+                         A=np.tile(np.eye(2, 3), (V, 1, 1)), photos=None, camera=Camera(np.eye(3), 4, 4))
+    plain = {"R": np.tile(np.eye(3), (V, 1, 1)), "t": np.arange(3 * V, dtype=float).reshape(V, 3),
+             "ok": np.array([True, False, True]), "prior": np.array([False, False, True]), "ms_net": 2.0, "ms_stage": 5.0}
+    got = compare._polished(plain, tv, load_object("chessboard"), 4)
+    assert [int(i) for i, _ in seen] == [0, 2] and np.allclose(seen[1][1], plain["t"][2])
+    assert np.allclose(got["t"][[0, 2]], plain["t"][[0, 2]] + 1.0) and np.allclose(got["t"][1], plain["t"][1])
+    assert list(got["ok"]) == [True, False, True] and list(got["prior"]) == [False, False, True]
+    assert got["ms_net"] == 2.0 and got["ms_stage"] >= 5.0
+    assert plain["t"][0, 0] == 0.0   # the plain row's own poses are left as they were

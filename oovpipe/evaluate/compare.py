@@ -167,8 +167,7 @@ def _pixels_and_camera(tv: ViewSet, i: int, N: int, cam: Camera, obj: ObjectMode
 
 
 def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: int, stage: str,
-               progress=None, polish: bool = False) -> dict:
-    """``polish``: each pose then polished on the target's corners in the view (``pose.target``)."""
+               progress=None) -> dict:
     cam = tv.camera
     V = len(tv.images)
     R, t, ok, prior = np.zeros((V, 3, 3)), np.zeros((V, 3)), np.zeros(V, bool), np.zeros(V, bool)
@@ -181,8 +180,6 @@ def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: i
         for j, m in enumerate(maps):
             i = i0 + j
             pose, prior[i] = _solve(Heatmaps(m, s, N, tv.A[i]), cam, obj, stage, tv.images[i])
-            if pose is not None and polish:
-                pose, _ = corner_polish(*_pixels_and_camera(tv, i, N, cam, obj, pose))
             if pose is not None:
                 R[i], t[i], ok[i] = pose.R, pose.t, True
         t_net += b - a
@@ -190,6 +187,20 @@ def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: i
         if progress:
             progress(name, min(i0 + B, V))
     return {"R": R, "t": t, "ok": ok, "prior": prior, "ms_net": 1000 * t_net / V, "ms_stage": 1000 * t_stage / V}
+
+
+def _polished(plain: dict, tv: ViewSet, obj: ObjectModel, N: int) -> dict:
+    """A model's poses (``plain``, its row without the polish) each polished on the target's
+    corners in its view (``pose.target``): the network and the stage ran once for both rows, whose
+    times the polished row reports with the polish's added."""
+    R, t = plain["R"].copy(), plain["t"].copy()
+    t0 = time.perf_counter()
+    for i in np.flatnonzero(plain["ok"]):
+        pose, _ = corner_polish(*_pixels_and_camera(tv, i, N, tv.camera, obj, Pose(R[i], t[i])))
+        R[i], t[i] = pose.R, pose.t
+    ms = 1000 * (time.perf_counter() - t0) / len(tv.images)
+    return {"R": R, "t": t, "ok": plain["ok"].copy(), "prior": plain["prior"].copy(), "ms_net": plain["ms_net"],
+            "ms_stage": plain["ms_stage"] + ms}
 
 
 def _epnp_gt(tv: ViewSet, obj: ObjectModel, N: int) -> dict:
@@ -295,6 +306,8 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
                 poses = _epnp_gt(tv, obj, N)
             elif name == CLASSIC:
                 poses = _classic(tv, obj, N)
+            elif polish:   # after the model's own row (``entries``' order)
+                poses = _polished(results[name.removesuffix("+corners")], tv, obj, N)
             elif m is None:
                 sigma = 4.0 * N / 128
 
@@ -308,7 +321,7 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
                 poses = _poses_for(name, oracle_maps, tv, obj, s, N, cfg.tracker, progress)
             else:
                 poses = _poses_for(name, lambda a, b, m=m: run_network(m, tv.images[a:b]), tv, obj, m.s, N,
-                                   cfg.tracker, progress, polish)
+                                   cfg.tracker, progress)
             save_npz(cache, stamp=f"{stamp}-{vpath.name}", **{k: v for k, v in poses.items()})
         results[name] = poses
     # loop 2: metrics from the cache
