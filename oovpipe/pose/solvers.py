@@ -64,15 +64,17 @@ def plane_frame(pts3: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], float]
 
 @lru_cache(maxsize=64)
 def _pair_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``np.triu_indices(n, 1)``, made once per n (the RANSAC asks for n = 4 thousands of times)."""
+    """``np.triu_indices(n, 1)``, made once per n."""
     return np.triu_indices(n, 1)
 
 
 def _on_one_line(local2: np.ndarray, tol: float) -> np.ndarray | None:
     """The indices of the points [n x 2] that lie (within ``tol``) on a line holding all but at
     most one of them, or None: without four points of which no three are collinear a plane's
-    homography, and so IPPE, is undetermined."""
-    i, j = _pair_indices(len(local2))
+    homography, and so IPPE, is undetermined. Only lines through two of the first three points
+    are tried: at most one point is off such a line, so two of any three lie on it (and the first
+    such pair in order is the same as over all pairs)."""
+    i, j = _pair_indices(min(len(local2), 3))
     d = local2[j] - local2[i]                                        # [pairs x 2]
     norm = np.hypot(d[:, 0], d[:, 1])
     rel = local2[None, :, :] - local2[i][:, None, :]                 # [pairs x n x 2]

@@ -30,7 +30,7 @@ def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
     if pose is None or obj.target_corners is None:
         return pose, 0
     tries = [pose] + other_tilts(camera, obj, pose)   # a board's tilt is what nine peaks fix worst
-    if obj.symmetry is not None:
+    if obj.symmetry is not None and not _twin_keeps_grid(obj):   # (else the twin's polish is the polish's twin)
         from oovpipe.pose.symmetry import twin
 
         tries += [twin(p, obj) for p in tries]
@@ -48,6 +48,17 @@ def corner_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
         cands += [twin(c, obj) for c in cands]
     best = cands[int(np.argmax(appearance_scores(image, camera, obj, cands, A)))]
     return best, _resting(used, inside)
+
+
+def _twin_keeps_grid(obj: ObjectModel) -> bool:
+    """Whether the symmetry's motion takes the target's inner corners onto themselves (a centred
+    grid turned by 180 degrees): a pose and its twin then put the same corners in view."""
+    from oovpipe.pose.symmetry import symmetry_transform
+
+    grid = obj.target_grid()
+    moved = symmetry_transform(obj).apply(grid)
+    gap = np.linalg.norm(moved[:, None, :] - grid[None], axis=2).min(1)
+    return bool(gap.max() <= 1e-6 * obj.diameter)
 
 
 def corner_follow(image: np.ndarray, camera: Camera, obj: ObjectModel, previous: Pose,
