@@ -127,28 +127,31 @@ class _Gray:
             self.in_camera = cv2.warpAffine(np.ones((self.ch, self.cw), np.uint8), M, (self.w, self.h),
                                             flags=cv2.INTER_NEAREST) > 0
 
-    def ncc(self, ref: np.ndarray, mask: np.ndarray) -> float:
+    def ncc(self, ref: np.ndarray, mask: np.ndarray, at: tuple[int, int] = (0, 0)) -> float:
+        """The correlation of ``ref`` with the image over ``mask``, both of a box whose top-left is ``at``."""
         if mask.sum() < 16:
             return 0.0
-        a, b = self.gray[mask], ref[mask]
+        x0, y0 = at
+        a, b = self.gray[y0:y0 + mask.shape[0], x0:x0 + mask.shape[1]][mask], ref[mask]
         a, b = a - a.mean(), b - b.mean()
         den = np.sqrt((a * a).sum() * (b * b).sum())
         return float((a * b).sum() / den) if den > 0 else 0.0
 
 
-def _rendered(g: _Gray, obj: ObjectModel, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
-    """The object rendered at ``pose`` into the small image: (gray, mask)."""
+def _rendered(g: _Gray, obj: ObjectModel, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """The object rendered at ``pose`` into the small image: (gray, mask, (0, 0)), the whole image."""
     ref, mask = _render_gray(obj, Camera(g.Sc @ camera.K, g.cw, g.ch), pose)
     if g.warped:
         # small camera px -> full camera px -> (A) image px -> small image px
         M = (g.to_small @ np.linalg.inv(g.Sc))[:2]
         ref = cv2.warpAffine(ref, M, (g.w, g.h), flags=cv2.INTER_LINEAR)
         mask = cv2.warpAffine(mask.astype(np.uint8), M, (g.w, g.h), flags=cv2.INTER_NEAREST) > 0
-    return ref, mask
+    return ref, mask, (0, 0)
 
 
-def _warped(g: _Gray, top: TopView, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray] | None:
-    """The top view warped by the plane's homography into the small image: (gray, mask), trilinear
+def _warped(g: _Gray, top: TopView, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray, tuple[int, int]] | None:
+    """The top view warped by the plane's homography into the small image: (gray, mask) over the
+    object's bounding box, and that box's top-left corner (x0, y0) in the small image; trilinear
     between the two levels around the view's scale at the object's centre; None where the pose sees
     the object from behind or not wholly ahead of the camera (then it is rendered)."""
     if pose.camera_centre()[2] <= 0 or (pose.apply(top.box)[:, 2] <= NEAR).any():
@@ -165,7 +168,16 @@ def _warped(g: _Gray, top: TopView, camera: Camera, pose: Pose) -> tuple[np.ndar
     level = float(np.clip(np.log2(max(step, 1e-6)), 0, len(top.levels) - 1))
     lo = int(np.floor(level))
     frac = level - lo
-    size = (g.w, g.h)
+    # only the object's bounding box in the small image is warped: the rest is not its pixels
+    h0, w0 = top.mask.shape
+    corners = np.array([[-0.5, -0.5, 1], [w0 - 0.5, -0.5, 1], [w0 - 0.5, h0 - 0.5, 1], [-0.5, h0 - 0.5, 1]]) @ H.T
+    uv = corners[:, :2] / corners[:, 2:]
+    x0, y0 = np.clip(np.floor(uv.min(0)).astype(int) - 1, 0, [g.w, g.h])
+    x1, y1 = np.clip(np.ceil(uv.max(0)).astype(int) + 2, 0, [g.w, g.h])
+    if x1 <= x0 or y1 <= y0:
+        return np.zeros((0, 0), np.float32), np.zeros((0, 0), bool), (0, 0)
+    H = np.array([[1.0, 0, -x0], [0, 1, -y0], [0, 0, 1]]) @ H
+    size = (int(x1 - x0), int(y1 - y0))
     shape0 = top.levels[0].shape
 
     def warp(L):
@@ -178,8 +190,8 @@ def _warped(g: _Gray, top: TopView, camera: Camera, pose: Pose) -> tuple[np.ndar
         ref = ref * (1 - frac) + warp(lo + 1) * frac
     mask = cv2.warpPerspective(top.mask, H, size, flags=cv2.INTER_NEAREST) > 0
     if g.in_camera is not None:
-        mask &= g.in_camera
-    return ref, mask
+        mask &= g.in_camera[y0:y1, x0:x1]
+    return ref, mask, (int(x0), int(y0))
 
 
 def appearance_scores(image: np.ndarray, camera: Camera, obj: ObjectModel, poses: list[Pose],
