@@ -162,3 +162,26 @@ def test_the_ransac_memo_gives_the_same_pose_as_without_it():
     assert memo and with_memo is not None and alone is not None
     assert np.allclose(with_memo[0].R, alone[0].R) and np.allclose(with_memo[0].t, alone[0].t)
     assert list(with_memo[1]) == list(alone[1]) and 2 not in alone[1]
+
+
+def test_batched_ippe_gives_opencvs_two_poses():
+    """``_ippe_batch`` solves many 4-point samples as ``cv2.solvePnPGeneric(..., SOLVEPNP_IPPE)``
+    solves each (noisy points: the poses that fit them, not the true one)."""
+    from oovpipe.pose.solvers import _ippe_batch
+
+    rng = np.random.default_rng(1)
+    K = np.array([[800.0, 0, 320], [0, 800.0, 240], [0, 0, 1]])
+    S = 50
+    local2 = rng.uniform(-0.1, 0.1, (S, 4, 2))
+    pts2 = np.empty((S, 4, 2))
+    for s in range(S):
+        R = cv2.Rodrigues(rng.normal(0, 0.5, 3))[0]
+        pc = np.c_[local2[s], np.zeros(4)] @ R.T + [*rng.uniform(-0.05, 0.05, 2), rng.uniform(0.3, 1.0)]
+        pts2[s] = pc[:, :2] / pc[:, 2:] @ K[:2, :2].T + K[:2, 2] + rng.normal(0, 2.0, (4, 2))
+    Rb, tb = _ippe_batch(local2, pts2, K)
+    for s in range(S):
+        n, rvecs, tvecs, _ = cv2.solvePnPGeneric(np.c_[local2[s], np.zeros(4)], pts2[s], K, None, flags=cv2.SOLVEPNP_IPPE)
+        assert n == 2
+        for r, t in zip(rvecs, tvecs):
+            gap = min(np.abs(cv2.Rodrigues(r)[0] - Rb[s, k]).max() + np.abs(t.ravel() - tb[s, k]).max() for k in range(2))
+            assert gap < 1e-8

@@ -172,52 +172,107 @@ def _rotations(rvecs: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * Kx + (1 - c) * (Kx @ Kx)
 
 
+def _ippe_batch(local2: np.ndarray, pts2: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """IPPE (Collins & Bartoli 2014) on many 4-point samples at once, as OpenCV's ``SOLVEPNP_IPPE``
+    solves one: plane points local2 [S x 4 x 2] (z = 0, no three on a line) seen at pts2 [S x 4 x 2]
+    px. Returns the two poses of each, R [S x 2 x 3 x 3] and t [S x 2 x 3] (plane frame -> camera);
+    NaN where a sample has none. Four points fix the homography, whose Jacobian at the points'
+    centroid gives the two rotations; each translation is then the least-squares one."""
+    S = len(local2)
+    Kinv = np.linalg.inv(K)
+    uv = pts2 @ Kinv[:2, :2].T + Kinv[:2, 2]                        # normalised image coordinates
+    m = local2.mean(1, keepdims=True)
+    x, y = (local2 - m)[..., 0], (local2 - m)[..., 1]
+    u, v = uv[..., 0], uv[..., 1]
+    z, o = np.zeros_like(x), np.ones_like(x)
+    A = np.concatenate([np.stack([x, y, o, z, z, z, -u * x, -u * y], -1),
+                        np.stack([z, z, z, x, y, o, -v * x, -v * y], -1)], 1)   # [S x 8 x 8], h22 = 1
+    fine = np.abs(np.linalg.det(A)) > 1e-300
+    A[~fine] = np.eye(8)
+    h = np.linalg.solve(A, np.concatenate([u, v], 1)[..., None])[..., 0]
+    H = np.concatenate([h, np.ones((S, 1))], 1).reshape(S, 3, 3)
+    p, q = H[:, 0, 2], H[:, 1, 2]                                   # the centroid's image
+    J = np.stack([np.stack([H[:, 0, 0] - H[:, 2, 0] * p, H[:, 0, 1] - H[:, 2, 1] * p], -1),
+                  np.stack([H[:, 1, 0] - H[:, 2, 0] * q, H[:, 1, 1] - H[:, 2, 1] * q], -1)], 1)
+    # Rv: a rotation that takes the z axis onto the centroid's ray
+    ray = np.stack([p, q, np.ones(S)], -1)
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    ax, ay, d = ray[:, 0], ray[:, 1], 1.0 / (1.0 + ray[:, 2])
+    Rv = np.stack([np.stack([1 - ax * ax * d, -ax * ay * d, ax], -1),
+                   np.stack([-ax * ay * d, 1 - ay * ay * d, ay], -1),
+                   np.stack([-ax, -ay, 1 - (ax * ax + ay * ay) * d], -1)], 1)
+    B = Rv[:, :2, :2] - np.stack([p, q], -1)[:, :, None] * Rv[:, 2:3, :2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        Am = np.linalg.solve(np.where(fine[:, None, None], B, np.eye(2)), J)
+        ata = Am @ Am.transpose(0, 2, 1)
+        gamma = np.sqrt(0.5 * (ata[:, 0, 0] + ata[:, 1, 1]
+                               + np.sqrt((ata[:, 0, 0] - ata[:, 1, 1]) ** 2 + 4 * ata[:, 0, 1] ** 2)))
+        rt = Am / gamma[:, None, None]                              # the rotations' top-left 2 x 2
+        b0 = np.sqrt(1 - rt[:, 0, 0] ** 2 - rt[:, 1, 0] ** 2)
+        b1 = np.sqrt(1 - rt[:, 0, 1] ** 2 - rt[:, 1, 1] ** 2)
+    b1 = np.where(-rt[:, 0, 0] * rt[:, 0, 1] - rt[:, 1, 0] * rt[:, 1, 1] < 0, -b1, b1)
+    R = np.empty((S, 2, 3, 3))
+    t = np.empty((S, 2, 3))
+    X = np.concatenate([local2 - m, np.zeros((S, 4, 1))], 2)
+    M = np.zeros((S, 8, 3))                                         # t_x - u t_z = u P_z - P_x, and for y
+    M[:, :4, 0], M[:, :4, 2], M[:, 4:, 1], M[:, 4:, 2] = 1, -u, 1, -v
+    Mt = M.transpose(0, 2, 1)
+    for k, sign in enumerate((1.0, -1.0)):
+        c0 = np.stack([rt[:, 0, 0], rt[:, 1, 0], sign * b0], -1)
+        c1 = np.stack([rt[:, 0, 1], rt[:, 1, 1], sign * b1], -1)
+        R[:, k] = Rv @ np.stack([c0, c1, np.cross(c0, c1)], -1)
+        P = X @ R[:, k].transpose(0, 2, 1)
+        rhs = np.concatenate([u * P[..., 2] - P[..., 0], v * P[..., 2] - P[..., 1]], 1)
+        with np.errstate(invalid="ignore"):
+            tc = np.linalg.solve(Mt @ M, Mt @ rhs[..., None])[..., 0]
+        t[:, k] = tc - (R[:, k, :, :2] @ m[:, 0, :, None])[..., 0]   # from the centroid back to the plane's origin
+    R[~fine], t[~fine] = np.nan, np.nan
+    return R, t
+
+
 def _sample_poses(pts3: np.ndarray, pts2: np.ndarray, K: np.ndarray, plane: tuple[np.ndarray, np.ndarray],
                   tol: float, samples: tuple[np.ndarray, ...], memo: dict | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``_planar_poses`` of every 4-point sample: R [m x 3 x 3], t [m x 3] and the sample each
-    came from [m], a sample's poses best first. The samples' flatness, rotations and errors are
-    computed in batches, OpenCV runs once per sample not in ``memo`` (its poses by its points,
-    object frame)."""
+    came from [m], a sample's poses best first. The samples' flatness, IPPE's poses, rotations and
+    errors are computed in batches; OpenCV runs only on the samples with three points on a line
+    (P3P); ``memo``: the samples' poses by their points (object frame), shared between calls."""
     R_pl, c = plane
     local = (pts3 - c) @ R_pl.T
     local[:, 2] = 0.0
     idx = np.stack(samples)                                          # [S x 4]
     keys = [(pts3[ids].tobytes(), pts2[ids].tobytes()) for ids in idx] if memo is not None else None
+    todo = np.array([keys is None or key not in memo for key in (keys or [None] * len(idx))])
     lines = _lines_of_four(local[idx, :2], tol)
-    rv, tv, of = [], [], []
-    for k, ids in enumerate(idx):
-        if keys is not None and keys[k] in memo:
-            continue
+    on_line = lines.sum(1)
+    flat = np.flatnonzero(todo & (on_line == 0))
+    Ri, ti = _ippe_batch(local[idx[flat], :2], pts2[idx[flat]], K)
+    Rs, ts, of = [Ri.reshape(-1, 3, 3)], [ti.reshape(-1, 3)], [np.repeat(flat, 2)]
+    rv, tv, of3 = [], [], []
+    for k in np.flatnonzero(todo & (on_line == 3)):
         on = np.flatnonzero(lines[k])
-        if len(on) == 0:
-            flags, use = cv2.SOLVEPNP_IPPE, ids
-        elif len(on) == 3:
-            off = next(m for m in range(4) if m not in on)
-            # OpenCV solves the first three (a triangle, not flat) and keeps the poses the fourth allows
-            flags, use = cv2.SOLVEPNP_AP3P, ids[[on[0], on[-1], off, on[1]]]
-        else:
-            continue
+        off = next(m for m in range(4) if m not in on)
+        # OpenCV solves the first three (a triangle, not flat) and keeps the poses the fourth allows
+        use = idx[k][[on[0], on[-1], off, on[1]]]
         try:
-            got, rvecs, tvecs, _ = cv2.solvePnPGeneric(local[use], pts2[use], K, None, flags=flags)
+            got, rvecs, tvecs, _ = cv2.solvePnPGeneric(local[use], pts2[use], K, None, flags=cv2.SOLVEPNP_AP3P)
         except cv2.error:
             continue
         for r, t in zip(rvecs[:got], tvecs[:got]):
-            rv.append(r.ravel()), tv.append(t.ravel()), of.append(k)
-    rv, tv, of = np.reshape(rv, (-1, 3)), np.reshape(tv, (-1, 3)), np.array(of, int)
-    fine = np.isfinite(rv).all(1) & np.isfinite(tv).all(1)
-    rv, tv, of = rv[fine], tv[fine], of[fine]
-    R = _rotations(rv) @ R_pl                                        # camera <- plane <- object
-    t = tv - R @ c
+            rv.append(r.ravel()), tv.append(t.ravel()), of3.append(k)
+    rv = np.reshape(rv, (-1, 3))
+    Rs.append(_rotations(rv)), ts.append(np.reshape(tv, (-1, 3))), of.append(np.array(of3, int))
+    R, t, of = np.concatenate(Rs), np.concatenate(ts), np.concatenate(of)
+    fine = np.isfinite(R).all((1, 2)) & np.isfinite(t).all(1)
+    R, t, of = R[fine] @ R_pl, t[fine], of[fine]                     # camera <- plane <- object
+    t = t - R @ c
     # best first within a sample: by the RMS on its own points
     own = _residuals_batch_own(pts3[idx[of]], pts2[idx[of]], K, R, t)
     order = np.lexsort((np.sqrt(np.mean(own**2, axis=1)), of))
     R, t, of = R[order], t[order], of[order]
     if memo is None:
         return R, t, of
-    for k in np.unique(of):
+    for k in np.flatnonzero(todo):   # (a sample without a pose is remembered too)
         memo[keys[k]] = (R[of == k], t[of == k])
-    for k in range(len(idx)):   # a sample OpenCV found no pose for is remembered too
-        memo.setdefault(keys[k], (np.zeros((0, 3, 3)), np.zeros((0, 3))))
     got = [memo[key] for key in keys]
     return (np.concatenate([g[0] for g in got]), np.concatenate([g[1] for g in got]),
             np.concatenate([np.full(len(g[0]), k) for k, g in enumerate(got)]))
