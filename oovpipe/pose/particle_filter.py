@@ -29,7 +29,6 @@ from oovpipe.pose.optimiser import OptimiserConfig
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
 from oovpipe.pose.steps import FrameContext, steps_for
 from oovpipe.pose.steps.polish import Polish, polish_by_shape
-from oovpipe.pose.symmetry import symmetrized
 from oovpipe.pose.target import MIN_CORNERS
 
 WEIGHTINGS = ("sum", "loglik")
@@ -183,7 +182,7 @@ class ParticleFilter:
     def redetect(self, frame: Frame, heat: Heatmaps, previous: Estimate) -> Estimate | None:
         """A second look at a frame whose score collapsed, on other heatmaps of it (the tracker's
         centre square): the re-detected estimate, or None."""
-        heat = symmetrized(heat, self.obj)
+        heat = self._maps(heat)
         found = self._redetect(frame, heat, previous.pose, previous.score)
         if found is None:
             return None
@@ -212,7 +211,7 @@ class ParticleFilter:
         """The paper's filter: predict, weigh, estimate, resample; between the estimate and the
         resampling the object's steps (``self.steps``) and, where the score collapsed, a re-detection."""
         self.camera = frame.camera
-        heat = symmetrized(heat, self.obj)   # a point may show where its twin is: weigh either
+        heat = self._maps(heat)
         reinit = self.t is None
         if reinit and not self._init_from(frame, heat):
             return Estimate(None, 0.0)
@@ -231,6 +230,12 @@ class ParticleFilter:
             self.locked = ctx.locked
         lost = self._follow(frame, heat, pose, score, ctx.locked)
         return Estimate(pose, score, diag, lost=lost, reinit=reinit, collapsed=ctx.collapsed)
+
+    def _maps(self, heat: Heatmaps) -> Heatmaps:
+        """The frame's heatmaps as the steps have the filter read them (a twin's: each map with its twin's)."""
+        for step in self.steps:
+            heat = step.maps(self, heat)
+        return heat
 
     def _weigh(self, heat: Heatmaps) -> tuple[np.ndarray, float]:
         """The particles' normalised weights (uniform where none has evidence) and their ESS."""

@@ -2,15 +2,16 @@
 weighing and resampling: what a target's corners, a plane's tilt or 3D keypoints need beyond the
 filter. ``steps_for`` composes them per object; a filter given ``steps=()`` is the paper's alone.
 
-A step is ``name`` and ``__call__(filt, ctx, pose) -> Pose | None``: the estimate after it (the
-filter moves its cloud along where it changed), or None where it did not run on this frame. ``ctx`` carries what the
-steps of one frame tell each other (``FrameContext``).
+A step (``FilterStep``) is ``name`` and ``__call__(filt, ctx, pose) -> Pose | None``: the estimate
+after it (the filter moves its cloud along where it changed), or None where it did not run on this
+frame; and ``maps(filt, heat) -> Heatmaps``: the frame's heatmaps as the filter weighs them (as
+given, unless the step reads them otherwise, as a twin's does). ``ctx`` carries what the steps of
+one frame tell each other (``FrameContext``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
 
 from oovpipe.frame import Frame
 from oovpipe.geometry import Pose
@@ -32,14 +33,22 @@ class FrameContext:
     collapsed: bool = False   # (set by the filter: the score collapsed and no re-detection took)
 
 
-class FilterStep(Protocol):
+class FilterStep:
+    """The contract of a step (see the module): each step's class derives from it."""
+
     name: str
 
-    def __call__(self, filt, ctx: FrameContext, pose: Pose) -> Pose | None: ...
+    def maps(self, filt, heat: Heatmaps) -> Heatmaps:
+        """The heatmaps the filter weighs on this frame: as given."""
+        return heat
+
+    def __call__(self, filt, ctx: FrameContext, pose: Pose) -> Pose | None:
+        raise NotImplementedError
 
 
 def steps_for(obj, refine: bool | None, corners: bool | None) -> tuple[FilterStep, ...]:
-    """The steps ``obj`` needs, in order: a printed target's corners followed from the last frame;
+    """The steps ``obj`` needs, in order: a near-symmetric object's twin (its maps read with their
+    twins'; the track keeps its own twin); a printed target's corners followed from the last frame;
     the Newton polish (``refine``: True, False, or None: always where the keypoints span 3D, for a
     plane while it is partly out of the frame, near a plane never); a plane's other tilt after the
     polish; the target's corner polish. ``corners`` None: when the object has a ``[target]``."""
@@ -47,10 +56,13 @@ def steps_for(obj, refine: bool | None, corners: bool | None) -> tuple[FilterSte
     from oovpipe.pose.steps.corners import CornerFollow, CornerPolish
     from oovpipe.pose.steps.polish import Polish, polish_by_shape
     from oovpipe.pose.steps.tilt import TiltFlip
+    from oovpipe.pose.steps.twin import Twin
 
     on_target = (obj.target_corners is not None) if corners is None else corners
     when = polish_by_shape(obj) if refine is None else ("always" if refine else "never")
-    out: list = [CornerFollow()] if on_target else []
+    out: list = [Twin()] if obj.symmetry is not None else []
+    if on_target:
+        out.append(CornerFollow())
     if when != "never":
         out.append(Polish(when))
         if is_planar(obj.keypoints):

@@ -9,11 +9,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from oovpipe.geometry import Pose
+from oovpipe.pose.steps import FilterStep
 from oovpipe.pose.target import MIN_CORNERS, corner_follow, corner_polish
 
 
 @dataclass(frozen=True)
-class CornerFollow:
+class CornerFollow(FilterStep):
     name: str = "corners"
 
     def __call__(self, filt, ctx, pose: Pose) -> Pose | None:
@@ -27,7 +28,7 @@ class CornerFollow:
 
 
 @dataclass(frozen=True)
-class CornerPolish:
+class CornerPolish(FilterStep):
     name: str = "corners"
 
     def __call__(self, filt, ctx, pose: Pose) -> Pose | None:

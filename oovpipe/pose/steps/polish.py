@@ -12,6 +12,7 @@ from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.optimiser import refine
 from oovpipe.pose.solvers import is_planar
+from oovpipe.pose.steps import FilterStep
 
 WHEN = ("always", "partial", "never")
 
@@ -39,7 +40,7 @@ def polish_by_shape(obj: ObjectModel) -> str:
 
 
 @dataclass(frozen=True)
-class Polish:
+class Polish(FilterStep):
     """``when``: ``always``, or ``partial``: only while part of the object is out of the frame
     under the estimate and the maps are s < 1 alone (there they place the points out of view, with
     the edge band; on the in-view s = 1 maps, or with their support, the polish would follow the

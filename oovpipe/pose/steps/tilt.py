@@ -9,10 +9,11 @@ from dataclasses import dataclass
 from oovpipe.geometry import Pose
 from oovpipe.pose.optimiser import refine
 from oovpipe.pose.solvers import other_tilts
+from oovpipe.pose.steps import FilterStep
 
 
 @dataclass(frozen=True)
-class TiltFlip:
+class TiltFlip(FilterStep):
     name: str = "tilt"
 
     def __call__(self, filt, ctx, pose: Pose) -> Pose | None:
