@@ -23,13 +23,13 @@ from oovpipe.geometry import (
 )
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
+from oovpipe.pose.appearance import appearance_scores
 from oovpipe.pose.base import Diagnostics, Estimate, Particles, Step
 from oovpipe.pose.edges import EdgeConfig
 from oovpipe.pose.optimiser import OptimiserConfig
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
 from oovpipe.pose.steps import FrameContext, steps_for
 from oovpipe.pose.steps.polish import Polish, polish_by_shape
-from oovpipe.pose.symmetry import appearance_match, symmetrized
 from oovpipe.pose.target import MIN_CORNERS
 
 WEIGHTINGS = ("sum", "loglik")
@@ -171,9 +171,10 @@ class ParticleFilter:
             return None
         if self._score(heat, cand) < max(margin * score, self.cfg.lost_score):
             return None
-        if on_corners_now and pose is not None and (appearance_match(frame.image, self.camera, self.obj, cand)
-                                                    <= appearance_match(frame.image, self.camera, self.obj, pose)):
-            return None
+        if on_corners_now and pose is not None:
+            theirs, mine = appearance_scores(frame.image, self.camera, self.obj, [cand, pose])
+            if theirs <= mine:
+                return None
         self._spread(cand, self.cfg.init_trans, self.cfg.init_rot_deg)
         if self.refine and not on_corners:   # the polish moves the fresh cloud along
             polished = Polish("always")(self, FrameContext(frame, heat, True), cand)
@@ -185,7 +186,7 @@ class ParticleFilter:
     def redetect(self, frame: Frame, heat: Heatmaps, previous: Estimate) -> Estimate | None:
         """A second look at a frame whose score collapsed, on other heatmaps of it (the tracker's
         centre square): the re-detected estimate, or None."""
-        heat = symmetrized(heat, self.obj)
+        heat = self._maps(heat)
         found = self._redetect(frame, heat, previous.pose, previous.score)
         if found is None:
             return None
@@ -214,7 +215,7 @@ class ParticleFilter:
         """The paper's filter: predict, weigh, estimate, resample; between the estimate and the
         resampling the object's steps (``self.steps``) and, where the score collapsed, a re-detection."""
         self.camera = frame.camera
-        heat = symmetrized(heat, self.obj)   # a point may show where its twin is: weigh either
+        heat = self._maps(heat)
         reinit = self.t is None
         if reinit and not self._init_from(frame, heat):
             return Estimate(None, 0.0)
@@ -233,6 +234,12 @@ class ParticleFilter:
             self.locked = ctx.locked
         lost = self._follow(frame, heat, pose, score, ctx.locked)
         return Estimate(pose, score, diag, lost=lost, reinit=reinit, collapsed=ctx.collapsed)
+
+    def _maps(self, heat: Heatmaps) -> Heatmaps:
+        """The frame's heatmaps as the steps have the filter read them (a twin's: each map with its twin's)."""
+        for step in self.steps:
+            heat = step.maps(self, heat)
+        return heat
 
     def _weigh(self, heat: Heatmaps) -> tuple[np.ndarray, float]:
         """The particles' normalised weights (uniform where none has evidence) and their ESS."""

@@ -7,10 +7,11 @@ from dataclasses import dataclass, field
 
 from oovpipe.geometry import Pose
 from oovpipe.pose.edges import edge_polish, mesh_edges
+from oovpipe.pose.steps import FilterStep
 
 
 @dataclass
-class EdgePolish:
+class EdgePolish(FilterStep):
     name: str = "edges"
     _edges: tuple = field(default=(None, None), repr=False)   # (mesh, its edges): kept while the mesh is the same
 
