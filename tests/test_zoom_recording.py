@@ -112,3 +112,41 @@ def test_compare_on_some_frames_of_a_recording(chair_rec, tmp_path):
     assert_one_line(r, "7")
     r = oovpipe("compare", "s0.5", "--frames", "0-1", "--views", 14, "--out", tmp_path / "d")
     assert_one_line(r, "--frames")
+
+
+def test_compare_polishes_an_edged_object_on_its_edges(tmp_path):
+    """``--polish`` for an object with ``[tracking] edges``: a ``MODEL+edges`` row beside each
+    model's, its poses those of the model's row polished in each view on the image's edges (the
+    view's own border no edge): poses turned 4 deg off the truth come back within 1.5 deg in the
+    views that hold most of the cube, and within 2 deg in a third of all the views."""
+    from oovpipe.evaluate.compare import CompareConfig, _polished, photo_views, polish_name
+    from oovpipe.geometry import Camera, Pose, rotation_deg
+    from oovpipe.io.mcap_sink import RecordingWriter
+    from oovpipe.synth.render import render
+
+    cube = load_object("cube")
+    rec, cam = tmp_path / "cube4.mcap", Camera.from_fov(320, 240, 60)
+    centre = cube.mesh.vertices.mean(0)
+    with RecordingWriter(rec, {"object": "cube"}, image_format="png") as w:   # 4 views of the whole cube
+        w.calibration(cam, 0)
+        for k, eye in enumerate(([0.25, -0.3, 0.22], [-0.3, -0.25, 0.2], [0.2, 0.28, 0.25], [-0.1, -0.35, 0.12])):
+            pose = Pose.look_at(centre + eye, centre)
+            bg = np.full((240, 320, 3), 190, np.uint8)
+            w.image(render(cube, cam, pose, np.random.default_rng(k), background=bg).image, k * 10**8)
+            w.pose(pose, k * 10**8)
+    tv, _ = photo_views(CompareConfig(models=(), object="cube", views=28, photos=rec, out=tmp_path), cube, 128)
+    V = len(tv.images)
+    turn = Pose.from_rotvec(np.radians(4.0) * np.array([0.6, 0.0, 0.8]), np.zeros(3)).R
+    truth = [tv.pose(i) for i in range(V)]
+    plain = {"R": np.stack([turn @ p.R for p in truth]), "t": np.stack([p.t for p in truth]), "ok": np.ones(V, bool),
+             "prior": np.zeros(V, bool), "ms_net": 0.0, "ms_stage": 0.0}
+    edged = _polished(plain, tv, cube, 128)
+    after = np.array([rotation_deg(edged["R"][i], truth[i].R) for i in range(V)])
+    assert polish_name(cube) == "+edges" and polish_name(load_object("chair")) is None
+    whole = tv.visible >= 0.9
+    assert whole.sum() >= 3 and np.median(after[whole]) < 1.5, (after, tv.visible)
+    assert (after < 2.0).sum() >= len(after) // 3, after
+    out = tmp_path / "cmp"
+    r = oovpipe("compare", "s0.5", "--photos", rec, "--views", 14, "--polish", "--out", out, "--no-references")
+    assert r.returncode == 0, r.stderr
+    assert set(json.loads((out / "results.json").read_text())["models"]) == {"s0.5", "s0.5+edges"}

@@ -103,8 +103,9 @@ def compare(
                                                      "photos of a self-labelling target, a COCO keypoints JSON, or "
                                                      "a recording whose frames carry poses.")] = None,
     calib: Annotated[Path | None, typer.Option(help="With --photos: the calibration of their camera.")] = None,
-    polish: Annotated[bool, typer.Option(help="Also a row per model with each pose polished on the corners of a "
-                                              "chessboard target in the view (MODEL+corners).")] = False,
+    polish: Annotated[bool, typer.Option(help="Also a row per model with each pose polished in the view: on a "
+                                              "chessboard target's corners (MODEL+corners), or on the image's edges "
+                                              "for an object with [tracking] edges (MODEL+edges).")] = False,
     frames: Annotated[str | None, typer.Option(help="With a --photos recording: only these frames, e.g. 80-109 "
                                                     "[default: every frame with a pose].")] = None,
     models: ModelDirs = None,

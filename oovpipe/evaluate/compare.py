@@ -16,12 +16,13 @@ import numpy as np
 from oovpipe.evaluate.bins import PAPER
 from oovpipe.evaluate.heatmap_accuracy import run_network
 from oovpipe.evaluate.views import ViewSet, make_photo_views, make_test_views, save_npz
-from oovpipe.geometry import TRACKED_ROT_DEG, TRACKED_TRANS_PCT, Camera, Pose, apply_affine, in_image, pose_error, project
+from oovpipe.geometry import TRACKED_ROT_DEG, TRACKED_TRANS_PCT, Camera, Pose, apply_affine, in_image, invert_affine, pose_error, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.switching import single
 from oovpipe.models import oracle_name, search_path
 from oovpipe.nn.provenance import steps_label
 from oovpipe.objects import ObjectModel, load_object
+from oovpipe.pose.edges import edge_polish, mesh_edges
 from oovpipe.pose.optimiser import refine
 from oovpipe.pose.pnp import pose_from_heatmaps
 from oovpipe.pose.solvers import is_planar, other_tilts, solve_pnp
@@ -45,7 +46,7 @@ class CompareConfig:
     extra: dict = field(default_factory=dict)
     photos: Path | None = None       # labelled real photos (a target's folder or a COCO JSON) instead of renders
     calib: Path | None = None        # their camera's calibration
-    polish: bool = False             # also each model polished on a target's corners in the view
+    polish: bool = False             # also each model polished in the view (``polish_name``: corners or edges)
     frames: tuple[int, ...] | None = None   # with a recording as ``photos``: only these frames (None: each with a pose)
 
 
@@ -192,18 +193,45 @@ def _poses_for(name: str, maps_fn, tv: ViewSet, obj: ObjectModel, s: float, N: i
     return {"R": R, "t": t, "ok": ok, "prior": prior, "ms_net": 1000 * t_net / V, "ms_stage": 1000 * t_stage / V}
 
 
+def _view_in_camera(tv: ViewSet, i: int, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """View i's pixels in its full camera's frame (its photo where there is one, else the view
+    warped back) and the mask of what the view shows."""
+    cam, back = tv.camera, invert_affine(tv.A[i])
+    image = tv.photos[tv.source[i]] if tv.photos is not None else cv2.warpAffine(tv.images[i], back, (cam.width, cam.height))
+    mask = cv2.warpAffine(np.full((N, N), 255, np.uint8), back, (cam.width, cam.height), flags=cv2.INTER_NEAREST)
+    return image, mask
+
+
+def polish_name(obj: ObjectModel) -> str | None:
+    """The suffix of a model's polished row in ``compare --polish``: a target's corners, an object's
+    edges ([tracking] edges), or None where the object has neither."""
+    return "+corners" if obj.target_corners is not None else "+edges" if obj.edges else None
+
+
 def _polished(plain: dict, tv: ViewSet, obj: ObjectModel, N: int) -> dict:
-    """A model's poses (``plain``, its row without the polish) each polished on the target's
-    corners in its view (``pose.target``): the network and the stage ran once for both rows, whose
+    """A model's poses (``plain``, its row without the polish) each polished in its view by the
+    object's own polish (``polish_name``): a target's corners (``pose.target``) or the image's
+    edges along the mesh (``pose.edges``). The network and the stage ran once for both rows, whose
     times the polished row reports with the polish's added."""
     R, t = plain["R"].copy(), plain["t"].copy()
+    edges = mesh_edges(obj.mesh) if obj.target_corners is None else None
     t0 = time.perf_counter()
     for i in np.flatnonzero(plain["ok"]):
-        pose, _ = corner_polish(*_pixels_and_camera(tv, i, N, tv.camera, obj, Pose(R[i], t[i])))
+        pose = Pose(R[i], t[i])
+        if edges is None:
+            pose, _ = corner_polish(*_pixels_and_camera(tv, i, N, tv.camera, obj, pose))
+        else:
+            image, mask = _view_in_camera(tv, i, N)
+            pose = edge_polish(image, tv.camera, obj, pose, edges=edges, mask=mask).pose
         R[i], t[i] = pose.R, pose.t
     ms = 1000 * (time.perf_counter() - t0) / len(tv.images)
     return {"R": R, "t": t, "ok": plain["ok"].copy(), "prior": plain["prior"].copy(), "ms_net": plain["ms_net"],
             "ms_stage": plain["ms_stage"] + ms}
+
+
+def _base(name: str) -> str:
+    """A row's model: its name without a polish's suffix."""
+    return name.removesuffix("+corners").removesuffix("+edges")
 
 
 def _epnp_gt(tv: ViewSet, obj: ObjectModel, N: int) -> dict:
@@ -287,8 +315,9 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
     results = {}
     # loop 1: poses per model, cached (keyed by model file, its size and time, and the stage)
     entries = [(name, m, m.s, False) for name, m in models.items()]
-    if cfg.polish and obj.target_corners is not None:   # each model again, polished on the corners in view
-        entries += [(f"{name}+corners", m, m.s, True) for name, m in models.items()]
+    suffix = polish_name(obj) if cfg.polish else None
+    if suffix:   # each model again, polished in the view on the target's corners or the object's edges
+        entries += [(f"{name}{suffix}", m, m.s, True) for name, m in models.items()]
     if cfg.references:
         # perfect heatmaps at every label scale among the models (0.5 without models): at s = 1 even
         # they lose the points that leave the image, which is the paper's argument for s < 1
@@ -310,7 +339,7 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
             elif name == CLASSIC:
                 poses = _classic(tv, obj, N)
             elif polish:   # after the model's own row (``entries``' order)
-                poses = _polished(results[name.removesuffix("+corners")], tv, obj, N)
+                poses = _polished(results[name.removesuffix(suffix)], tv, obj, N)
             elif m is None:
                 sigma = 4.0 * N / 128
 
@@ -334,10 +363,8 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
     out = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in conf.items()},
            "views": len(tv.images), "N": N, "bins": [r["visible"] for r in next(iter(table.values()))],
            "models": {name: {"s": scale_of[name],
-                             "arch": models[name.removesuffix("+corners")].arch
-                             if name.removesuffix("+corners") in models else name,
-                             "steps": steps_label(models[name.removesuffix("+corners")].metadata)
-                             if name.removesuffix("+corners") in models else "-",
+                             "arch": models[_base(name)].arch if _base(name) in models else name,
+                             "steps": steps_label(models[_base(name)].metadata) if _base(name) in models else "-",
                              "ms_per_view_network": results[name]["ms_net"],
                              "ms_per_view_stage": results[name]["ms_stage"], "rows": table[name]}
                       for name in results}}

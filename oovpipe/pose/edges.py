@@ -150,32 +150,36 @@ def _search(gx, gy, uv, normal, reach: float, min_gradient: float) -> np.ndarray
     return np.where(best > 0, off, np.nan)
 
 
-def _working_scale(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, work_px: float):
-    """``image`` and ``camera`` scaled down so that the object's projection, clipped to the image,
-    spans at most ``work_px`` (the same pose holds in both)."""
+def _working_scale(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, work_px: float,
+                   mask: np.ndarray | None = None):
+    """``image``, ``camera`` (and ``mask``) scaled down so that the object's projection, clipped to
+    the image, spans at most ``work_px`` (the same pose holds in both)."""
     pc = pose.apply(obj.mesh.vertices)
     if (pc[:, 2] <= 1e-3).any():
-        return image, camera
+        return image, camera, mask
     uv = pc[:, :2] / pc[:, 2:3] * camera.K[[0, 1], [0, 1]] + camera.K[:2, 2]
     lo = np.clip(uv.min(0), 0, [camera.width, camera.height])
     hi = np.clip(uv.max(0), 0, [camera.width, camera.height])
     scale = work_px / max(float((hi - lo).max()), 1.0)
     if scale >= 1:
-        return image, camera
+        return image, camera, mask
     small = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    if mask is not None:
+        mask = cv2.resize(mask, (small.shape[1], small.shape[0]), interpolation=cv2.INTER_NEAREST)
     K = camera.K.copy()
     K[:2, :2] *= scale
     K[:2, 2] = scale * (K[:2, 2] + 0.5) - 0.5     # pixel centres stay pixel centres
-    return small, Camera(K, small.shape[1], small.shape[0])
+    return small, Camera(K, small.shape[1], small.shape[0]), mask
 
 
 def edge_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, cfg: EdgeConfig = EdgeConfig(),
-                edges=None) -> EdgeFit:
+                edges=None, mask: np.ndarray | None = None) -> EdgeFit:
     """``pose`` polished on ``image``'s edges (RGB or gray, undistorted to ``camera``); ``edges``:
-    ``mesh_edges(obj.mesh)`` where the caller keeps it. The pose is ``pose`` itself where the fit
-    does not stand (see ``EdgeConfig``)."""
+    ``mesh_edges(obj.mesh)`` where the caller keeps it; ``mask``: the image's pixels that count
+    (non-zero; a view cut from a photo), whose own border is no edge. The pose is ``pose`` itself
+    where the fit does not stand (see ``EdgeConfig``)."""
     edges = mesh_edges(obj.mesh) if edges is None else edges
-    image, camera = _working_scale(image, camera, obj, pose, cfg.work_px)
+    image, camera, mask = _working_scale(image, camera, obj, pose, cfg.work_px, mask)
     pts, dirs = _samples(obj, camera, pose, cfg, edges)
     if len(pts) < cfg.min_points:
         return EdgeFit(pose, 0, len(pts))
@@ -190,6 +194,9 @@ def edge_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose,
     roi = cv2.GaussianBlur(gray[y0:y1, x0:x1].astype(np.float32), (0, 0), 1.0)
     gx = cv2.Sobel(roi, cv2.CV_32F, 1, 0, ksize=3) / 8   # gray levels per px
     gy = cv2.Sobel(roi, cv2.CV_32F, 0, 1, ksize=3) / 8
+    if mask is not None:   # no gradient within 3 px of the mask's border
+        keep = cv2.erode((mask[y0:y1, x0:x1] > 0).astype(np.uint8), np.ones((7, 7), np.uint8))
+        gx, gy = gx * keep, gy * keep
     R, t = pose.R.copy(), pose.t.copy()
     fx, fy = K[0, 0], K[1, 1]
     for r in range(cfg.rounds):
