@@ -1,6 +1,7 @@
 """The particle filter's object-specific steps, run on each frame's estimate between the paper's
-weighing and resampling: what a target's corners, a plane's tilt or 3D keypoints need beyond the
-filter. ``steps_for`` composes them per object; a filter given ``steps=()`` is the paper's alone.
+weighing and resampling: what a near-symmetric object, a target's corners, a plane's tilt or 3D
+keypoints need beyond the filter. ``steps_for`` composes them per object; a filter given
+``steps=()`` is the paper's alone.
 
 A step (``FilterStep``) is ``name`` and ``__call__(filt, ctx, pose) -> Pose | None``: the estimate
 after it (the filter moves its cloud along where it changed), or None where it did not run on this
