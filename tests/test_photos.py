@@ -186,7 +186,6 @@ def test_zoom_recording_has_exact_ground_truth_and_is_tracked(photo_dir, tmp_pat
     assert summary["all"]["tracked"] >= 0.95, summary["all"]
 
 
-@pytest.mark.slow   # long tracking: each 640x512 photo a jump, re-detected (~4 s of CPU a frame)
 def test_photos_recorded_with_their_targets_pose_are_tracked_jump_by_jump(photo_dir, tmp_path):
     """record --ground-truth labels each photo by its corners; track re-detects the board at every
     jump from one photo to the next (perfect heatmaps: every photo within 5 deg / 5%)."""
