@@ -21,7 +21,8 @@ from oovpipe.synth.render import rasterise
 class EdgeConfig:
     """The search: ``search_px`` each side of a sampled point at the first round, halved each round
     down to 2 px; points every ``spacing_px`` along a projected edge; an image edge counts from
-    ``min_gradient`` gray levels per px across it. The result stands on ``min_points`` samples within
+    ``min_gradient`` gray levels per px across it (a texture's weaker edges are none) and, where
+    ``relative_gradient`` is set, from that share of what the searches find (for blurred images). The result stands on ``min_points`` samples within
     2 px of an edge and a turn of at most ``max_turn_deg``; else the polish does not run. Every
     length is in px of the image scaled down until the object's part in view spans ``work_px``
     (a close-up's edges are as wide as its blur: there they are sharp again). The
@@ -33,7 +34,8 @@ class EdgeConfig:
     spacing_px: float = 5.0
     rounds: int = 4
     steps: int = 3               # Gauss-Newton steps per round
-    min_gradient: float = 5.0
+    min_gradient: float = 12.0
+    relative_gradient: float = 0.0   # ... and from this share of the upper quartile of the strongest edge along each search
     crease_deg: float = 30.0     # mesh edges between faces this far apart count as creases
     min_points: int = 16
     max_turn_deg: float = 10.0
@@ -127,16 +129,18 @@ def _project(K, R, t, pts):
     return uv, pc
 
 
-def _search(gx, gy, uv, normal, reach: float, min_gradient: float) -> np.ndarray:
+def _search(gx, gy, uv, normal, reach: float, min_gradient: float, relative: float = 0.0) -> np.ndarray:
     """For each point, the offsets along its normal (px, up to 3, strongest first; NaN: none) of the
-    local maxima of the image gradient across it within ``reach``."""
+    local maxima of the image gradient across it within ``reach``, from ``min_gradient`` and from
+    ``relative`` times the upper quartile of the lines' strongest gradients."""
     k = np.arange(-np.ceil(reach), np.ceil(reach) + 1, dtype=np.float32)
     xs = (uv[:, 0:1] + k[None] * normal[:, 0:1]).astype(np.float32)
     ys = (uv[:, 1:2] + k[None] * normal[:, 1:2]).astype(np.float32)
     g = np.abs(cv2.remap(gx, xs, ys, cv2.INTER_LINEAR) * normal[:, 0:1]
                + cv2.remap(gy, xs, ys, cv2.INTER_LINEAR) * normal[:, 1:2])
+    floor = max(min_gradient, relative * float(np.percentile(g.max(1), 75))) if len(g) else min_gradient
     peak = np.zeros_like(g, bool)
-    peak[:, 1:-1] = (g[:, 1:-1] >= g[:, :-2]) & (g[:, 1:-1] > g[:, 2:]) & (g[:, 1:-1] >= min_gradient)
+    peak[:, 1:-1] = (g[:, 1:-1] >= g[:, :-2]) & (g[:, 1:-1] > g[:, 2:]) & (g[:, 1:-1] >= floor)
     score = np.where(peak, g, -1.0)
     order = np.argsort(-score, axis=1)[:, :3]
     best = np.take_along_axis(score, order, 1)
@@ -205,7 +209,7 @@ def edge_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose,
         tip, _ = _project(K, R, t, pts + 1e-3 * dirs / (np.linalg.norm(dirs, axis=1, keepdims=True) + 1e-12))
         d = tip - uv
         normal = np.stack([-d[:, 1], d[:, 0]], 1) / (np.linalg.norm(d, axis=1, keepdims=True) + 1e-12)
-        found = uv[:, None, :] + _search(gx, gy, uv - [x0, y0], normal, reach, cfg.min_gradient)[..., None] \
+        found = uv[:, None, :] + _search(gx, gy, uv - [x0, y0], normal, reach, cfg.min_gradient, cfg.relative_gradient)[..., None] \
             * normal[:, None, :]                                            # [P x 3 x 2], NaN: none
         for _ in range(cfg.steps):
             uv, pc = _project(K, R, t, pts)
