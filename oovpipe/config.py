@@ -92,7 +92,7 @@ def object_settings(obj) -> dict:
     out = {"in_view_points": obj.in_view_points, "hand_over": obj.hand_over}
     if obj.refine is not None:
         out["refine"] = obj.refine
-    return out
+    return out | dict(obj.settings)
 
 
 def names(cfg: TrackConfig) -> list[str]:

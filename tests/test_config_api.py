@@ -89,6 +89,26 @@ def test_an_object_toml_with_an_unknown_key_is_refused(tiny_rec, tmp_path):
         assert "known: " in r.output and r.output.count("\n") == 1, r.output
 
 
+def test_an_object_toml_sets_nested_settings_in_its_tracking_tables(tiny_rec, tmp_path):
+    """``[tracking.search] accept = 0.9`` is ``--set search.accept=0.9`` for that object, and a
+    ``--set`` wins over it; a name no config has is one line naming the object's table."""
+    from oovpipe.config import resolve
+    from oovpipe.objects import load_object
+
+    chair = (ROOT / "oovpipe" / "objects" / "data" / "chair.toml").read_text()
+    toml = tmp_path / "chair.toml"
+    toml.write_text(chair + "\n[tracking.search]\naccept = 0.9\n\n[tracking.polish]\niterations = 7\n")
+    obj = load_object(str(toml))
+    cfg = resolve(obj)
+    assert cfg.switching.search.accept == 0.9 and cfg.stage.polish.iterations == 7
+    assert resolve(obj, settings={"search.accept": "0.3"}).switching.search.accept == 0.3
+    assert resolve(load_object("chair")).switching.search.accept != 0.9
+    toml.write_text(chair + "\n[tracking.search]\naccpt = 0.9\n")
+    r = runner.invoke(app, ["track", str(tiny_rec), "--object", str(toml), "--no-log", "--preset", "oracle"])
+    assert r.exit_code == 2 and "search.accpt" in r.output and "[tracking]" in r.output, r.output
+    assert r.output.count("\n") == 1, r.output
+
+
 def test_a_run_records_its_settings_beside_its_outputs(tiny_rec, tmp_path):
     """``--rrd RUN.rrd`` writes ``RUN.json`` (version, command, object, each network's path and
     sha256, the resolved config, the summary); ``--out-mcap`` carries the same as metadata."""

@@ -78,6 +78,9 @@ class ObjectModel:
     # whether the particle filter polishes its estimate on the image's edges along the mesh's
     # outline and creases ([tracking] edges; ``pose.edges``): for an object whose mesh has sharp edges
     edges: bool = False
+    # the other track settings of its [tracking] nested tables, as (dotted name, value) pairs
+    # (``[tracking.search] accept = 1`` -> ("search.accept", 1)), applied like --set
+    settings: tuple = ()
 
     def target_grid(self) -> np.ndarray:
         """The target's inner corners in the object frame, in ``cv2.findChessboardCorners`` order:

@@ -37,6 +37,8 @@ def check_keys(data: dict, where: str) -> None:
         if not isinstance(table, dict):
             return
         for key in table:
+            if section == "tracking" and isinstance(table[key], dict):
+                continue   # a nested setting's table ([tracking.search]): its names are checked by the run's config
             if key not in KNOWN_KEYS[section]:
                 what = "section" if not section and isinstance(table[key], (dict, list)) else "key"
                 raise UserError(f"{where}: unknown {what} '{key}'{' in ' + label if label else ''}; known: "
@@ -158,8 +160,19 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
         except (TypeError, ValueError, KeyError):
             raise UserError(f"{where}: [target] needs chessboard = [cols, rows] (inner corners, 2 or more) "
                             "and square = side in metres") from None
+    settings = tuple(_nested_settings(tracking)) if isinstance(tracking, dict) else ()
     return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el, in_view, corners, square, refine,
-                       symmetry, hand_over, edges)
+                       symmetry, hand_over, edges, settings)
+
+
+def _nested_settings(table: dict, prefix: str = ""):
+    """(dotted name, value) of each setting in ``[tracking]``'s nested tables (``[tracking.search]``
+    accept = 1 -> ``search.accept``), for ``track`` to check and apply as any other setting."""
+    for key, value in table.items():
+        if isinstance(value, dict):
+            yield from _nested_settings(value, f"{prefix}{key}.")
+        elif prefix:
+            yield prefix + key, value
 
 
 BUILTINS = ("chair", "screen", "keyboard", "chessboard", "cube")
