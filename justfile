@@ -228,3 +228,14 @@ train-cube-real: cube-recording
     {{bin}}oovpipe export checkpoints/cube_s0.5_real.pt models/cube_s0.5.onnx --recipe train-cube-real
     {{bin}}oovpipe train cube --s 1 --data runs/cube/labels-0-79.json --init-from checkpoints/cube_s1.pt --steps 1500 --lr 1e-3 --threads 1 --val-every 250 --out checkpoints/cube_s1_real.pt
     {{bin}}oovpipe export checkpoints/cube_s1_real.pt models/cube_s1.onnx --recipe train-cube-real
+
+# Issue 29's figures on the cube's real frames (docs/experiments.md, 2026-12-19): the default track
+# of the recording, the held-apart frames 80-109, seven real-pixel approaches into frames, the
+# paper's views cut from frames 80-109, and the frame rate beside the chair's
+cube-figures: cube-recording
+    {{bin}}oovpipe track runs/cube/cube.mcap --no-log --seed 0 --threads 1
+    {{bin}}python scripts/cube_heldout.py models/cube_s0.5.onnx --preset default --init pnp
+    mkdir -p runs/cube/zoom
+    for k in 0 20 40 60 80 90 100; do {{bin}}oovpipe zoom runs/cube/cube.mcap --frame $k --out runs/cube/zoom/zoom$k.mcap --overwrite && {{bin}}oovpipe track runs/cube/zoom/zoom$k.mcap --no-log --seed 0 --threads 1; done
+    {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap --frames 80-109 --views 210 --polish --threads 1
+    {{bin}}python benchmarks/recordings.py runs/cube/cube.mcap --passes 2
