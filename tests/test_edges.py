@@ -39,6 +39,14 @@ def test_a_pose_degrees_off_comes_back_onto_the_edges():
     assert len(edges) == 18 and (angle >= 30).sum() == 12
 
 
+def test_a_pose_twelve_degrees_off_comes_back_and_the_turn_limit_holds_it():
+    # a view that cuts most of the object off leaves the networks this far off: the polish reaches it
+    obj, camera, truth, image = _scene()
+    start = _turned(obj, truth, 12.0, [0.002, -0.001, 0.003])
+    assert rotation_deg(edge_polish(image, camera, obj, start).pose.R, truth.R) < 0.7
+    assert edge_polish(image, camera, obj, start, EdgeConfig(max_turn_deg=10.0)).pose is start
+
+
 def test_no_edges_or_too_far_a_turn_leaves_the_pose():
     obj, camera, truth, image = _scene()
     start = _turned(obj, truth, 5.0, [0, 0, 0])

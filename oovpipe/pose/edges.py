@@ -39,7 +39,7 @@ class EdgeConfig:
     relative_gradient: float = 0.0   # ... and from this share of the upper quartile of the strongest edge along each search
     crease_deg: float = 30.0     # mesh edges between faces this far apart count as creases
     min_points: int = 16
-    max_turn_deg: float = 10.0
+    max_turn_deg: float = 20.0
     keep_score: float = 0.8
 
 
