@@ -163,6 +163,22 @@ finetune-chessboard labels calib:
     {{bin}}oovpipe export checkpoints/chessboard_s0.5_photos.pt runs/chessboard_s0.5_photos.onnx --recipe finetune-chessboard
     {{bin}}oovpipe compare s0.5 runs/chessboard_s0.5_photos.onnx --object chessboard --photos {{labels}}-test.json --calib {{calib}} --views 350 --polish --no-references --out runs/compare-chessboard-heldout-photos
 
+# Issue 29 item 8: what made the cube's networks transfer, applied to the chessboard's s0.5 and
+# measured from its peaks alone on held-out photos (not shipped: the photos have no licence).
+# (a) the board's look baked from the training photos, then renders of it; (b) the photos
+# themselves; each 2000 / 1500 steps on from the shipped s0.5; then compare without the polish.
+chessboard-transfer photos calib:
+    mkdir -p runs/chess/train-photos
+    {{bin}}oovpipe label {{photos}} --calib {{calib}} --out runs/chess/labels.json --split 0.8
+    {{bin}}python -c "import json, os; [os.path.lexists(d := 'runs/chess/train-photos/' + os.path.basename(i['file_name'])) or os.symlink(i['file_name'], d) for i in json.load(open('runs/chess/labels-train.json'))['images']]"
+    {{bin}}oovpipe record --images runs/chess/train-photos --calib {{calib}} --object chessboard --ground-truth --out runs/chess/train-photos.mcap
+    {{bin}}oovpipe texture chessboard runs/chess/train-photos.mcap --out runs/chess/tex
+    {{bin}}oovpipe train runs/chess/tex/chessboard.toml --s 0.5 --init-from models/chessboard_s0.5.onnx --steps 2000 --lr 5e-4 --full-views 3000 --close-fraction 0.5 --camera-look --threads 1 --val-every 500 --out checkpoints/chess/s0.5_baked.pt
+    {{bin}}oovpipe export checkpoints/chess/s0.5_baked.pt runs/chess/s0.5_baked.onnx --recipe chessboard-transfer
+    {{bin}}oovpipe train chessboard --s 0.5 --data runs/chess/labels-train.json --init-from models/chessboard_s0.5.onnx --steps 1500 --lr 5e-4 --threads 1 --camera-look --val-every 500 --out checkpoints/chess/s0.5_photos.pt
+    {{bin}}oovpipe export checkpoints/chess/s0.5_photos.pt runs/chess/s0.5_photos.onnx --recipe chessboard-transfer
+    {{bin}}oovpipe compare s0.5 runs/chess/s0.5_baked.onnx runs/chess/s0.5_photos.onnx --object chessboard --photos runs/chess/labels-test.json --calib {{calib}} --views 350 --threads 1 --out runs/compare-chess-transfer
+
 # Equal budgets (the paper's findings c and d): a ReNet and an hourglass s0.5 for the chair from
 # scratch with the same recipe, data and steps, side by side on 1 thread each; then s0.33, s0.25
 # and (the control) s0.5 itself, each the same 1000 steps on from that ReNet. Not shipped: compare
@@ -238,4 +254,5 @@ cube-figures: cube-recording
     mkdir -p runs/cube/zoom
     for k in 0 20 40 60 80 90 100; do {{bin}}oovpipe zoom runs/cube/cube.mcap --frame $k --out runs/cube/zoom/zoom$k.mcap --overwrite && {{bin}}oovpipe track runs/cube/zoom/zoom$k.mcap --no-log --seed 0 --threads 1; done
     {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap --frames 80-109 --views 210 --polish --threads 1
+    {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap --frames 80-109 --views 700 --polish --threads 1 --out runs/compare-cube700
     {{bin}}python benchmarks/recordings.py runs/cube/cube.mcap --passes 2
