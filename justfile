@@ -236,14 +236,23 @@ cube-recording:
 
 # Issue 29 item 4 (b), the paper's way: train-cube-synth's s0.5 and s1 fine-tuned on the labelled
 # real frames 0-79 (the same turns, zooms and crops as the synthetic views), 1 thread; frames
-# 80-109 stay apart (python scripts/cube_heldout.py MODEL tracks them from frame 80's pose). The
-# shipped models/cube_s0.5.onnx and cube_s1.onnx are these runs' (each started from
-# train-cube-synth's export of the same weights as its checkpoint); run it once, after train-cube-synth.
+# 80-109 stay apart (python scripts/cube_heldout.py MODEL tracks them from frame 80's pose). Each
+# starts from train-cube-synth's export of the same weights as its checkpoint; run it once, after
+# train-cube-synth, and then train-cube-real-on.
 train-cube-real: cube-recording
     {{bin}}oovpipe train cube --s 0.5 --data runs/cube/labels-0-79.json --init-from checkpoints/cube_s0.5.pt --steps 1500 --lr 1e-3 --threads 1 --val-every 250 --out checkpoints/cube_s0.5_real.pt
     {{bin}}oovpipe export checkpoints/cube_s0.5_real.pt models/cube_s0.5.onnx --recipe train-cube-real
     {{bin}}oovpipe train cube --s 1 --data runs/cube/labels-0-79.json --init-from checkpoints/cube_s1.pt --steps 1500 --lr 1e-3 --threads 1 --val-every 250 --out checkpoints/cube_s1_real.pt
     {{bin}}oovpipe export checkpoints/cube_s1_real.pt models/cube_s1.onnx --recipe train-cube-real
+
+# ... then 2000 steps more of each on the same frames at half the rate, validated on the held-apart
+# frames 80-109 (--val-data): the shipped models/cube_s0.5.onnx and cube_s1.onnx (run once, after
+# train-cube-real)
+train-cube-real-on: cube-recording
+    {{bin}}oovpipe train cube --s 0.5 --data runs/cube/labels-0-79.json --val-data runs/cube/labels-80-109.json --init-from models/cube_s0.5.onnx --steps 2000 --lr 5e-4 --threads 1 --val-every 500 --out checkpoints/cube_s0.5_real2.pt
+    {{bin}}oovpipe export checkpoints/cube_s0.5_real2.pt models/cube_s0.5.onnx --recipe train-cube-real-on
+    {{bin}}oovpipe train cube --s 1 --data runs/cube/labels-0-79.json --val-data runs/cube/labels-80-109.json --init-from models/cube_s1.onnx --steps 2000 --lr 5e-4 --threads 1 --val-every 500 --out checkpoints/cube_s1_real2.pt
+    {{bin}}oovpipe export checkpoints/cube_s1_real2.pt models/cube_s1.onnx --recipe train-cube-real-on
 
 # Issue 29's figures on the cube's real frames (docs/experiments.md, 2026-12-19): the default track
 # of the recording, the held-apart frames 80-109, seven real-pixel approaches into frames, the
