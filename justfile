@@ -246,12 +246,14 @@ train-cube-real: cube-recording
     {{bin}}oovpipe export checkpoints/cube_s1_real.pt models/cube_s1.onnx --recipe train-cube-real
 
 # ... then 2000 steps more of each on the same frames at half the rate, validated on the held-apart
-# frames 80-109 (--val-data): the shipped models/cube_s0.5.onnx and cube_s1.onnx (run once, after
-# train-cube-real)
+# frames 80-109 (--val-data), each from train-cube-real's export under its checkpoint's name: the
+# shipped models/cube_s0.5.onnx and cube_s1.onnx (run once, after train-cube-real)
 train-cube-real-on: cube-recording
-    {{bin}}oovpipe train cube --s 0.5 --data runs/cube/labels-0-79.json --val-data runs/cube/labels-80-109.json --init-from models/cube_s0.5.onnx --steps 2000 --lr 5e-4 --threads 1 --val-every 500 --out checkpoints/cube_s0.5_real2.pt
+    cp models/cube_s0.5.onnx runs/cube/cube_s0.5_real.onnx
+    cp models/cube_s1.onnx runs/cube/cube_s1_real.onnx
+    {{bin}}oovpipe train cube --s 0.5 --data runs/cube/labels-0-79.json --val-data runs/cube/labels-80-109.json --init-from runs/cube/cube_s0.5_real.onnx --steps 2000 --lr 5e-4 --threads 1 --val-every 500 --out checkpoints/cube_s0.5_real2.pt
     {{bin}}oovpipe export checkpoints/cube_s0.5_real2.pt models/cube_s0.5.onnx --recipe train-cube-real-on
-    {{bin}}oovpipe train cube --s 1 --data runs/cube/labels-0-79.json --val-data runs/cube/labels-80-109.json --init-from models/cube_s1.onnx --steps 2000 --lr 5e-4 --threads 1 --val-every 500 --out checkpoints/cube_s1_real2.pt
+    {{bin}}oovpipe train cube --s 1 --data runs/cube/labels-0-79.json --val-data runs/cube/labels-80-109.json --init-from runs/cube/cube_s1_real.onnx --steps 2000 --lr 5e-4 --threads 1 --val-every 500 --out checkpoints/cube_s1_real2.pt
     {{bin}}oovpipe export checkpoints/cube_s1_real2.pt models/cube_s1.onnx --recipe train-cube-real-on
 
 # Issue 29's figures on the cube's real frames (docs/experiments.md, 2026-12-19): the default track
