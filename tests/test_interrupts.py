@@ -80,8 +80,8 @@ def no_part_files(folder: Path) -> list[Path]:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
 def test_track_stopped(sig, tmp_path):
     rrd, est, js = tmp_path / "t.rrd", tmp_path / "est.mcap", tmp_path / "s.json"
-    # 10,000 particles: slow enough that the signal lands mid-run on a quiet machine too
-    proc = start("track", CHAIR, "--oracle", "--particles", "10000", "--rrd", rrd, "--out-mcap", est,
+    # 50,000 particles: a run that lasts well beyond the 4 s wait on a fast machine too
+    proc = start("track", CHAIR, "--oracle", "--particles", "50000", "--rrd", rrd, "--out-mcap", est,
                  "--summary-json", js)
     code, out, err = stop_when(proc, at_work_for(tmp_path / "t.rrd.part", 4.0), sig)
     assert code == exit_code(sig.name), (code, out[-2000:], err[-2000:])
