@@ -47,6 +47,14 @@ def test_a_pose_twelve_degrees_off_comes_back_and_the_turn_limit_holds_it():
     assert edge_polish(image, camera, obj, start, EdgeConfig(max_turn_deg=10.0)).pose is start
 
 
+def test_a_fit_that_moves_the_object_too_far_leaves_the_pose():
+    # edges of a part in view hold the depth weakly: a fit that slides the object along it is refused
+    obj, camera, truth, image = _scene()
+    start = _turned(obj, truth, 3.0, [0.0, 0.0, 0.02])          # about 4% of the distance off
+    assert np.linalg.norm(edge_polish(image, camera, obj, start).pose.t - truth.t) < 0.002
+    assert edge_polish(image, camera, obj, start, EdgeConfig(max_shift=0.02)).pose is start
+
+
 def test_no_edges_or_too_far_a_turn_leaves_the_pose():
     obj, camera, truth, image = _scene()
     start = _turned(obj, truth, 5.0, [0, 0, 0])

@@ -23,8 +23,9 @@ class EdgeConfig:
     down to 2 px; points every ``spacing_px`` along a projected edge; an image edge counts from
     ``min_gradient`` gray levels per px across it (a texture's weaker edges are none) and, where
     ``relative_gradient`` is set, from that share of what the searches find (for blurred images).
-    The result stands on ``min_points`` samples within 2 px of an edge and a turn of at most
-    ``max_turn_deg``; else the polish does not run. Every length is in px of the image scaled down
+    The result stands on ``min_points`` samples within 2 px of an edge, a turn of at most
+    ``max_turn_deg`` and a move of the object's centre of at most ``max_shift`` of its distance
+    (the edges of a part in view hold the depth weakly); else the polish does not run. Every length is in px of the image scaled down
     until the object's part in view spans ``work_px`` (a close-up's edges are as wide as its blur:
     there they are sharp again). The filter's step also keeps its estimate where the heatmaps hold
     the polished pose less than ``keep_score`` times as well (edges fit a symmetric object turned
@@ -40,6 +41,7 @@ class EdgeConfig:
     crease_deg: float = 30.0     # mesh edges between faces this far apart count as creases
     min_points: int = 16
     max_turn_deg: float = 20.0
+    max_shift: float = 0.1       # ... and a move of the object's centre of at most this share of its distance
     keep_score: float = 0.8
 
 
@@ -238,6 +240,8 @@ def edge_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose,
     polished = Pose(R, t)
     dist = np.einsum("pkc,pc->pk", found - uv[:, None, :], normal)
     used = int((np.nanmin(np.where(np.isnan(dist), np.inf, np.abs(dist)), axis=1) < 2.0).sum())
-    if used < cfg.min_points or rotation_deg(R, pose.R) > cfg.max_turn_deg:
+    c0, c1 = pose.apply(obj.centre[None])[0], polished.apply(obj.centre[None])[0]
+    if used < cfg.min_points or rotation_deg(R, pose.R) > cfg.max_turn_deg \
+            or np.linalg.norm(c1 - c0) > cfg.max_shift * np.linalg.norm(c0):
         return EdgeFit(pose, used, len(pts))
     return EdgeFit(polished, used, len(pts))
