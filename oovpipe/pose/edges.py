@@ -24,12 +24,12 @@ class EdgeConfig:
     ``min_gradient`` gray levels per px across it (a texture's weaker edges are none) and, where
     ``relative_gradient`` is set, from that share of what the searches find (for blurred images).
     The result stands on ``min_points`` samples within 2 px of an edge, a turn of at most
-    ``max_turn_deg`` and a move of the object's centre of at most ``max_shift`` of its distance
-    (the edges of a part in view hold the depth weakly); else the polish does not run. Every length is in px of the image scaled down
-    until the object's part in view spans ``work_px`` (a close-up's edges are as wide as its blur:
-    there they are sharp again). The filter's step also keeps its estimate where the heatmaps hold
-    the polished pose less than ``keep_score`` times as well (edges fit a symmetric object turned
-    as well as the right way)."""
+    ``max_turn_deg`` and a move of the object's centre of at most ``max_shift`` of its distance (the
+    edges of a part in view hold the depth weakly); else the polish does not run. Every length is in
+    px of the image scaled down until the object's part in view spans ``work_px`` (a close-up's
+    edges are as wide as its blur: there they are sharp again). The filter's step also keeps its
+    estimate where the heatmaps hold the polished pose less than ``keep_score`` times as well (edges
+    fit a symmetric object turned as well as the right way)."""
 
     search_px: float = 10.0
     work_px: float = 200.0       # the search runs on the image scaled so the object spans at most this many px
