@@ -84,6 +84,8 @@ def test_train_resume_export_and_onnx_matches_torch(tmp_path):
     assert load_checkpoint(ck)["step"] == 4
     with pytest.raises(UserError, match="another config"):
         train(TrainConfig(**{**cfg.__dict__, "lr": 1e-4}), ck, resume=True)
+    with pytest.raises(UserError, match="--visible 0.8 0.2"):
+        train(TrainConfig(**{**cfg.__dict__, "visible": (0.8, 0.2)}), tmp_path / "v.pt", resume=False)
     # weights carry over to an object with another number of points, all but the output layer; the
     # chair's first layer is marked (shifted by 0.25, where neither a fresh start of the same seed
     # nor a few steps of lr 2e-3 put it), so that only an init from it lands there
@@ -200,6 +202,9 @@ def test_coco_training_data(tmp_path):
     b = make_batch(views, np.array([0, 0]), np.random.default_rng(0), 0.5, 64, 64, 2.0)
     n = len(obj.keypoints)
     assert b.images.shape == (2, 3, 64, 64) and b.heatmaps.shape == (2, n, 64, 64)
+    # --visible LO HI: the crops keep that share of the keypoints in view
+    close = make_batch(views, np.zeros(12, int), np.random.default_rng(0), 0.5, 64, 64, 2.0, visible=(0.3, 0.45))
+    assert close.visible_fraction.max() <= 0.6 and close.visible_fraction.mean() < 0.5, close.visible_fraction
     coco["categories"][0]["keypoints"] = [f"p{j}" for j in range(n)]
     (tmp_path / "bad.json").write_text(json.dumps(coco))
     with pytest.raises(UserError, match="do not match"):

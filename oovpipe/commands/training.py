@@ -37,6 +37,8 @@ def train(
     full_circle: Annotated[bool, typer.Option(help="Views from all azimuths, not only the object's [views] envelope.")] = False,
     close_fraction: Annotated[float, typer.Option(min=0.0, max=1.0, help="Share of views rendered from close range.")] = 0.0,
     close_distance: Annotated[tuple[float, float], typer.Option(help="Close views: NEAR FAR distance, diameters.")] = (0.45, 1.0),
+    visible: Annotated[tuple[float, float], typer.Option(help="Training crops: LO HI, the share of the keypoints in "
+                                                              "view, drawn evenly between them.")] = (0.25, 1.0),
     stop_at: Annotated[int | None, typer.Option(help="End this run at step K (schedule of --steps kept; resumable).")] = None,
     precision: Annotated[str, typer.Option(help="auto (bf16 where the CPU/GPU has it natively, else fp32), fp32 or bf16.")] = "auto",
     camera_look: Annotated[bool, typer.Option(help="Make each sample look taken by a real camera (gray sensor, exposure, "
@@ -56,7 +58,7 @@ def train(
                       lr=lr, sigma=sigma, full_views=full_views, seed=seed, threads=threads, device=device,
                       val_every=val_every, init_from=str(init_from) if init_from else None,
                       full_circle=full_circle, close_fraction=close_fraction, precision=precision,
-                      close_distance=close_distance, camera_look=camera_look)
+                      close_distance=close_distance, camera_look=camera_look, visible=visible)
     out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
     with progress() as bar:
         task = bar.add_task(f"train {out.name}", total=steps, info="")

@@ -55,6 +55,7 @@ class TrainConfig:
     close_distance: tuple[float, float] = CLOSE_DISTANCE   # their camera distance, object diameters
     precision: str = "auto"          # "fp32", "bf16" (autocast; weights stay fp32) or "auto"
     camera_look: bool = False        # a real camera's look on every sample (synth.camera_look)
+    visible: tuple[float, float] = (0.25, 1.0)   # training crops' share of keypoints in view, drawn evenly
 
 
 PRECISIONS = ("auto", "fp32", "bf16")
@@ -202,6 +203,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     near, far = cfg.close_distance
     if not 0 < near <= far:
         raise UserError(f"--close-distance {near:g} {far:g}: give NEAR FAR with 0 < NEAR <= FAR (object diameters)")
+    lo, hi = cfg.visible
+    if not 0.1 <= lo <= hi <= 1.0:
+        raise UserError(f"--visible {lo:g} {hi:g}: give LO <= HI, both shares of the keypoints in view in [0.1, 1]")
     rank, world = _dist_info()
     torch.manual_seed(cfg.seed + rank)
     torch.set_num_threads(cfg.threads)
@@ -250,7 +254,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     with _StopRequest(world == 1) as stop:
         while step < min(cfg.steps, stop_at or cfg.steps) and stop.signal is None:
             batch = make_batch(full, draw(train_pools, cfg, rng), rng, cfg.s, N, M, sigma, look=look,
-                               symmetry=obj.symmetry)
+                               symmetry=obj.symmetry, visible=cfg.visible)
             if picture is not None and step == 0 and rank == 0:
                 batch_picture(batch, cfg.s, picture)
             x = torch.from_numpy(batch.images).to(device, memory_format=torch.channels_last)
