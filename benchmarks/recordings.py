@@ -4,6 +4,7 @@ recording's frame rate over the chair's (e.g. a real recording made by ``record 
 --poses ...``, whose frame rate the issue asks to be at least half the chair's).
 
     python benchmarks/recordings.py runs/cube/cube.mcap [MORE.mcap ...] [--passes 2] [--set NAME=VALUE]
+        [--object textures/cube/cube.toml]
 """
 
 from __future__ import annotations
@@ -19,8 +20,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def timed(rec: Path, out: Path, settings: list[str]) -> dict:
-    args = ["track", str(rec), "--no-log", "--seed", "0", "--summary-json", str(out)]
+def timed(rec: Path, out: Path, settings: list[str], obj: str | None = None) -> dict:
+    args = ["track", str(rec), "--no-log", "--seed", "0", "--summary-json", str(out)] + (["--object", obj] if obj else [])
     for s in settings:
         args += ["--set", s]
     r = subprocess.run([sys.executable, "-m", "oovpipe", *args], capture_output=True, text=True, cwd=ROOT)
@@ -37,13 +38,15 @@ def main() -> None:
     ap.add_argument("recordings", nargs="+", type=Path)
     ap.add_argument("--passes", type=int, default=2)
     ap.add_argument("--set", dest="settings", action="append", default=[], help="passed to track for the recordings")
+    ap.add_argument("--object", help="passed to track for the recordings (default: the recording's own)")
     a = ap.parse_args()
     out = Path(tempfile.mkdtemp(prefix="oovpipe-recordings-")) / "summary.json"
-    flows = {"chair": (ROOT / "recordings" / "chair.mcap", [])} | {str(r): (r.resolve(), a.settings) for r in a.recordings}
+    flows = {"chair": (ROOT / "recordings" / "chair.mcap", [], None)} | {str(r): (r.resolve(), a.settings, a.object)
+                                                                         for r in a.recordings}
     runs: dict = {name: [] for name in flows}
     for _ in range(a.passes):
-        for name, (rec, settings) in flows.items():
-            runs[name].append(timed(rec, out, settings))
+        for name, (rec, settings, obj) in flows.items():
+            runs[name].append(timed(rec, out, settings, obj))
     best = {name: min(rs, key=lambda r: r["ms_frame"]) for name, rs in runs.items()}
     report = {"machine": os.uname().machine, "cpus": os.cpu_count(), "load": os.getloadavg()[0], "flows": best,
               "fps_over_chair": {name: round(b["fps"] / best["chair"]["fps"], 3) for name, b in best.items()

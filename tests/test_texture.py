@@ -90,6 +90,7 @@ def test_texture_recovers_the_face_pictures(box_recording, tmp_path):
     assert baked.keypoint_names == orig.keypoint_names and np.allclose(baked.keypoints, orig.keypoints)
     assert (baked.view_azimuth_deg, baked.view_elevation_deg) == (orig.view_azimuth_deg, orig.view_elevation_deg)
     assert baked.mesh.pictures, "the baked object must carry its picture"
+    assert baked.pictures and not orig.pictures, "the baked object polishes on its pictures"
     assert_renders_alike(orig, baked)
     # an OBJ's triangles (split along its UV seams when read) are grouped back into the six faces,
     # and baking the baked object again keeps the look
@@ -126,3 +127,13 @@ def test_texture_refuses_an_atlas_too_large(tmp_path, box_recording):
     assert r.exit_code == 2
     assert "6 planar faces" in r.output and "--size" in r.output and len(r.output.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_the_baked_toml_keeps_nested_tracking_tables():
+    # the built-in cube's [tracking.search] is written as an inline table and reads back the same
+    import tomllib
+
+    from oovpipe.objects.bake_texture import dump_toml
+
+    data = {"name": "x", "mesh": "x.obj", "tracking": {"edges": True, "search": {"accept": 1.0}, "pictures": True}}
+    assert tomllib.loads(dump_toml(data)) == data

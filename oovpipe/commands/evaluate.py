@@ -105,7 +105,8 @@ def compare(
     calib: Annotated[Path | None, typer.Option(help="With --photos: the calibration of their camera.")] = None,
     polish: Annotated[bool, typer.Option(help="Also a row per model with each pose polished in the view: on a "
                                               "chessboard target's corners (MODEL+corners), or on the image's edges "
-                                              "for an object with [tracking] edges (MODEL+edges).")] = False,
+                                              "for an object with [tracking] edges (MODEL+edges), and on its "
+                                              "pictures with [tracking] pictures (MODEL+edges+pictures).")] = False,
     frames: Annotated[str | None, typer.Option(help="With a --photos recording: only these frames, e.g. 80-109 "
                                                     "[default: every frame with a pose].")] = None,
     models: ModelDirs = None,

@@ -24,6 +24,7 @@ from oovpipe.nn.provenance import steps_label
 from oovpipe.objects import ObjectModel, load_object
 from oovpipe.pose.edges import edge_polish, mesh_edges
 from oovpipe.pose.optimiser import refine
+from oovpipe.pose.picture import picture_polish
 from oovpipe.pose.pnp import pose_from_heatmaps
 from oovpipe.pose.solvers import is_planar, other_tilts, solve_pnp
 from oovpipe.pose.target import corner_polish
@@ -204,25 +205,31 @@ def _view_in_camera(tv: ViewSet, i: int, N: int) -> tuple[np.ndarray, np.ndarray
 
 def polish_name(obj: ObjectModel) -> str | None:
     """The suffix of a model's polished row in ``compare --polish``: a target's corners, an object's
-    edges ([tracking] edges), or None where the object has neither."""
-    return "+corners" if obj.target_corners is not None else "+edges" if obj.edges else None
+    edges ([tracking] edges) and pictures ([tracking] pictures), or None where it has none of them."""
+    if obj.target_corners is not None:
+        return "+corners"
+    return "".join(s for s, on in (("+edges", obj.edges), ("+pictures", obj.pictures)) if on) or None
 
 
 def _polished(plain: dict, tv: ViewSet, obj: ObjectModel, N: int) -> dict:
     """A model's poses (``plain``, its row without the polish) each polished in its view by the
-    object's own polish (``polish_name``): a target's corners (``pose.target``) or the image's
-    edges along the mesh (``pose.edges``). The network and the stage ran once for both rows, whose
-    times the polished row reports with the polish's added."""
+    object's own polish (``polish_name``): a target's corners (``pose.target``), or the image's
+    edges along the mesh (``pose.edges``) and then the mesh's pictures (``pose.picture``). The
+    network and the stage ran once for both rows, whose times the polished row reports with the
+    polish's added."""
     R, t = plain["R"].copy(), plain["t"].copy()
-    edges = mesh_edges(obj.mesh) if obj.target_corners is None else None
+    edges = mesh_edges(obj.mesh) if obj.target_corners is None and obj.edges else None
     t0 = time.perf_counter()
     for i in np.flatnonzero(plain["ok"]):
         pose = Pose(R[i], t[i])
-        if edges is None:
+        if obj.target_corners is not None:
             pose, _ = corner_polish(*_pixels_and_camera(tv, i, N, tv.camera, obj, pose))
         else:
             image, mask = _view_in_camera(tv, i, N)
-            pose = edge_polish(image, tv.camera, obj, pose, edges=edges, mask=mask).pose
+            if edges is not None:
+                pose = edge_polish(image, tv.camera, obj, pose, edges=edges, mask=mask).pose
+            if obj.pictures:
+                pose = picture_polish(image, tv.camera, obj, pose, mask=mask).pose
         R[i], t[i] = pose.R, pose.t
     ms = 1000 * (time.perf_counter() - t0) / len(tv.images)
     return {"R": R, "t": t, "ok": plain["ok"].copy(), "prior": plain["prior"].copy(), "ms_net": plain["ms_net"],
@@ -231,7 +238,7 @@ def _polished(plain: dict, tv: ViewSet, obj: ObjectModel, N: int) -> dict:
 
 def _base(name: str) -> str:
     """A row's model: its name without a polish's suffix."""
-    return name.removesuffix("+corners").removesuffix("+edges")
+    return name.removesuffix("+corners").removesuffix("+pictures").removesuffix("+edges")
 
 
 def _epnp_gt(tv: ViewSet, obj: ObjectModel, N: int) -> dict:

@@ -241,6 +241,8 @@ def _toml_value(x) -> str:
         return repr(float(x))
     if isinstance(x, list):
         return "[" + ", ".join(_toml_value(e) for e in x) + "]"
+    if isinstance(x, dict):   # a nested table ([tracking.search]) as an inline one
+        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in x.items()) + "}"
     raise TypeError(f"cannot write {type(x).__name__} to TOML")
 
 
@@ -257,7 +259,8 @@ def dump_toml(data: dict) -> str:
 def write_textured_object(source: dict, mesh: Mesh, baked: Baked, out_dir: Path, header: str = "") -> Path:
     """Write ``NAME.png`` (the atlas), ``NAME.obj`` + ``NAME.mtl`` (``mesh``'s triangles in the object's
     frame, UVs into the atlas) and ``NAME.toml`` (``source``, the object's TOML as a dict, with the
-    mesh instead of its shape) into ``out_dir``; returns the TOML's path."""
+    mesh instead of its shape and ``[tracking] pictures = true``) into ``out_dir``; returns the
+    TOML's path."""
     name = source["name"]
     out_dir.mkdir(parents=True, exist_ok=True)
     img, cells = atlas(baked)
@@ -282,6 +285,7 @@ def write_textured_object(source: dict, mesh: Mesh, baked: Baked, out_dir: Path,
     (out_dir / f"{name}.mtl").write_text(f"newmtl baked\nKa 1 1 1\nKd 1 1 1\nmap_Kd {name}.png\n")
     data = {k: v for k, v in source.items() if k not in ("parts", "mesh", "color")}
     data = {"name": name, **data, "mesh": f"{name}.obj"}
+    data["tracking"] = {**data.get("tracking", {}), "pictures": True}   # its real pictures polish the pose
     path = out_dir / f"{name}.toml"
     path.write_text(header + dump_toml(data))
     tomllib.loads(path.read_text())   # what we wrote must read back

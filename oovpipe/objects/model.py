@@ -81,6 +81,10 @@ class ObjectModel:
     # the other track settings of its [tracking] nested tables, as (dotted name, value) pairs
     # (``[tracking.search] accept = 1`` -> ("search.accept", 1)), applied like --set
     settings: tuple = ()
+    # whether the particle filter polishes its estimate on the mesh's picture textures, aligned to
+    # the image's gray values ([tracking] pictures; ``pose.picture``): for an object printed or
+    # painted with a known picture (its texture baked from real frames: ``oovpipe texture``)
+    pictures: bool = False
 
     def target_grid(self) -> np.ndarray:
         """The target's inner corners in the object frame, in ``cv2.findChessboardCorners`` order:

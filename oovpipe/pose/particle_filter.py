@@ -27,6 +27,7 @@ from oovpipe.pose.appearance import appearance_scores
 from oovpipe.pose.base import Diagnostics, Estimate, Particles, Step
 from oovpipe.pose.edges import EdgeConfig
 from oovpipe.pose.optimiser import OptimiserConfig
+from oovpipe.pose.picture import PictureConfig
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
 from oovpipe.pose.steps import FrameContext, steps_for
 from oovpipe.pose.steps.polish import Polish, polish_by_shape
@@ -61,10 +62,12 @@ class ParticleConfig:
     refine_prior: float = 0.0     # weight of the motion noise as a prior on the polish (0: none)
     corners: bool | None = None   # polish on a chessboard target's corners in the frame (None: when the object has one)
     edges: bool | None = None     # polish on the image's edges along the mesh (None: the object's [tracking] edges)
+    pictures: bool | None = None  # ... then on the mesh's pictures (None: the object's [tracking] pictures)
     seed: int = 0
     polish: OptimiserConfig = OptimiserConfig()   # the polish's Newton steps (``--set polish.iterations=5``)
     pnp: PnPConfig = PnPConfig()                  # the start and re-detection from the heatmaps' peaks
     edge: EdgeConfig = EdgeConfig()               # the edge polish's search (``--set edge.search_px=15``)
+    picture: PictureConfig = PictureConfig()      # the picture polish's alignment (``--set picture.min_ncc=0.8``)
 
     def __post_init__(self):
         for name, value, choices in (("weighting", self.weighting, WEIGHTINGS), ("motion", self.motion, MOTIONS)):
@@ -95,7 +98,8 @@ class ParticleFilter:
         self.refine = by_shape if self.cfg.refine is None else self.cfg.refine
         self.corners = (obj.target_corners is not None) if self.cfg.corners is None else self.cfg.corners
         edges = obj.edges if self.cfg.edges is None else self.cfg.edges
-        self.steps = steps_for(obj, self.cfg.refine, self.corners, edges) if self.composed is None else self.composed
+        pictures = obj.pictures if self.cfg.pictures is None else self.cfg.pictures
+        self.steps = steps_for(obj, self.cfg.refine, self.corners, edges, pictures) if self.composed is None else self.composed
         self.t = self.q = None
         self._R, self._R_of = None, None   # rotation matrices of the particles, for the q they are of
         self.velocity = (np.zeros(3), np.zeros(3))

@@ -47,16 +47,19 @@ class FilterStep:
         raise NotImplementedError
 
 
-def steps_for(obj, refine: bool | None, corners: bool | None, edges: bool = False) -> tuple[FilterStep, ...]:
+def steps_for(obj, refine: bool | None, corners: bool | None, edges: bool = False,
+              pictures: bool = False) -> tuple[FilterStep, ...]:
     """The steps ``obj`` needs, in order: a near-symmetric object's twin (its maps read with their
     twins'; the track keeps its own twin); a printed target's corners followed from the last frame;
     the Newton polish (``refine``: True, False, or None: always where the keypoints span 3D, for a
     plane while it is partly out of the frame, near a plane never); a plane's other tilt after the
     polish; the target's corner polish; with ``edges``, the polish on the image's edges along the
-    mesh. ``corners`` None: when the object has a ``[target]``."""
+    mesh; with ``pictures``, the polish on the mesh's pictures after it. ``corners`` None: when the
+    object has a ``[target]``."""
     from oovpipe.pose.solvers import is_planar
     from oovpipe.pose.steps.corners import CornerFollow, CornerPolish
     from oovpipe.pose.steps.edges import EdgePolish
+    from oovpipe.pose.steps.pictures import PicturePolish
     from oovpipe.pose.steps.polish import Polish, polish_by_shape
     from oovpipe.pose.steps.tilt import TiltFlip
     from oovpipe.pose.steps.twin import Twin
@@ -74,4 +77,6 @@ def steps_for(obj, refine: bool | None, corners: bool | None, edges: bool = Fals
         out.append(CornerPolish())
     if edges:
         out.append(EdgePolish())
+    if pictures:
+        out.append(PicturePolish())
     return tuple(out)
