@@ -267,3 +267,17 @@ cube-figures: cube-recording
     {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap --frames 80-109 --views 210 --polish --threads 1
     {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap --frames 80-109 --views 700 --polish --threads 1 --out runs/compare-cube700
     {{bin}}python benchmarks/recordings.py runs/cube/cube.mcap --passes 2
+
+tex := "--object textures/cube/cube.toml"
+
+# docs/experiments.md, 2026-12-24: cube-figures with the cube's baked look (textures/cube, GPL-2),
+# whose [tracking] pictures polishes each estimate on its pictures after the edges
+cube-figures-pictures: cube-recording
+    {{bin}}oovpipe track runs/cube/cube.mcap {{tex}} --no-log --seed 0 --threads 1
+    {{bin}}python scripts/cube_heldout.py models/cube_s0.5.onnx --preset default --init pnp {{tex}}
+    mkdir -p runs/cube/zoom
+    for k in 0 20 40 60 80 90 100; do {{bin}}oovpipe zoom runs/cube/cube.mcap --frame $k --out runs/cube/zoom/zoom$k.mcap --overwrite && {{bin}}oovpipe track runs/cube/zoom/zoom$k.mcap {{tex}} --no-log --seed 0 --threads 1; done
+    rm -rf runs/compare-cube-pic runs/compare-cube-pic700
+    {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap {{tex}} --frames 80-109 --views 210 --polish --threads 1 --out runs/compare-cube-pic
+    {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap {{tex}} --frames 80-109 --views 700 --polish --threads 1 --out runs/compare-cube-pic700
+    {{bin}}python benchmarks/recordings.py runs/cube/cube.mcap --passes 2 {{tex}}
