@@ -105,6 +105,8 @@ def test_the_object_asks_for_the_picture_step(tmp_path):
     pf.reset(Camera.from_fov(320, 240), obj, None)
     assert "pictures" not in [s.name for s in pf.steps]
     assert polish_name(obj) == "+edges+pictures" and polish_name(load_object("cube")) == "+edges"
+    with pytest.raises(UserError, match="no picture textures"):   # --set pictures=true on the built-in cube
+        ParticleFilter(ParticleConfig(particles=10, pictures=True)).reset(Camera.from_fov(320, 240), load_object("cube"), None)
     with pytest.raises(UserError, match="picture textures"):   # nothing to align on
         _box(tmp_path, textured=False)
     (tmp_path / "bad.toml").write_text(BOX.format(texture="", pictures='pictures = "yes"'))

@@ -99,6 +99,9 @@ class ParticleFilter:
         self.corners = (obj.target_corners is not None) if self.cfg.corners is None else self.cfg.corners
         edges = obj.edges if self.cfg.edges is None else self.cfg.edges
         pictures = obj.pictures if self.cfg.pictures is None else self.cfg.pictures
+        if pictures and not len(obj.mesh.pictures):
+            raise UserError(f"pictures=true: object {obj.name}'s mesh has no picture textures to align; "
+                            "drop the setting or give an object with pictures (docs/objects.md)")
         self.steps = steps_for(obj, self.cfg.refine, self.corners, edges, pictures) if self.composed is None else self.composed
         self.t = self.q = None
         self._R, self._R_of = None, None   # rotation matrices of the particles, for the q they are of

@@ -24,7 +24,7 @@ from oovpipe.pose.edges import _working_scale
 class PictureConfig:
     """The alignment runs on the image scaled so that the object's part in view spans at most
     ``work_px`` (lengths below are in its px), at each of ``blurs`` (Gaussian sigma, px) in turn for
-    ``steps`` Gauss-Newton steps, over at most ``max_points`` of the render's pixels whose gradient
+    up to ``steps`` Gauss-Newton steps, over at most ``max_points`` of the render's pixels whose gradient
     is at least ``min_gradient`` gray levels per px. The result stands on ``min_points`` such
     pixels, a normalised cross-correlation with the render of at least ``min_ncc`` and no lower than
     the start's, a turn of at most ``max_turn_deg`` and a move of the object's centre of at most
@@ -37,6 +37,7 @@ class PictureConfig:
     work_px: float = 160.0
     blurs: tuple[float, ...] = (2.0, 1.0)
     steps: int = 8
+    tol_rad: float = 2e-4        # a blur's steps end once a step turns less than this (and moves as little)
     max_points: int = 3000
     min_gradient: float = 2.0
     edge_px: int = 2
@@ -175,6 +176,8 @@ def picture_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Po
             delta = -np.linalg.solve(H, J.T @ (w * r))
             dR = cv2.Rodrigues(delta[:3])[0]
             R, t = dR @ R, dR @ t + delta[3:]
+            if np.linalg.norm(delta[:3]) < cfg.tol_rad and np.linalg.norm(delta[3:]) < cfg.tol_rad * zz.mean():
+                break   # this blur's fit has settled
     # the correlations at the finest blur, over its pixels
     before = _ncc(_sample(img, *project(Xs, pose.R, pose.t)[1:]), Ts)
     after = _ncc(_sample(img, *project(Xs, R, t)[1:]), Ts)
