@@ -212,15 +212,16 @@ stamp-provenance:
     {{bin}}python scripts/stamp_provenance.py
 
 # ViSP's cube (14 points) on synthetic renders only: the cube textured from its real frames 0-79
-# (textures/cube, `oovpipe texture`; GPL-2, and so are these models: models/README.md) in its
-# widened envelope, with a real camera's look on every sample; s0.5 from scratch, then s1 from
-# it, 1 thread (the machine is shared). Issue 29 item 4 (a).
+# (oovpipe/objects/data/cube, `oovpipe texture`; GPL-2, and so are these models: models/README.md)
+# in its widened envelope, with a real camera's look on every sample; s0.5 from scratch, then s1
+# from it, 1 thread (the machine is shared). Issue 29 item 4 (a). These models were trained on
+# textures/cube/cube.toml, the same mesh and look as the built-in cube has had since.
 cube := "--full-views 6000 --close-fraction 0.6 --threads 1 --camera-look --val-every 500"
 
 train-cube-synth:
-    {{bin}}oovpipe train textures/cube/cube.toml --s 0.5 --steps 3000 {{cube}} --out checkpoints/cube_s0.5.pt
+    {{bin}}oovpipe train cube --s 0.5 --steps 3000 {{cube}} --out checkpoints/cube_s0.5.pt
     {{bin}}oovpipe export checkpoints/cube_s0.5.pt models/cube_s0.5.onnx --recipe train-cube-synth
-    {{bin}}oovpipe train textures/cube/cube.toml --s 1 --steps 1500 --lr 1e-3 {{cube}} --init-from checkpoints/cube_s0.5.pt --out checkpoints/cube_s1.pt
+    {{bin}}oovpipe train cube --s 1 --steps 1500 --lr 1e-3 {{cube}} --init-from checkpoints/cube_s0.5.pt --out checkpoints/cube_s1.pt
     {{bin}}oovpipe export checkpoints/cube_s1.pt models/cube_s1.onnx --recipe train-cube-synth
 
 # ViSP's real cube sequence as a recording, with ViSP's reference poses on frames 0-109, and its
@@ -264,20 +265,7 @@ cube-figures: cube-recording
     {{bin}}python scripts/cube_heldout.py models/cube_s0.5.onnx --preset default --init pnp
     mkdir -p runs/cube/zoom
     for k in 0 20 40 60 80 90 100; do {{bin}}oovpipe zoom runs/cube/cube.mcap --frame $k --out runs/cube/zoom/zoom$k.mcap --overwrite && {{bin}}oovpipe track runs/cube/zoom/zoom$k.mcap --no-log --seed 0 --threads 1; done
-    {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap --frames 80-109 --views 210 --polish --threads 1
+    rm -rf runs/compare-cube runs/compare-cube700   # their cached poses do not know the code changed
+    {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap --frames 80-109 --views 210 --polish --threads 1 --out runs/compare-cube
     {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap --frames 80-109 --views 700 --polish --threads 1 --out runs/compare-cube700
     {{bin}}python benchmarks/recordings.py runs/cube/cube.mcap --passes 2
-
-tex := "--object textures/cube/cube.toml"
-
-# docs/experiments.md, 2026-12-24: cube-figures with the cube's baked look (textures/cube, GPL-2),
-# whose [tracking] pictures polishes each estimate on its pictures after the edges
-cube-figures-pictures: cube-recording
-    {{bin}}oovpipe track runs/cube/cube.mcap {{tex}} --no-log --seed 0 --threads 1
-    {{bin}}python scripts/cube_heldout.py models/cube_s0.5.onnx --preset default --init pnp {{tex}}
-    mkdir -p runs/cube/zoom
-    for k in 0 20 40 60 80 90 100; do {{bin}}oovpipe zoom runs/cube/cube.mcap --frame $k --out runs/cube/zoom/zoom$k.mcap --overwrite && {{bin}}oovpipe track runs/cube/zoom/zoom$k.mcap {{tex}} --no-log --seed 0 --threads 1; done
-    rm -rf runs/compare-cube-pic runs/compare-cube-pic700
-    {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap {{tex}} --frames 80-109 --views 210 --polish --threads 1 --out runs/compare-cube-pic
-    {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap {{tex}} --frames 80-109 --views 700 --polish --threads 1 --out runs/compare-cube-pic700
-    {{bin}}python benchmarks/recordings.py runs/cube/cube.mcap --passes 2 {{tex}}

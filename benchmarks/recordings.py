@@ -4,7 +4,7 @@ recording's frame rate over the chair's (e.g. a real recording made by ``record 
 --poses ...``, whose frame rate the issue asks to be at least half the chair's).
 
     python benchmarks/recordings.py runs/cube/cube.mcap [MORE.mcap ...] [--passes 2] [--set NAME=VALUE]
-        [--object textures/cube/cube.toml]
+        [--object OBJECT]
 """
 
 from __future__ import annotations

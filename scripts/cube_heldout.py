@@ -2,7 +2,7 @@
 (``just cube-recording``), started from the reference pose of frame 80 (``--init pnp``: from the
 first frame's heatmaps), printed as JSON. By default s0.5 alone with MODEL; ``--preset default
 --set in_view_model=S1.onnx`` for the default composition, ``--set edges=false`` without the edge polish,
-``--object textures/cube/cube.toml`` for the cube with its baked pictures (their polish too).
+``--object OBJ.toml`` for another object of the recording's (the default: the built-in cube).
 
     python scripts/cube_heldout.py MODEL.onnx [--preset P] [--set NAME=VALUE ...] [--first 80] [--last 109] [--object O]
 """

@@ -70,7 +70,7 @@ def test_the_object_asks_for_the_edge_step(tmp_path):
     assert cube.edges and not load_object("chair").edges
     pf = ParticleFilter(ParticleConfig(particles=10))
     pf.reset(Camera.from_fov(320, 240), cube, None)
-    assert [s.name for s in pf.steps][-1] == "edges"
+    assert [s.name for s in pf.steps][-2:] == ["edges", "pictures"]
     pf = ParticleFilter(ParticleConfig(particles=10, edges=False))
     pf.reset(Camera.from_fov(320, 240), cube, None)
     assert "edges" not in [s.name for s in pf.steps]

@@ -46,7 +46,7 @@ def _box(tmp_path, textured: bool = True, pictures: bool = True):
 
 
 def _view(obj, camera: Camera, eye=(0.16, -0.2, 0.19)):
-    """A close view of the box (its outline mostly out of the frame) and the pose it was rendered at."""
+    """A view of the box from ``eye`` (from its centre, metres) and the pose it was rendered at."""
     centre = obj.mesh.vertices.mean(0)
     pose = Pose.look_at(centre + np.asarray(eye), centre)
     image = render(obj, camera, pose, np.random.default_rng(0), background=np.full((240, 320, 3), 200, np.uint8)).image
@@ -97,16 +97,16 @@ def test_the_object_asks_for_the_picture_step(tmp_path):
     from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
 
     obj = _box(tmp_path)
-    assert obj.pictures and not load_object("cube").pictures
+    assert obj.pictures and load_object("cube").pictures and not load_object("chair").pictures
     pf = ParticleFilter(ParticleConfig(particles=10))
     pf.reset(Camera.from_fov(320, 240), obj, None)
     assert [s.name for s in pf.steps][-2:] == ["edges", "pictures"]
     pf = ParticleFilter(ParticleConfig(particles=10, pictures=False))
     pf.reset(Camera.from_fov(320, 240), obj, None)
     assert "pictures" not in [s.name for s in pf.steps]
-    assert polish_name(obj) == "+edges+pictures" and polish_name(load_object("cube")) == "+edges"
-    with pytest.raises(UserError, match="no picture textures"):   # --set pictures=true on the built-in cube
-        ParticleFilter(ParticleConfig(particles=10, pictures=True)).reset(Camera.from_fov(320, 240), load_object("cube"), None)
+    assert polish_name(obj) == "+edges+pictures" and polish_name(load_object("chair")) is None
+    with pytest.raises(UserError, match="no picture textures"):   # --set pictures=true on the chair
+        ParticleFilter(ParticleConfig(particles=10, pictures=True)).reset(Camera.from_fov(320, 240), load_object("chair"), None)
     with pytest.raises(UserError, match="picture textures"):   # nothing to align on
         _box(tmp_path, textured=False)
     (tmp_path / "bad.toml").write_text(BOX.format(texture="", pictures='pictures = "yes"'))
@@ -130,3 +130,29 @@ def test_only_the_faces_with_a_picture_count(tmp_path):
     assert 0 < len(pictured) < len(shown)
     assert all(gray[face == f].std() > 10 for f in pictured)
     assert on.sum() < 0.9 * sum((face == f).sum() for f in pictured)   # their border left out
+
+
+def test_the_step_runs_while_part_of_the_object_is_out_of_the_frame(tmp_path):
+    # picture.when = "partial" (the default): with all of the object in view its outline holds the
+    # pose and the step leaves the estimate; a close-up is polished; "always" polishes both
+    from oovpipe.frame import Frame
+    from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
+    from oovpipe.pose.picture import wholly_in_view
+    from oovpipe.pose.steps import FrameContext
+    from oovpipe.pose.steps.pictures import PicturePolish
+
+    obj, camera = _box(tmp_path), Camera.from_fov(320, 240, 60)
+    results = {}
+    for name, eye in (("whole", (0.35, -0.45, 0.4)), ("close", (0.08, -0.1, 0.1))):
+        truth, image = _view(obj, camera, eye)
+        assert wholly_in_view(camera, obj, truth) == (name == "whole")
+        start = _off(obj, truth, 5.0, 0.03)
+        for when in ("partial", "always"):
+            pf = ParticleFilter(ParticleConfig(particles=10, picture=PictureConfig(when=when)))
+            pf.reset(camera, obj, start)
+            out = PicturePolish()(pf, FrameContext(Frame(0, 0, image, camera), None, False), start)
+            results[name, when] = None if out is None else rotation_deg(out.R, truth.R)
+    assert results["whole", "partial"] is None
+    assert results["whole", "always"] < 1.5 and results["close", "partial"] < 1.5 and results["close", "always"] < 1.5, results
+    with pytest.raises(UserError, match="picture.when"):
+        PictureConfig(when="sometimes")

@@ -231,8 +231,15 @@ def test_bad_cao(tmp_path, case):
 
 
 def test_builtin_cube_is_visps_cube():
+    from importlib import resources
+
+    from oovpipe.objects.cao import read_cao
+
     obj = load_object("cube")
-    v = obj.mesh.vertices
-    np.testing.assert_allclose([v.min(0), v.max(0)], [[-0.084, 0, 0], [0, 0.084, 0.084]])
-    np.testing.assert_allclose(obj.keypoints[:8], v)   # the corners, in cube.cao's order
-    assert len(obj.mesh.faces) == 12 and len(obj.keypoints) == 14
+    corners, _ = read_cao(resources.files("oovpipe.objects").joinpath("data", "cube.cao"))
+    np.testing.assert_allclose([corners.min(0), corners.max(0)], [[-0.084, 0, 0], [0, 0.084, 0.084]])
+    np.testing.assert_allclose(obj.keypoints[:8], corners)   # the corners, in cube.cao's order
+    # its textured mesh: cube.cao's corners (repeated along the texture's seams), in the same frame
+    v = np.unique(np.round(obj.mesh.vertices, 9), axis=0)
+    np.testing.assert_allclose(v, np.unique(np.round(corners, 9), axis=0), atol=1e-9)
+    assert len(obj.mesh.faces) == 12 and len(obj.keypoints) == 14 and len(obj.mesh.pictures) == 1

@@ -115,10 +115,11 @@ def test_compare_on_some_frames_of_a_recording(chair_rec, tmp_path):
 
 
 def test_compare_polishes_an_edged_object_on_its_edges(tmp_path):
-    """``--polish`` for an object with ``[tracking] edges``: a ``MODEL+edges`` row beside each
-    model's, its poses those of the model's row polished in each view on the image's edges (the
-    view's own border no edge): poses turned 4 deg off the truth come back within 1.5 deg in the
-    views that hold most of the cube, and within 2 deg in a third of all the views."""
+    """``--polish`` for an object with ``[tracking] edges`` (and pictures, as the built-in cube): a
+    ``MODEL+edges+pictures`` row beside each model's, its poses those of the model's row polished in
+    each view on the image's edges (the view's own border no edge) and the cube's pictures: poses
+    turned 4 deg off the truth come back within 1.5 deg in the views that hold most of the cube,
+    and within 2 deg in a third of all the views."""
     from oovpipe.evaluate.compare import CompareConfig, _polished, photo_views, polish_name
     from oovpipe.geometry import Camera, Pose, rotation_deg
     from oovpipe.io.mcap_sink import RecordingWriter
@@ -142,11 +143,11 @@ def test_compare_polishes_an_edged_object_on_its_edges(tmp_path):
              "prior": np.zeros(V, bool), "ms_net": 0.0, "ms_stage": 0.0}
     edged = _polished(plain, tv, cube, 128)
     after = np.array([rotation_deg(edged["R"][i], truth[i].R) for i in range(V)])
-    assert polish_name(cube) == "+edges" and polish_name(load_object("chair")) is None
+    assert polish_name(cube) == "+edges+pictures" and polish_name(load_object("chair")) is None
     whole = tv.visible >= 0.9
     assert whole.sum() >= 3 and np.median(after[whole]) < 1.5, (after, tv.visible)
     assert (after < 2.0).sum() >= len(after) // 3, after
     out = tmp_path / "cmp"
     r = oovpipe("compare", "s0.5", "--photos", rec, "--views", 14, "--polish", "--out", out, "--no-references")
     assert r.returncode == 0, r.stderr
-    assert set(json.loads((out / "results.json").read_text())["models"]) == {"s0.5", "s0.5+edges"}
+    assert set(json.loads((out / "results.json").read_text())["models"]) == {"s0.5", "s0.5+edges+pictures"}

@@ -15,9 +15,12 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from oovpipe.errors import UserError
 from oovpipe.geometry import Camera, Pose, rotation_deg
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.edges import _working_scale
+
+WHEN = ("partial", "always")
 
 
 @dataclass(frozen=True)
@@ -32,7 +35,12 @@ class PictureConfig:
     gray values spread by ``flat_std`` or more. The filter's step also keeps its estimate where the
     heatmaps hold the polished pose less than ``keep_score`` times as well (0: never; unlike a
     mesh's edges, a picture tells the object from its turned twins, and in a deep close-up the
-    heatmaps are the weaker evidence)."""
+    heatmaps are the weaker evidence). ``when``: on every frame ("always") or, in a track, only
+    while part of the object is out of the frame ("partial")."""
+
+    def __post_init__(self):
+        if self.when not in WHEN:
+            raise UserError(f"picture.when {self.when!r}; choose one of {', '.join(WHEN)}")
 
     work_px: float = 160.0
     blurs: tuple[float, ...] = (2.0, 1.0)
@@ -47,6 +55,7 @@ class PictureConfig:
     max_turn_deg: float = 20.0
     max_shift: float = 0.25
     keep_score: float = 0.0
+    when: str = "partial"        # "always", or "partial": only while part of the object is out of the frame
 
 
 @dataclass(frozen=True)
@@ -57,6 +66,16 @@ class PictureFit:
     pose: Pose
     ncc: tuple[float, float]
     points: int
+
+
+def wholly_in_view(camera: Camera, obj: ObjectModel, pose: Pose, margin: float = 2.0) -> bool:
+    """Whether the whole mesh at ``pose`` lies in front of the camera and ``margin`` px inside its image."""
+    pc = pose.apply(obj.mesh.vertices)
+    if (pc[:, 2] <= 1e-3).any():
+        return False
+    uv = pc[:, :2] / pc[:, 2:3] * camera.K[[0, 1], [0, 1]] + camera.K[:2, 2]
+    return bool((uv >= margin).all() and (uv[:, 0] <= camera.width - 1 - margin).all()
+                and (uv[:, 1] <= camera.height - 1 - margin).all())
 
 
 def _render(obj: ObjectModel, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
