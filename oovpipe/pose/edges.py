@@ -35,7 +35,7 @@ class EdgeConfig:
     work_px: float = 200.0       # the search runs on the image scaled so the object spans at most this many px
     spacing_px: float = 5.0
     rounds: int = 4
-    steps: int = 3               # Gauss-Newton steps per round
+    steps: int = 2               # Gauss-Newton steps per round
     min_gradient: float = 12.0
     relative_gradient: float = 0.0   # ... and from this share of the upper quartile of the strongest edge along each search
     crease_deg: float = 30.0     # mesh edges between faces this far apart count as creases
