@@ -1,7 +1,8 @@
 """Frames/s of ``track`` (the default command, through the CLI) on each given recording beside the
 shipped chair recording, in turn on the same load, best of ``--passes``; printed as JSON with each
 recording's frame rate over the chair's (e.g. a real recording made by ``record --images ...
---poses ...``, whose frame rate the issue asks to be at least half the chair's).
+--poses ...``, whose frame rate the issue asks to be at least half the chair's), over all frames
+and over those after the first (whose detection looks over the whole frame once).
 
     python benchmarks/recordings.py runs/cube/cube.mcap [MORE.mcap ...] [--passes 2] [--set NAME=VALUE]
         [--object OBJECT]
@@ -28,8 +29,10 @@ def timed(rec: Path, out: Path, settings: list[str], obj: str | None = None) -> 
     if r.returncode != 0:
         sys.exit(f"oovpipe {' '.join(args)} failed:\n{r.stderr[-2000:]}")
     s = json.loads(out.read_text())
-    ms = s["ms_per_frame"]
-    return {"frames": s["all"]["frames"], "tracked": s["all"].get("tracked"), "fps": round(1000 / ms["frame"], 2),
+    ms, n = s["ms_per_frame"], s["all"]["frames"]
+    rest = (ms["frame"] * n - s["ms_first_frame"]) / max(n - 1, 1)   # the frames after the first's detection
+    return {"frames": n, "tracked": s["all"].get("tracked"), "fps": round(1000 / ms["frame"], 2),
+            "fps_after_first": round(1000 / rest, 2), "ms_first_frame": round(s["ms_first_frame"], 1),
             **{f"ms_{k}": round(v, 2) for k, v in ms.items() if k in ("heatmaps", "pose", "frame")}}
 
 
@@ -50,7 +53,9 @@ def main() -> None:
     best = {name: min(rs, key=lambda r: r["ms_frame"]) for name, rs in runs.items()}
     report = {"machine": os.uname().machine, "cpus": os.cpu_count(), "load": os.getloadavg()[0], "flows": best,
               "fps_over_chair": {name: round(b["fps"] / best["chair"]["fps"], 3) for name, b in best.items()
-                                 if name != "chair"}}
+                                 if name != "chair"},
+              "fps_after_first_over_chair": {name: round(b["fps_after_first"] / best["chair"]["fps_after_first"], 3)
+                                             for name, b in best.items() if name != "chair"}}
     print(json.dumps(report, indent=1))
 
 

@@ -95,6 +95,7 @@ def test_track_with_an_in_view_model(tiny_rec, tmp_path):
     res = json.loads(j.read_text())
     assert res["model"] == "oracle_s0.5+oracle_s1"
     assert 0 < res["in_view_model_frames"] < 12 and "in-view model on" in r.output
+    assert 0 < res["ms_first_frame"] < res["ms_per_frame"]["frame"] * res["all"]["frames"]   # one frame's of them all
     # the frames with fewer than --in-view-points in view run both (the tiny approach has 6-10 in view)
     rrd = tmp_path / "t.rrd"
     for weight, support in (("2", True), ("0", False)):

@@ -94,6 +94,9 @@ def summarise(results: list[FrameResult]) -> dict:
     out = {"all": _stats(results),
            "fps": {**{k: n / total[k] if total[k] else None for k in parts}, "total": n / wall if wall else None},
            "ms_per_frame": {**{k: 1000 * v / n for k, v in total.items()}, "frame": 1000 * wall / n},
+           # the first frame's, which holds the detection over the whole frame (``heatmaps.search``)
+           "ms_first_frame": 1000 * (results[0].timings.get("frame", sum(results[0].timings.get(k, 0.0) for k in parts))
+                                     if results else 0.0),
            "reinits": int(sum(r.reinit for r in results)), "lost": int(sum(r.lost for r in results)),
            "in_view_model_frames": int(sum(r.in_view_model for r in results)),
            "support_frames": int(sum(r.support for r in results)),
