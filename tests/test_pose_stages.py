@@ -596,3 +596,18 @@ def test_windowed_cost_is_the_whole_maps_cost(clip):
             far = whole.pose_at(f.gt, np.r_[0.3, 0, 0, 0.4, 0, 0])
             assert abs(windows.cost(far) - whole.cost(far)) < 1e-4 * abs(whole.cost(far))
             assert windows.origin is None       # ... and a far one takes the whole maps
+
+
+def test_the_optimiser_takes_a_256_px_network_with_many_points():
+    # N = M = 256 (the paper's size, and lite256): the cost's coarser grid holds all nine maps
+    from oovpipe.geometry import Camera, rotation_deg
+    from oovpipe.pose.optimiser import refine
+
+    obj, cam = load_object("chessboard"), Camera.from_fov(640, 480, 60)
+    truth = Pose.look_at(obj.centre + np.array([0.05, -0.12, 0.3]), obj.centre)
+    A = input_affine(640, 480, 256)
+    h = Heatmaps(np.zeros((len(obj.keypoints), 256, 256), np.float32), 0.5, 256, A)
+    h = Heatmaps(gaussian_heatmaps(h.to_heatmap(project(cam, truth, obj.keypoints)), 256, 8.0), 0.5, 256, A)
+    start = Pose(Pose.from_rotvec(np.radians(4.0) * np.array([0.6, 0.0, 0.8]), np.zeros(3)).R @ truth.R, truth.t * 1.03)
+    pose = refine(h, cam, obj, start, OptimiserConfig())[0]
+    assert rotation_deg(pose.R, truth.R) < 1.0 and np.linalg.norm(pose.t - truth.t) < 0.01 * np.linalg.norm(truth.t)

@@ -64,8 +64,9 @@ def downsampled(heat: Heatmaps, factor: int) -> Heatmaps:
     if factor <= 1:
         return heat
     M = heat.M // factor
-    small = per_map(lambda x: cv2.resize(x, (M, M), interpolation=cv2.INTER_AREA), heat.maps)
-    return Heatmaps(small, heat.s, heat.N, heat.A)
+    maps = heat.maps[:, :M * factor, :M * factor]    # (OpenCV's area resize takes at most 4 channels here)
+    small = maps.reshape(len(maps), M, factor, M, factor).mean((2, 4), dtype=np.float32)
+    return Heatmaps(np.ascontiguousarray(small), heat.s, heat.N, heat.A)
 
 
 class PoseCost:
