@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from oovpipe.errors import UserError
-from oovpipe.geometry import Camera, Pose, rotation_deg
+from oovpipe.geometry import Camera, Pose, project, rotation_deg
 from oovpipe.objects import load_object
 from oovpipe.pose.edges import EdgeConfig, edge_polish, mesh_edges
 from oovpipe.synth.render import render
@@ -70,10 +70,13 @@ def test_the_object_asks_for_the_edge_step(tmp_path):
     assert cube.edges and not load_object("chair").edges
     pf = ParticleFilter(ParticleConfig(particles=10))
     pf.reset(Camera.from_fov(320, 240), cube, None)
-    assert [s.name for s in pf.steps][-2:] == ["edges", "pictures"]
+    # the edges first; the heatmaps' Newton polish after them, where they did not move the estimate
+    assert [s.name for s in pf.steps][-3:] == ["edges", "polish", "pictures"]
+    assert pf.steps[-2].unless_edged
     pf = ParticleFilter(ParticleConfig(particles=10, edges=False))
     pf.reset(Camera.from_fov(320, 240), cube, None)
     assert "edges" not in [s.name for s in pf.steps]
+    assert not next(s for s in pf.steps if s.name == "polish").unless_edged
     text = (tmp_path / "c.toml")
     base = "name = \"box\"\n[keypoints]\nnames = [\"a\", \"b\", \"c\", \"d\"]\n" \
            "points = [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]]\n[[parts]]\nname = \"b\"\n" \
@@ -83,3 +86,26 @@ def test_the_object_asks_for_the_edge_step(tmp_path):
     text.write_text(base + "[tracking]\nedges = 1\n")
     with pytest.raises(UserError, match="tracking.edges"):
         load_object(str(text))
+
+
+def test_the_newton_polish_stands_aside_where_the_edges_moved_the_estimate():
+    from oovpipe.frame import Frame
+    from oovpipe.heatmaps.base import Heatmaps, input_affine
+    from oovpipe.pose.particle_filter import ParticleConfig, ParticleFilter
+    from oovpipe.pose.steps import FrameContext
+    from oovpipe.pose.steps.polish import Polish
+    from oovpipe.synth.views import gaussian_heatmaps
+
+    obj, camera, truth, image = _scene()
+    A = input_affine(camera.width, camera.height, 128)
+    h = Heatmaps(np.zeros((len(obj.keypoints), 128, 128), np.float32), 0.5, 128, A)
+    heat = Heatmaps(gaussian_heatmaps(h.to_heatmap(project(camera, truth, obj.keypoints)), 128, 4.0), 0.5, 128, A)
+    pf = ParticleFilter(ParticleConfig(particles=10))
+    pf.reset(camera, obj, truth)
+    start = _turned(obj, truth, 3.0, [0.0, 0.0, 0.0])
+    out = {}
+    for edged in (False, True):
+        ctx = FrameContext(Frame(0, 0, image, camera), heat, False, edged=edged)
+        out[edged] = Polish("always", unless_edged=True)(pf, ctx, start)
+        assert ctx.polished != edged
+    assert out[True] is None and rotation_deg(out[False].R, truth.R) < 1.0

@@ -23,7 +23,8 @@ from oovpipe.heatmaps.base import Heatmaps
 class FrameContext:
     """One frame's state across its steps: ``reinit`` (the filter started afresh on it),
     ``locked`` (the pose rests on a target's corners), ``settled`` (a step fixed the pose: the
-    later ones do not run), ``polished`` (the heatmap polish ran)."""
+    later ones do not run), ``polished`` (the heatmap polish ran), ``edged`` (the edge polish moved
+    the estimate)."""
 
     frame: Frame
     heat: Heatmaps
@@ -31,6 +32,7 @@ class FrameContext:
     locked: bool = False
     settled: bool = False
     polished: bool = False
+    edged: bool = False
     collapsed: bool = False   # (set by the filter: the score collapsed and no re-detection took)
 
 
@@ -54,8 +56,9 @@ def steps_for(obj, refine: bool | None, corners: bool | None, edges: bool = Fals
     the Newton polish (``refine``: True, False, or None: always where the keypoints span 3D, for a
     plane while it is partly out of the frame, near a plane never); a plane's other tilt after the
     polish; the target's corner polish; with ``edges``, the polish on the image's edges along the
-    mesh; with ``pictures``, the polish on the mesh's pictures after it. ``corners`` None: when the
-    object has a ``[target]``."""
+    mesh, before the Newton polish, which then runs only where the edges did not move the estimate
+    (they bring it further); with ``pictures``, the polish on the mesh's pictures last.
+    ``corners`` None: when the object has a ``[target]``."""
     from oovpipe.pose.solvers import is_planar
     from oovpipe.pose.steps.corners import CornerFollow, CornerPolish
     from oovpipe.pose.steps.edges import EdgePolish
@@ -69,14 +72,14 @@ def steps_for(obj, refine: bool | None, corners: bool | None, edges: bool = Fals
     out: list = [Twin()] if obj.symmetry is not None else []
     if on_target:
         out.append(CornerFollow())
+    if edges:
+        out.append(EdgePolish())
     if when != "never":
-        out.append(Polish(when))
+        out.append(Polish(when, unless_edged=edges))
         if is_planar(obj.keypoints):
             out.append(TiltFlip())
     if on_target:
         out.append(CornerPolish())
-    if edges:
-        out.append(EdgePolish())
     if pictures:
         out.append(PicturePolish())
     return tuple(out)

@@ -24,4 +24,5 @@ class EdgePolish(FilterStep):
         fit = edge_polish(ctx.frame.image, filt.camera, filt.obj, pose, filt.cfg.edge, self._edges[1])
         if fit.pose is pose or filt.score(ctx.heat, fit.pose) < filt.cfg.edge.keep_score * filt.score(ctx.heat, pose):
             return None
+        ctx.edged = True
         return fit.pose

@@ -44,9 +44,11 @@ class Polish(FilterStep):
     """``when``: ``always``, or ``partial``: only while part of the object is out of the frame
     under the estimate and the maps are s < 1 alone (there they place the points out of view, with
     the edge band; on the in-view s = 1 maps, or with their support, the polish would follow the
-    points in view alone)."""
+    points in view alone). ``unless_edged``: not on a frame whose estimate the edge polish moved
+    (the image's edges hold the pose more finely than the heatmaps)."""
 
     when: str = "always"
+    unless_edged: bool = False
     name: str = "polish"
 
     def now(self, filt, heat: Heatmaps, pose: Pose) -> bool:
@@ -58,7 +60,7 @@ class Polish(FilterStep):
         return not in_image(uv, filt.camera.width, filt.camera.height).all()
 
     def __call__(self, filt, ctx, pose: Pose) -> Pose | None:
-        if ctx.settled or not self.now(filt, ctx.heat, pose):
+        if ctx.settled or (self.unless_edged and ctx.edged) or not self.now(filt, ctx.heat, pose):
             return None
         cfg = filt.cfg
         prior = None
