@@ -116,13 +116,14 @@ def test_the_object_asks_for_the_picture_step(tmp_path):
 
 def test_only_the_faces_with_a_picture_count(tmp_path):
     # a face left in the flat colour (one a baked texture never saw) and its border tell nothing
-    from oovpipe.pose.picture import _render, textured_pixels
+    from oovpipe.pose.appearance import render_flat
+    from oovpipe.pose.picture import textured_pixels
 
     cv2.imwrite(str(tmp_path / "pic.png"), cv2.cvtColor(_picture(), cv2.COLOR_RGB2BGR))
     (tmp_path / "one.toml").write_text(BOX.format(texture='texture = "pic.png"\ntexture_faces = ["-y"]', pictures=""))
     obj, camera = load_object(tmp_path / "one.toml"), Camera.from_fov(320, 240, 60)
     pose, _ = _view(obj, camera, eye=(0.25, -0.3, 0.22))
-    gray, face, _ = _render(obj, camera, pose)
+    gray, face, _ = render_flat(obj, camera, pose)
     on = textured_pixels(gray, face, PictureConfig())
     shown = np.unique(face[face >= 0])
     assert len(shown) >= 4          # three sides of the box in view, two triangles or more each

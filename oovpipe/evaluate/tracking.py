@@ -89,14 +89,14 @@ def summarise(results: list[FrameResult]) -> dict:
     total = {k: sum(r.timings.get(k, 0.0) for r in results) for k in parts}
     # the loop's own clock where it kept one (its parts may overlap in threads), else the parts' sum
     timed = all("frame" in r.timings for r in results) and results
-    wall = sum(r.timings["frame"] for r in results) if timed else sum(total.values())
+    walls = [r.timings["frame"] if timed else sum(r.timings.get(k, 0.0) for k in parts) for r in results]
+    wall = sum(walls)
     n = max(len(results), 1)
     out = {"all": _stats(results),
            "fps": {**{k: n / total[k] if total[k] else None for k in parts}, "total": n / wall if wall else None},
            "ms_per_frame": {**{k: 1000 * v / n for k, v in total.items()}, "frame": 1000 * wall / n},
            # the first frame's, which holds the detection over the whole frame (``heatmaps.search``)
-           "ms_first_frame": 1000 * (results[0].timings.get("frame", sum(results[0].timings.get(k, 0.0) for k in parts))
-                                     if results else 0.0),
+           "ms_first_frame": 1000 * walls[0] if walls else 0.0,
            "reinits": int(sum(r.reinit for r in results)), "lost": int(sum(r.lost for r in results)),
            "in_view_model_frames": int(sum(r.in_view_model for r in results)),
            "support_frames": int(sum(r.support for r in results)),

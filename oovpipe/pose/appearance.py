@@ -33,15 +33,22 @@ def _shrink(width: int, height: int) -> tuple[np.ndarray, int, int]:
     return np.array([[fx, 0, (fx - 1) / 2], [0, fy, (fy - 1) / 2], [0, 0, 1.0]]), w, h
 
 
-def _render_gray(obj: ObjectModel, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
-    """The object's gray values [H x W] float32 in flat light at ``pose``, and its pixels [H x W] bool."""
+def render_flat(obj: ObjectModel, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The object at ``pose`` in flat light: gray values [H x W] float32, face index [H x W] (-1:
+    background) and depth [H x W] (inf: background)."""
     from oovpipe.synth.render import RenderConfig, rasterise, shade
 
-    face, uv, _ = rasterise(obj.mesh, camera, pose)
+    face, uv, depth = rasterise(obj.mesh, camera, pose)
     flat = RenderConfig(ambient=(1.0, 1.0), diffuse=(0.0, 0.0), tint=0.0, noise_std=(0.0, 0.0), blur_prob=0.0)
     rgb = shade(obj.mesh, pose, face, uv, np.zeros((camera.height, camera.width, 3), np.uint8),
                 np.random.default_rng(0), flat)
-    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32), (face >= 0)
+    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32), face, depth
+
+
+def _render_gray(obj: ObjectModel, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+    """The object's gray values [H x W] float32 in flat light at ``pose``, and its pixels [H x W] bool."""
+    gray, face, _ = render_flat(obj, camera, pose)
+    return gray, face >= 0
 
 
 @dataclass(frozen=True)

@@ -157,6 +157,23 @@ def _search(gx, gy, uv, normal, reach: float, min_gradient: float, relative: flo
     return np.where(best > 0, off, np.nan)
 
 
+def pose_rows(p: np.ndarray, n: np.ndarray, fx: float, fy: float) -> np.ndarray:
+    """The Gauss-Newton rows [P x 6] of residuals ``n . uv`` of camera points ``p`` [P x 3] (``n``
+    [P x 2] per point, e.g. an edge's normal) in a turn about the camera and a move: d/d(omega, v)."""
+    z = p[:, 2]
+    du = np.stack([fx / z, np.zeros_like(z), -fx * p[:, 0] / z**2], 1)   # d(uv)/d(camera point)
+    dv = np.stack([np.zeros_like(z), fy / z, -fy * p[:, 1] / z**2], 1)
+    dn = n[:, 0:1] * du + n[:, 1:2] * dv
+    return np.concatenate([np.cross(p, dn), dn], 1)
+
+
+def moved_too_far(obj: ObjectModel, start: Pose, end: Pose, max_turn_deg: float, max_shift: float) -> bool:
+    """Whether a polish from ``start`` to ``end`` turned the object by more than ``max_turn_deg`` or
+    moved its centre by more than ``max_shift`` of its distance."""
+    c0, c1 = start.apply(obj.centre[None])[0], end.apply(obj.centre[None])[0]
+    return rotation_deg(end.R, start.R) > max_turn_deg or np.linalg.norm(c1 - c0) > max_shift * np.linalg.norm(c0)
+
+
 def _working_scale(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, work_px: float,
                    mask: np.ndarray | None = None):
     """``image``, ``camera`` (and ``mask``) scaled down so that the object's projection, clipped to
@@ -226,12 +243,7 @@ def edge_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose,
             scale = max(1.4826 * np.median(np.abs(res)), 0.5)
             u = res / (4.685 * scale)
             w = np.where(np.abs(u) < 1, (1 - u**2) ** 2, 0.0)
-            z = p[:, 2]
-            # d(uv)/d(camera point), then d(camera point)/d(rotation, translation) for a turn about the camera
-            du = np.stack([fx / z, np.zeros_like(z), -fx * p[:, 0] / z**2], 1)
-            dv = np.stack([np.zeros_like(z), fy / z, -fy * p[:, 1] / z**2], 1)
-            dn = n[:, 0:1] * du + n[:, 1:2] * dv                            # [P x 3]
-            J = np.concatenate([np.cross(p, dn), dn], 1)                    # d(n . uv)/d(omega, v)
+            J = pose_rows(p, n, fx, fy)
             H = J.T @ (w[:, None] * J) + 1e-6 * np.eye(6)
             delta = np.linalg.solve(H, J.T @ (w * res))
             dR = cv2.Rodrigues(delta[:3])[0]
@@ -240,8 +252,6 @@ def edge_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose,
     polished = Pose(R, t)
     dist = np.einsum("pkc,pc->pk", found - uv[:, None, :], normal)
     used = int((np.nanmin(np.where(np.isnan(dist), np.inf, np.abs(dist)), axis=1) < 2.0).sum())
-    c0, c1 = pose.apply(obj.centre[None])[0], polished.apply(obj.centre[None])[0]
-    if used < cfg.min_points or rotation_deg(R, pose.R) > cfg.max_turn_deg \
-            or np.linalg.norm(c1 - c0) > cfg.max_shift * np.linalg.norm(c0):
+    if used < cfg.min_points or moved_too_far(obj, pose, polished, cfg.max_turn_deg, cfg.max_shift):
         return EdgeFit(pose, used, len(pts))
     return EdgeFit(polished, used, len(pts))

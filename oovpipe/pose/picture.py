@@ -16,9 +16,10 @@ import cv2
 import numpy as np
 
 from oovpipe.errors import UserError
-from oovpipe.geometry import Camera, Pose, rotation_deg
+from oovpipe.geometry import Camera, Pose, project, project_ahead
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.edges import _working_scale
+from oovpipe.pose.appearance import render_flat
+from oovpipe.pose.edges import _working_scale, moved_too_far, pose_rows
 
 WHEN = ("partial", "always")
 
@@ -70,23 +71,8 @@ class PictureFit:
 
 def wholly_in_view(camera: Camera, obj: ObjectModel, pose: Pose, margin: float = 2.0) -> bool:
     """Whether the whole mesh at ``pose`` lies in front of the camera and ``margin`` px inside its image."""
-    pc = pose.apply(obj.mesh.vertices)
-    if (pc[:, 2] <= 1e-3).any():
-        return False
-    uv = pc[:, :2] / pc[:, 2:3] * camera.K[[0, 1], [0, 1]] + camera.K[:2, 2]
-    return bool((uv >= margin).all() and (uv[:, 0] <= camera.width - 1 - margin).all()
-                and (uv[:, 1] <= camera.height - 1 - margin).all())
-
-
-def _render(obj: ObjectModel, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Gray values [H x W] float32 in flat light, face index [H x W] (-1: background), depth [H x W]."""
-    from oovpipe.synth.render import RenderConfig, rasterise, shade
-
-    face, uv, depth = rasterise(obj.mesh, camera, pose)
-    flat = RenderConfig(ambient=(1.0, 1.0), diffuse=(0.0, 0.0), tint=0.0, noise_std=(0.0, 0.0), blur_prob=0.0)
-    rgb = shade(obj.mesh, pose, face, uv, np.zeros((camera.height, camera.width, 3), np.uint8),
-                np.random.default_rng(0), flat)
-    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32), face, depth
+    uv = project_ahead(camera, pose, obj.mesh.vertices)   # NaN behind the camera: not inside
+    return bool(((uv >= margin) & (uv <= [camera.width - 1 - margin, camera.height - 1 - margin])).all())
 
 
 def _sample(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -102,8 +88,7 @@ def _ncc(a: np.ndarray, b: np.ndarray) -> float:
 def _around(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, mask: np.ndarray | None, margin: int):
     """``image``, ``camera`` and ``mask`` cut to the object's box at ``pose`` (and the mask's) and
     ``margin`` px around it, inside the image."""
-    pc = pose.apply(obj.mesh.vertices)
-    uv = pc[:, :2] / pc[:, 2:3] * camera.K[[0, 1], [0, 1]] + camera.K[:2, 2]
+    uv = project(camera, pose, obj.mesh.vertices)
     lo, hi = uv.min(0), uv.max(0)
     if mask is not None:
         ys, xs = np.nonzero(mask)
@@ -143,7 +128,7 @@ def picture_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Po
     if camera.width < 8 or camera.height < 8:
         return none
     gray = (image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)).astype(np.float32)
-    T0, face, depth = _render(obj, camera, pose)
+    T0, face, depth = render_flat(obj, camera, pose)
     ok = textured_pixels(T0, face, cfg)
     if mask is not None:
         k = 2 * cfg.edge_px + 1
@@ -183,11 +168,7 @@ def picture_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Po
             r = (Iv - b) / a - Ts
             scale = max(1.4826 * float(np.median(np.abs(r))), 1.0)
             w = np.clip(1 - (r / (4.685 * scale)) ** 2, 0, None) ** 2
-            zz = p[:, 2]
-            du = np.stack([fx / zz, np.zeros_like(zz), -fx * p[:, 0] / zz**2], 1)
-            dv = np.stack([np.zeros_like(zz), fy / zz, -fy * p[:, 1] / zz**2], 1)
-            dn = (gx[:, None] * du + gy[:, None] * dv) / a                   # d(residual)/d(camera point)
-            J = np.concatenate([np.cross(p, dn), dn], 1)                    # ... /d(omega, v), a turn about the camera
+            J = pose_rows(p, np.stack([gx, gy], 1) / a, fx, fy)     # the residual moves with the image's gradient
             H = J.T @ (w[:, None] * J)
             if not np.isfinite(H).all() or np.trace(H) <= 0:
                 return none
@@ -195,15 +176,12 @@ def picture_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Po
             delta = -np.linalg.solve(H, J.T @ (w * r))
             dR = cv2.Rodrigues(delta[:3])[0]
             R, t = dR @ R, dR @ t + delta[3:]
-            if np.linalg.norm(delta[:3]) < cfg.tol_rad and np.linalg.norm(delta[3:]) < cfg.tol_rad * zz.mean():
+            if np.linalg.norm(delta[:3]) < cfg.tol_rad and np.linalg.norm(delta[3:]) < cfg.tol_rad * p[:, 2].mean():
                 break   # this blur's fit has settled
     # the correlations at the finest blur, over its pixels
     before = _ncc(_sample(img, *project(Xs, pose.R, pose.t)[1:]), Ts)
     after = _ncc(_sample(img, *project(Xs, R, t)[1:]), Ts)
     polished = Pose(R, t)
-    c0, c1 = pose.apply(obj.centre[None])[0], polished.apply(obj.centre[None])[0]
-    fit = PictureFit(polished, (before, after), len(idx))
-    if after < cfg.min_ncc or after < before or rotation_deg(R, pose.R) > cfg.max_turn_deg \
-            or np.linalg.norm(c1 - c0) > cfg.max_shift * np.linalg.norm(c0):
-        return PictureFit(pose, fit.ncc, 0)
-    return fit
+    if after < cfg.min_ncc or after < before or moved_too_far(obj, pose, polished, cfg.max_turn_deg, cfg.max_shift):
+        return PictureFit(pose, (before, after), 0)
+    return PictureFit(polished, (before, after), len(idx))
