@@ -107,6 +107,10 @@ def compare(
                                               "chessboard target's corners (MODEL+corners), or on the image's edges "
                                               "for an object with [tracking] edges (MODEL+edges), and on its "
                                               "pictures with [tracking] pictures (MODEL+edges+pictures).")] = False,
+    closer: Annotated[str | None, typer.Option(metavar="MODEL", help="Also a row per model after a closer look at "
+                                                                    "each keypoint it puts in view, by this in-view "
+                                                                    "model (s1): MODEL+closer, from the networks' "
+                                                                    "peaks alone.")] = None,
     frames: Annotated[str | None, typer.Option(help="With a --photos recording: only these frames, e.g. 80-109 "
                                                     "[default: every frame with a pose].")] = None,
     models: ModelDirs = None,
@@ -134,7 +138,7 @@ def compare(
     out = out or Path("runs") / f"compare-{object}-{tracker.value}{'-photos' if photos else ''}"
     cfg = CompareConfig(models=tuple(model_names), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
                         references=references, threads=threads, photos=photos, calib=calib, polish=polish,
-                        model_dirs=tuple(models or ()), frames=_frames(frames, photos))
+                        closer=closer, model_dirs=tuple(models or ()), frames=_frames(frames, photos))
     t0 = time.time()
     try:
         with progress() as bar:

@@ -49,6 +49,7 @@ class CompareConfig:
     calib: Path | None = None        # their camera's calibration
     polish: bool = False             # also each model polished in the view (``polish_name``: corners or edges)
     frames: tuple[int, ...] | None = None   # with a recording as ``photos``: only these frames (None: each with a pose)
+    closer: str | None = None        # also each model after a closer look by this in-view model (``pose/closer.py``)
 
 
 def prior_pose(obj: ObjectModel) -> Pose:
@@ -236,9 +237,31 @@ def _polished(plain: dict, tv: ViewSet, obj: ObjectModel, N: int) -> dict:
             "ms_stage": plain["ms_stage"] + ms}
 
 
+def _closer(plain: dict, tv: ViewSet, obj: ObjectModel, N: int, net, cfg=None) -> dict:
+    """A model's poses (``plain``) each solved again on the in-view network ``net``'s close-ups of
+    the keypoints it puts in the view (``pose.closer``), the twin then told by the view's pixels."""
+    from oovpipe.pose.closer import CloserConfig, look_closer
+    from oovpipe.pose.symmetry import resolve_twin
+
+    R, t = plain["R"].copy(), plain["t"].copy()
+    t0 = time.perf_counter()
+    for i in np.flatnonzero(plain["ok"]):
+        image, mask = _view_in_camera(tv, i, N)
+        look = look_closer(net, image, tv.camera, obj, Pose(R[i], t[i]), tv.A[i], cfg or CloserConfig(), mask, N)
+        if look.took:
+            pose = resolve_twin(tv.images[i], tv.camera, obj, look.pose, tv.A[i])
+            R[i], t[i] = pose.R, pose.t
+    ms = 1000 * (time.perf_counter() - t0) / len(tv.images)
+    return {"R": R, "t": t, "ok": plain["ok"].copy(), "prior": plain["prior"].copy(), "ms_net": plain["ms_net"],
+            "ms_stage": plain["ms_stage"] + ms}
+
+
+CLOSER = "+closer"
+
+
 def _base(name: str) -> str:
-    """A row's model: its name without a polish's suffix."""
-    return name.removesuffix("+corners").removesuffix("+pictures").removesuffix("+edges")
+    """A row's model: its name without a polish's or a closer look's suffix."""
+    return name.removesuffix(CLOSER).removesuffix("+corners").removesuffix("+pictures").removesuffix("+edges")
 
 
 def _epnp_gt(tv: ViewSet, obj: ObjectModel, N: int) -> dict:
@@ -325,6 +348,9 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
     suffix = polish_name(obj) if cfg.polish else None
     if suffix:   # each model again, polished in the view on the target's corners or the object's edges
         entries += [(f"{name}{suffix}", m, m.s, True) for name, m in models.items()]
+    closer = single(cfg.closer, obj, cfg.threads, f"--object {obj.name}", dirs) if cfg.closer else None
+    if closer is not None:   # each model again, after a closer look at each keypoint by the in-view model
+        entries += [(f"{name}{CLOSER}", m, m.s, False) for name, m in models.items()]
     if cfg.references:
         # perfect heatmaps at every label scale among the models (0.5 without models): at s = 1 even
         # they lose the points that leave the image, which is the paper's argument for s < 1
@@ -337,6 +363,8 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
         cache = cfg.out / f"poses-{key}.npz"
         # what the cached poses depend on: the model file, or for the references their s
         stamp = f"s{s}" if m is None else f"{m.path.stat().st_size}-{int(m.path.stat().st_mtime)}"
+        if name.endswith(CLOSER):   # the in-view model's file too
+            stamp += f"-{closer.path.stat().st_size}-{int(closer.path.stat().st_mtime)}"
         if cache.exists() and str(np.load(cache)["stamp"]) == f"{stamp}-{vpath.name}":
             z = np.load(cache)
             poses = {k: z[k] for k in ("R", "t", "ok", "prior")} | {"ms_net": float(z["ms_net"]), "ms_stage": float(z["ms_stage"])}
@@ -345,6 +373,8 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
                 poses = _epnp_gt(tv, obj, N)
             elif name == CLASSIC:
                 poses = _classic(tv, obj, N)
+            elif name.endswith(CLOSER):   # after the model's own row
+                poses = _closer(results[name.removesuffix(CLOSER)], tv, obj, N, closer)
             elif polish:   # after the model's own row (``entries``' order)
                 poses = _polished(results[name.removesuffix(suffix)], tv, obj, N)
             elif m is None:
