@@ -179,6 +179,15 @@ chessboard-transfer photos calib:
     {{bin}}oovpipe export checkpoints/chess/s0.5_photos.pt runs/chess/s0.5_photos.onnx --recipe chessboard-transfer
     {{bin}}oovpipe compare s0.5 runs/chess/s0.5_baked.onnx runs/chess/s0.5_photos.onnx --object chessboard --photos runs/chess/labels-test.json --calib {{calib}} --views 350 --threads 1 --out runs/compare-chess-transfer
 
+# Issue 29 item 8 from the networks' peaks alone: each row's pose looked at again, keypoint by
+# keypoint, in close-ups by the chessboard's s1 (pose/closer.py), its settings chosen on the renders
+# of the shipped recording only, then measured once on the photos.
+# the chessboard's compare --closer s1 rows on its renders and on real photos (not in the repository)
+chessboard-closer photos calib:
+    rm -rf runs/compare-chess-synth-closer runs/compare-chess-photos-closer   # cached poses do not know the code changed
+    {{bin}}oovpipe compare s0.5 s1 --object chessboard --photos recordings/chessboard.mcap --views 350 --no-references --closer s1 --out runs/compare-chess-synth-closer
+    {{bin}}oovpipe compare s0.5 s1 --object chessboard --photos {{photos}} --calib {{calib}} --views 350 --no-references --closer s1 --polish --out runs/compare-chess-photos-closer
+
 # Equal budgets (the paper's findings c and d): a ReNet and an hourglass s0.5 for the chair from
 # scratch with the same recipe, data and steps, side by side on 1 thread each; then s0.33, s0.25
 # and (the control) s0.5 itself, each the same 1000 steps on from that ReNet. Not shipped: compare
