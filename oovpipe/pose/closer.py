@@ -6,7 +6,8 @@ pose is then solved again on those points. Where a first network is only pixels 
 shows each point at ``zoom`` times the pixels, and the window keeps each map to its own point.
 For an object with a symmetry a close-up's map of the point or of its twin, whichever is higher
 in the window, places it (the network labels twins by the picture); the pose's twin is decided
-afterwards by the caller, as for any pose."""
+afterwards by the caller, as for any pose. It suits an object whose close-ups still tell each
+point from the others (a printed pattern), not one whose corners look alike up close (ViSP's cube)."""
 
 from __future__ import annotations
 
