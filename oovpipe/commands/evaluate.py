@@ -107,10 +107,10 @@ def compare(
                                               "chessboard target's corners (MODEL+corners), or on the image's edges "
                                               "for an object with [tracking] edges (MODEL+edges), and on its "
                                               "pictures with [tracking] pictures (MODEL+edges+pictures).")] = False,
-    closer: Annotated[str | None, typer.Option(metavar="MODEL", help="Also a row per model after a closer look at "
-                                                                    "each keypoint it puts in view, by this in-view "
-                                                                    "model (s1): MODEL+closer, from the networks' "
-                                                                    "peaks alone.")] = None,
+    closer: Annotated[str | None, typer.Option(metavar="MODEL", help="Also a row NAME+closer per model NAME: its "
+                                                                    "poses solved again on this in-view model's (e.g. "
+                                                                    "s1) close-ups of each keypoint they put in view, "
+                                                                    "from the networks' peaks alone.")] = None,
     frames: Annotated[str | None, typer.Option(help="With a --photos recording: only these frames, e.g. 80-109 "
                                                     "[default: every frame with a pose].")] = None,
     models: ModelDirs = None,
