@@ -168,6 +168,11 @@ def apply_affine(A: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return out
 
 
+def affine_scale(A: np.ndarray) -> float:
+    """How many px the 2x3 affine ``A`` makes of one px (the square root of its area scale)."""
+    return float(np.sqrt(abs(np.linalg.det(np.asarray(A, float)[:, :2]))))
+
+
 def invert_affine(A: np.ndarray) -> np.ndarray:
     return cv2.invertAffineTransform(np.asarray(A, np.float64))
 

@@ -212,48 +212,51 @@ def polish_name(obj: ObjectModel) -> str | None:
     return "".join(s for s, on in (("+edges", obj.edges), ("+pictures", obj.pictures)) if on) or None
 
 
-def _polished(plain: dict, tv: ViewSet, obj: ObjectModel, N: int) -> dict:
-    """A model's poses (``plain``, its row without the polish) each polished in its view by the
-    object's own polish (``polish_name``): a target's corners (``pose.target``), or the image's
-    edges along the mesh (``pose.edges``) and then the mesh's pictures (``pose.picture``). The
-    network and the stage ran once for both rows, whose times the polished row reports with the
-    polish's added."""
+def _each_pose(plain: dict, tv: ViewSet, step) -> dict:
+    """A row made from another's poses (``plain``): each view's pose that it has through
+    ``step(i, pose) -> pose``; the network and the stage ran once for both rows, whose times this
+    row reports with the step's added."""
     R, t = plain["R"].copy(), plain["t"].copy()
-    edges = mesh_edges(obj.mesh) if obj.target_corners is None and obj.edges else None
     t0 = time.perf_counter()
     for i in np.flatnonzero(plain["ok"]):
-        pose = Pose(R[i], t[i])
-        if obj.target_corners is not None:
-            pose, _ = corner_polish(*_pixels_and_camera(tv, i, N, tv.camera, obj, pose))
-        else:
-            image, mask = _view_in_camera(tv, i, N)
-            if edges is not None:
-                pose = edge_polish(image, tv.camera, obj, pose, edges=edges, mask=mask).pose
-            if obj.pictures:
-                pose = picture_polish(image, tv.camera, obj, pose, mask=mask).pose
+        pose = step(i, Pose(R[i], t[i]))
         R[i], t[i] = pose.R, pose.t
     ms = 1000 * (time.perf_counter() - t0) / len(tv.images)
     return {"R": R, "t": t, "ok": plain["ok"].copy(), "prior": plain["prior"].copy(), "ms_net": plain["ms_net"],
             "ms_stage": plain["ms_stage"] + ms}
 
 
-def _closer(plain: dict, tv: ViewSet, obj: ObjectModel, N: int, net, cfg=None) -> dict:
+def _polished(plain: dict, tv: ViewSet, obj: ObjectModel, N: int) -> dict:
+    """A model's poses (``plain``, its row without the polish) each polished in its view by the
+    object's own polish (``polish_name``): a target's corners (``pose.target``), or the image's
+    edges along the mesh (``pose.edges``) and then the mesh's pictures (``pose.picture``)."""
+    edges = mesh_edges(obj.mesh) if obj.target_corners is None and obj.edges else None
+
+    def polish(i: int, pose: Pose) -> Pose:
+        if obj.target_corners is not None:
+            return corner_polish(*_pixels_and_camera(tv, i, N, tv.camera, obj, pose))[0]
+        image, mask = _view_in_camera(tv, i, N)
+        if edges is not None:
+            pose = edge_polish(image, tv.camera, obj, pose, edges=edges, mask=mask).pose
+        if obj.pictures:
+            pose = picture_polish(image, tv.camera, obj, pose, mask=mask).pose
+        return pose
+
+    return _each_pose(plain, tv, polish)
+
+
+def _closer(plain: dict, tv: ViewSet, obj: ObjectModel, N: int, net) -> dict:
     """A model's poses (``plain``) each solved again on the in-view network ``net``'s close-ups of
     the keypoints it puts in the view (``pose.closer``), the twin then told by the view's pixels."""
-    from oovpipe.pose.closer import CloserConfig, look_closer
+    from oovpipe.pose.closer import look_closer
     from oovpipe.pose.symmetry import resolve_twin
 
-    R, t = plain["R"].copy(), plain["t"].copy()
-    t0 = time.perf_counter()
-    for i in np.flatnonzero(plain["ok"]):
+    def look(i: int, pose: Pose) -> Pose:
         image, mask = _view_in_camera(tv, i, N)
-        look = look_closer(net, image, tv.camera, obj, Pose(R[i], t[i]), tv.A[i], cfg or CloserConfig(), mask, N)
-        if look.took:
-            pose = resolve_twin(tv.images[i], tv.camera, obj, look.pose, tv.A[i])
-            R[i], t[i] = pose.R, pose.t
-    ms = 1000 * (time.perf_counter() - t0) / len(tv.images)
-    return {"R": R, "t": t, "ok": plain["ok"].copy(), "prior": plain["prior"].copy(), "ms_net": plain["ms_net"],
-            "ms_stage": plain["ms_stage"] + ms}
+        found = look_closer(net, image, tv.camera, obj, pose, tv.A[i], mask=mask, view_N=N)
+        return resolve_twin(tv.images[i], tv.camera, obj, found.pose, tv.A[i]) if found.took else pose
+
+    return _each_pose(plain, tv, look)
 
 
 CLOSER = "+closer"

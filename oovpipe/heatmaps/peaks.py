@@ -18,7 +18,15 @@ def find_peaks(maps: np.ndarray, radius: int = RADIUS) -> tuple[np.ndarray, np.n
     flat = m3.reshape(len(m3), -1)
     idx = flat.argmax(1)
     y, x = np.divmod(idx, W)
-    val = flat[np.arange(len(flat)), idx]
+    peaks, val = centroids(m3, x, y, radius)
+    return peaks.reshape(*lead, 2), val.reshape(lead)
+
+
+def centroids(m3: np.ndarray, x: np.ndarray, y: np.ndarray, radius: int = RADIUS) -> tuple[np.ndarray, np.ndarray]:
+    """``find_peaks``' sub-pixel step round given maxima: maps [k x M x W] and the integer pixel
+    (x[i], y[i]) of each map's chosen maximum -> peaks [k x 2] (x, y) and their values [k]."""
+    M, W = m3.shape[-2:]
+    val = m3[np.arange(len(m3)), y, x]
     off = np.arange(-radius, radius + 1)
     xs, ys = x[:, None] + off, y[:, None] + off                              # [k x w]
     okx, oky = (xs >= 0) & (xs < W), (ys >= 0) & (ys < M)
@@ -28,5 +36,4 @@ def find_peaks(maps: np.ndarray, radius: int = RADIUS) -> tuple[np.ndarray, np.n
     safe = np.where(s > 0, s, 1.0)
     cx = np.where(s > 0, (win.sum(1) * xs).sum(1) / safe, x)
     cy = np.where(s > 0, (win.sum(2) * ys).sum(1) / safe, y)
-    peaks = np.stack([cx, cy], axis=-1).astype(np.float64).reshape(*lead, 2)
-    return peaks, val.reshape(lead)
+    return np.stack([cx, cy], axis=-1).astype(np.float64), val

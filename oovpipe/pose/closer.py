@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from oovpipe.geometry import Camera, Pose, apply_affine, crop_affine, in_image, project_ahead
+from oovpipe.geometry import Camera, Pose, affine_scale, apply_affine, crop_affine, in_image, project_ahead
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.onnx import images_to_input
-from oovpipe.heatmaps.peaks import RADIUS
+from oovpipe.heatmaps.peaks import centroids
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.solvers import solve_pnp_ransac
 
@@ -49,7 +49,7 @@ class CloserLook:
 
 def view_side(A: np.ndarray, N: int) -> float:
     """The side in frame px of the N x N view that the affine ``A`` cuts from the frame."""
-    return N / float(np.sqrt(abs(np.linalg.det(np.asarray(A, float)[:, :2]))))
+    return N / affine_scale(A)
 
 
 def close_ups(net, image: np.ndarray, centres: np.ndarray, side: float, mask: np.ndarray | None = None):
@@ -77,15 +77,8 @@ def windowed_peak(m: np.ndarray, centre: np.ndarray, radius: float) -> tuple[np.
     if not near.any():
         return np.array([np.nan, np.nan]), 0.0
     y0, x0 = divmod(int(np.argmax(np.where(near, m, -np.inf))), W)
-    val = float(m[y0, x0])
-    ys = slice(max(0, y0 - RADIUS), min(H, y0 + RADIUS + 1))
-    xs = slice(max(0, x0 - RADIUS), min(W, x0 + RADIUS + 1))
-    win = np.maximum(m[ys, xs] - 0.5 * val, 0.0)
-    total = win.sum()
-    if total <= 0:
-        return np.array([x0, y0], float), val
-    gy, gx = np.mgrid[ys, xs]
-    return np.array([(win * gx).sum() / total, (win * gy).sum() / total]), val
+    p, v = centroids(m[None], np.array([x0]), np.array([y0]))
+    return p[0], float(v[0])
 
 
 def look_closer(net, image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, view: np.ndarray | None = None,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from oovpipe.geometry import Camera, Pose, apply_affine, invert_affine, project
+from oovpipe.geometry import Camera, Pose, affine_scale, apply_affine, invert_affine, project
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.appearance import appearance_scores
 from oovpipe.pose.solvers import other_tilts, solve_pnp
@@ -79,7 +79,7 @@ def _resting(used: int, inside: int) -> int:
 
 def native_view(photo: np.ndarray, A: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
     """The field of view of the N x N crop ``A`` of ``photo`` at the photo's own resolution: (image, its affine)."""
-    scale = float(np.sqrt(abs(np.linalg.det(A[:, :2]))))
+    scale = affine_scale(A)
     An = A / scale
     size = int(np.ceil(N / scale))
     return cv2.warpAffine(photo, An, (size, size), flags=cv2.INTER_LINEAR), An
