@@ -238,11 +238,14 @@ train-cube-synth:
 # visp-images-data, GPL-2; the poses in ../shared/data/visp-cube)
 visp := "/usr/share/visp-images-data/ViSP-images/mbt"
 
+# The recording is made from a folder that links frames 0-163 only: frames 164-217 are never read
+# (docs/experiments.md, "the cube's frames' roles"). Labels: 0-79 train and 80-109 validate; for the
+# split by viewpoint, 0-54 train and 55-109 validate.
 cube-recording:
     test -d {{visp}} || (apt-get update -q && apt-get install -y -q visp-images-data)
-    {{bin}}oovpipe record --images {{visp}}/cube --calib {{visp}}/cube.xml --poses ../shared/data/visp-cube/reference_0-109.txt --object cube --out runs/cube/cube.mcap
-    {{bin}}oovpipe label --from-poses runs/cube/cube.mcap --frames 0-79 --out runs/cube/labels-0-79.json
-    {{bin}}oovpipe label --from-poses runs/cube/cube.mcap --frames 80-109 --out runs/cube/labels-80-109.json
+    mkdir -p runs/cube/frames-0-163 && for i in $(seq -f %04g 0 163); do ln -sf {{visp}}/cube/image$i.pgm runs/cube/frames-0-163/; done
+    test -f runs/cube/cube.mcap || {{bin}}oovpipe record --images runs/cube/frames-0-163 --calib {{visp}}/cube.xml --poses ../shared/data/visp-cube/reference_0-109.txt --object cube --out runs/cube/cube.mcap
+    for r in 0-79 80-109 0-54 55-109; do test -f runs/cube/labels-$r.json || {{bin}}oovpipe label --from-poses runs/cube/cube.mcap --frames $r --out runs/cube/labels-$r.json; done
 
 # Issue 29 item 4 (b), the paper's way: train-cube-synth's s0.5 and s1 fine-tuned on the labelled
 # real frames 0-79 (the same turns, zooms and crops as the synthetic views), 1 thread; frames
@@ -278,3 +281,15 @@ cube-figures: cube-recording
     {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap --frames 80-109 --views 210 --polish --threads 1 --out runs/compare-cube
     {{bin}}oovpipe compare s0.5 s1 --photos runs/cube/cube.mcap --frames 80-109 --views 700 --polish --threads 1 --out runs/compare-cube700
     {{bin}}python benchmarks/recordings.py runs/cube/cube.mcap --passes 2
+
+# Issue 37 item 1: the ImageNet-pretrained EfficientNet-Lite0 against the lite ReNet at an equal
+# wall-clock budget (side by side on the 2 cores, 1 thread each: steps chosen so both take ~40 min),
+# both trained with the labels of the cube's frames 0-54 only and validated on 55-109 (a split by
+# viewpoint); the ReNet from scratch, as no ReNet start holds no other labels.
+split := "--data runs/cube/labels-0-54.json --val-data runs/cube/labels-55-109.json --threads 1 --val-every 200"
+
+train-cube-split: cube-recording
+    {{bin}}oovpipe train cube --s 0.5 --arch effnet-lite0 --steps 1600 --lr 1e-3 {{split}} --out checkpoints/split/cube_effnet-lite0_s0.5.pt & \
+    {{bin}}oovpipe train cube --s 0.5 --arch renet --steps 2800 {{split}} --out checkpoints/split/cube_s0.5.pt & wait
+    {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5.pt runs/split/cube_effnet-lite0_s0.5.onnx --recipe train-cube-split
+    {{bin}}oovpipe export checkpoints/split/cube_s0.5.pt runs/split/cube_s0.5.onnx --recipe train-cube-split

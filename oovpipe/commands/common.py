@@ -12,6 +12,7 @@ import typer
 class Arch(StrEnum):
     renet = "renet"
     hourglass = "hourglass"
+    effnet_lite0 = "effnet-lite0"
 
 
 class NetSize(StrEnum):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-ARCHS = ("renet", "hourglass")
+ARCHS = ("renet", "hourglass", "effnet-lite0")
 
 
 @dataclass(frozen=True)

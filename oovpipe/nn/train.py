@@ -75,11 +75,16 @@ def resolve_precision(precision: str, device: torch.device) -> str:
     return "bf16" if torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported() else "fp32"
 
 
-def build_model(arch: str, config: str, num_points: int) -> nn.Module:
+def build_model(arch: str, config: str, num_points: int, pretrained: bool = False) -> nn.Module:
+    """The empty network of ``arch`` at ``config``'s size; ``pretrained``: an encoder that has
+    ImageNet weights (effnet-lite0) starts from them (a new run), else from random weights."""
     if arch not in ARCHS:
         raise UserError(f"unknown architecture {arch!r}; choose one of {', '.join(ARCHS)}")
     if config not in CONFIGS:
         raise UserError(f"unknown network config {config!r}; choose one of {', '.join(CONFIGS)}")
+    if arch.startswith("effnet"):
+        from oovpipe.nn.effnet import EffNetHeatmaps
+        return EffNetHeatmaps(num_points, CONFIGS[config], arch, pretrained=pretrained)
     cls = ReNetHeatmaps if arch == "renet" else StackedHourglass
     return cls(num_points, CONFIGS[config])
 
@@ -223,7 +228,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
                            symmetry=obj.symmetry)
     precision = resolve_precision(cfg.precision, device)
     # channels-last: faster convolutions on CPU (oneDNN, benchmarks/train_step.py); the state dict is the same
-    model = build_model(cfg.arch, cfg.config, len(obj.keypoints)).to(device, memory_format=torch.channels_last)
+    pretrained = not cfg.init_from and not (resume and out.exists())
+    model = build_model(cfg.arch, cfg.config, len(obj.keypoints), pretrained).to(device, memory_format=torch.channels_last)
     before: list[dict] = []   # the runs that made the starting weights (provenance)
     init_sha = None
     if cfg.init_from:
