@@ -26,7 +26,7 @@ _LAZY = {
     "Pose": ("oovpipe.geometry", "Pose"),
     "pose_error": ("oovpipe.geometry", "pose_error"),
     "Frame": ("oovpipe.frame", "Frame"),
-    "Estimate": ("oovpipe.pose.base", "Estimate"),
+    "Estimate": ("oovpipe.estimate", "Estimate"),
     "UserError": ("oovpipe.errors", "UserError"),
 }
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from oovpipe.estimate import Estimate
 from oovpipe.evaluate.tracking import FrameResult, Scorer
 from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose
@@ -20,7 +21,7 @@ from oovpipe.heatmaps.base import Heatmapper, Heatmaps
 from oovpipe.heatmaps.switching import SwitchingHeatmapper
 from oovpipe.io.undistort import Undistortion
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.base import Estimate, PoseStage
+from oovpipe.pose.base import PoseStage
 
 
 class Tracker:

@@ -83,3 +83,31 @@ def test_every_module_imports_alone():
             "assert 'torch' not in sys.modules, 'a run-time module imported torch'\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+
+
+def _floor_crossings(graph: dict[str, set[str]], lower: str, upper: str) -> list[str]:
+    """Each import from a module under ``lower`` (a package, e.g. ``oovpipe.io``) into ``upper``."""
+    return sorted(f"{m} -> {d}" for m, deps in graph.items() if m.startswith(lower + ".")
+                  for d in deps if d == upper or d.startswith(upper + "."))
+
+
+def _graph() -> dict[str, set[str]]:
+    modules = _modules()
+    return {m: _imports(f, modules) for m, f in modules.items()}
+
+
+def test_the_sinks_do_not_import_the_pose_stages():
+    """io/ (sources and sinks: Rerun, MCAP) reads the estimate types from oovpipe.estimate, below both."""
+    graph = _graph()
+    assert _floor_crossings(graph, "oovpipe.io", "oovpipe.pose") == []
+    planted = {**graph, "oovpipe.io.rerun_log": graph["oovpipe.io.rerun_log"] | {"oovpipe.pose.base"}}
+    assert _floor_crossings(planted, "oovpipe.io", "oovpipe.pose") == ["oovpipe.io.rerun_log -> oovpipe.pose.base"]
+
+
+def test_the_pose_stages_do_not_import_synthesis():
+    """pose/ renders with oovpipe.raster (the z-buffer that synth/ and the texture baker share), not synth/."""
+    graph = _graph()
+    assert _floor_crossings(graph, "oovpipe.pose", "oovpipe.synth") == []
+    assert _floor_crossings(graph, "oovpipe.objects", "oovpipe.synth") == []
+    planted = {**graph, "oovpipe.pose.edges": graph["oovpipe.pose.edges"] | {"oovpipe.synth.render"}}
+    assert _floor_crossings(planted, "oovpipe.pose", "oovpipe.synth") == ["oovpipe.pose.edges -> oovpipe.synth.render"]

@@ -116,7 +116,7 @@ def test_close_range_views_see_part_of_the_object():
 def test_keyboard_key_field_tells_its_parts_apart():
     """The keyboard's key texture is one picture of a layout, not a tiling: its left and right
     halves (main block vs keypad) and front and back rows differ."""
-    from oovpipe.synth.textures import DENSITY, texture
+    from oovpipe.objects.textures import DENSITY, texture
 
     g = texture("keys")[..., 0]
     w = int(0.43 * DENSITY["keys"])

@@ -88,7 +88,7 @@ def test_a_distant_pattern_is_averaged_not_aliased():
     big_cam = Camera(np.diag([6.0, 6.0, 1.0]) @ cam.K + np.array([[0, 0, 2.5], [0, 0, 2.5], [0, 0, 0]]), 576, 432)
     big = render(board, big_cam, pose, rng, FLAT, np.zeros((432, 576, 3), np.uint8)).image
     ref = cv2.resize(big, (96, 72), interpolation=cv2.INTER_AREA)
-    import oovpipe.synth.render as r
+    import oovpipe.raster as r
 
     real = r.uv_footprint
     r.uv_footprint = lambda face, uv: np.zeros(face.shape, np.float32)

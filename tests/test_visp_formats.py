@@ -15,7 +15,8 @@ from oovpipe.io.capture import read_image
 from oovpipe.io.mcap_source import McapSource
 from oovpipe.objects import load_object
 from oovpipe.objects.cao import read_cao
-from oovpipe.synth.render import RenderConfig, rasterise, render
+from oovpipe.raster import rasterise
+from oovpipe.synth.render import RenderConfig, render
 
 # a 0.1 m cube as ViSP writes one, corner 0 at the origin, x in [-0.1, 0]
 CUBE_POINTS = """8

@@ -162,7 +162,7 @@ def replay(
     target, path = rerun_target(rrd, spawn, connect, Path("runs") / f"{rec.stem}-replay.rrd")
     if path:
         path.parent.mkdir(parents=True, exist_ok=True)
-    from oovpipe.pose.base import Diagnostics
+    from oovpipe.estimate import Diagnostics
 
     stream = open_recording(target, str(path) if path else None)
     logger = RerunLogger(stream, obj, log_heatmaps=False)

@@ -8,12 +8,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from oovpipe.estimate import Estimate
 from oovpipe.evaluate.bins import FRAMES
 from oovpipe.frame import Frame
 from oovpipe.geometry import TRACKED_ROT_DEG, TRACKED_TRANS_PCT, Pose, PoseError, pose_error, project, visible_fraction
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.base import Estimate
 
 
 def truth(frame: Frame, pose: Pose | None, obj: ObjectModel) -> tuple[PoseError | None, float | None]:

@@ -16,12 +16,12 @@ import rerun as rr
 import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
+from oovpipe.estimate import Diagnostics, Estimate
 from oovpipe.evaluate.tracking import truth
 from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose, PoseError, project
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.base import Diagnostics, Estimate
 
 EST_COLOR = (255, 140, 0)
 GT_COLOR = (0, 220, 90)

@@ -21,9 +21,9 @@ from oovpipe.geometry import scale_to_canvas
 from oovpipe.heatmaps.onnx import images_to_input
 from oovpipe.io.photos import coco_annotations
 from oovpipe.objects import ObjectModel
+from oovpipe.objects.textures import texture_density, texture_stack
 from oovpipe.pose.symmetry import canonical
 from oovpipe.synth.camera_look import LookConfig
-from oovpipe.synth.textures import texture_density, texture_stack
 from oovpipe.synth.views import CLOSE_DISTANCE, FULL_SIZE, FullView, View, gaussian_heatmaps, make_view, render_full_views
 
 CACHE_DIR = Path("runs/cache")

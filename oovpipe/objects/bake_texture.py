@@ -3,7 +3,7 @@
 For a mesh of planar polygon faces (a ``.cao`` model's quads, an OBJ's polygons: triangles are
 grouped back into the planes they came from, ``planar_facets``), each face gets a square tile of
 an atlas. In every frame with a pose, a face turned towards the camera and not hidden (the
-renderer's z-buffer, ``synth.render.rasterise``, must show that face at the pixel) has its
+renderer's z-buffer, ``raster.rasterise``, must show that face at the pixel) has its
 pixels unwarped into the tile: each texel is a point of the face's plane, projected through the
 frame's pinhole camera (the sources undistort) and sampled bilinearly. The views are blended by
 weight ``cos(angle) * (f / distance)**2`` per texel, the image pixels that view spends on a unit of
@@ -145,7 +145,7 @@ def _texel_points(facet: Facet, cfg: BakeConfig) -> np.ndarray:
 def bake(obj: ObjectModel, frames: Iterable[Frame], cfg: BakeConfig = BakeConfig()) -> Baked:
     """Blend the faces of ``obj`` seen in ``frames`` (each with ``gt``, T_cam_obj; frames without one
     are skipped) into one tile per planar face."""
-    from oovpipe.synth.render import rasterise
+    from oovpipe.raster import rasterise
 
     if cfg.size - 2 * cfg.margin < 4:
         raise UserError(f"texture size {cfg.size} px leaves no room inside its {cfg.margin} px margin; give 16 px or more")
@@ -296,20 +296,19 @@ def comparison(obj_baked: ObjectModel, frames: list[Frame], crop: int = 200) -> 
     """Per frame (each with a pose), the real image around the object above the baked object rendered
     at that pose (flat light, no noise, black background), as one picture: [2 crop x n crop x 3]."""
     from oovpipe.geometry import project
-    from oovpipe.synth.render import RenderConfig, render
+    from oovpipe.raster import flat, rasterise
 
-    flat = RenderConfig(ambient=(1.0, 1.0), diffuse=(0.0, 0.0), tint=0.0, noise_std=(0.0, 0.0), blur_prob=0.0)
     cols = []
     for fr in frames:
-        bg = np.zeros_like(fr.image)
-        r = render(obj_baked, fr.camera, fr.gt, np.random.default_rng(0), flat, bg)
+        face, uv, _ = rasterise(obj_baked.mesh, fr.camera, fr.gt)
+        rendered = flat(obj_baked.mesh, face, uv, np.zeros_like(fr.image))
         c = project(fr.camera, fr.gt, obj_baked.centre[None])[0]
         pts = project(fr.camera, fr.gt, obj_baked.mesh.vertices)
         half = max(40.0, 0.6 * float(np.ptp(pts, axis=0).max()))
         x0, y0 = c - half
         A = np.array([[crop / (2 * half), 0, -x0 * crop / (2 * half)], [0, crop / (2 * half), -y0 * crop / (2 * half)]])
         real = cv2.warpAffine(fr.image, A, (crop, crop), flags=cv2.INTER_AREA)
-        ren = cv2.warpAffine(r.image, A, (crop, crop), flags=cv2.INTER_AREA)
+        ren = cv2.warpAffine(rendered, A, (crop, crop), flags=cv2.INTER_AREA)
         for im, text in ((real, f"frame {fr.index}"), (ren, "baked")):
             cv2.putText(im, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 0), 1, cv2.LINE_AA)
         cols.append(np.vstack([real, ren]))

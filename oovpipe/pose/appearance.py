@@ -18,6 +18,7 @@ import numpy as np
 
 from oovpipe.geometry import Camera, Pose
 from oovpipe.objects import ObjectModel
+from oovpipe.raster import flat, rasterise
 
 MATCH_SIDE = 320     # the comparison uses at most this many pixels along the longer side
 FLAT_RATIO = 0.02    # a mesh at most this thick for its extent is flat (its sides are not drawn)
@@ -36,12 +37,8 @@ def _shrink(width: int, height: int) -> tuple[np.ndarray, int, int]:
 def render_flat(obj: ObjectModel, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The object at ``pose`` in flat light: gray values [H x W] float32, face index [H x W] (-1:
     background) and depth [H x W] (inf: background)."""
-    from oovpipe.synth.render import RenderConfig, rasterise, shade
-
     face, uv, depth = rasterise(obj.mesh, camera, pose)
-    flat = RenderConfig(ambient=(1.0, 1.0), diffuse=(0.0, 0.0), tint=0.0, noise_std=(0.0, 0.0), blur_prob=0.0)
-    rgb = shade(obj.mesh, pose, face, uv, np.zeros((camera.height, camera.width, 3), np.uint8),
-                np.random.default_rng(0), flat)
+    rgb = flat(obj.mesh, face, uv, np.zeros((camera.height, camera.width, 3), np.uint8))
     return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32), face, depth
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from oovpipe.geometry import Camera, Pose, rotation_deg
 from oovpipe.objects import ObjectModel
 from oovpipe.objects.model import Mesh
-from oovpipe.synth.render import rasterise
+from oovpipe.raster import rasterise
 
 
 @dataclass(frozen=True)

@@ -13,11 +13,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from oovpipe.estimate import Diagnostics, Estimate
 from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose, quat_from_rotvec, quat_to_matrix
 from oovpipe.heatmaps.base import Heatmaps, bilinear_cells, framed_cells, padded_maps
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.base import Diagnostics, Estimate
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
 
 

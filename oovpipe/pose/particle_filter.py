@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from oovpipe.errors import UserError
+from oovpipe.estimate import Diagnostics, Estimate, Particles, Step
 from oovpipe.frame import Frame
 from oovpipe.geometry import (
     Camera,
@@ -24,7 +25,6 @@ from oovpipe.geometry import (
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
 from oovpipe.pose.appearance import appearance_scores
-from oovpipe.pose.base import Diagnostics, Estimate, Particles, Step
 from oovpipe.pose.edges import EdgeConfig
 from oovpipe.pose.optimiser import OptimiserConfig
 from oovpipe.pose.picture import PictureConfig

@@ -10,11 +10,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from oovpipe.estimate import Diagnostics, Estimate, PeakFit
 from oovpipe.frame import Frame
 from oovpipe.geometry import Camera, Pose
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.objects import ObjectModel
-from oovpipe.pose.base import Diagnostics, Estimate, PeakFit
 from oovpipe.pose.solvers import solve_pnp_ransac
 from oovpipe.pose.symmetry import nearer, pose_from_pairs, resolve_twin, symmetrized
 from oovpipe.pose.target import corner_polish

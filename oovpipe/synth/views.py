@@ -15,9 +15,10 @@ import numpy as np
 
 from oovpipe.geometry import Camera, Pose, apply_affine, in_image, visible_fraction
 from oovpipe.objects import ObjectModel
+from oovpipe.raster import rasterise
 from oovpipe.synth import backgrounds
 from oovpipe.synth.camera_look import LookConfig, apply_look
-from oovpipe.synth.render import RenderConfig, rasterise, shade
+from oovpipe.synth.render import RenderConfig, shade
 
 FULL_SIZE = 320      # full views are rendered at FULL_SIZE x FULL_SIZE
 FULL_HFOV = 50.0
