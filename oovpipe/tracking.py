@@ -33,13 +33,15 @@ class Tracker:
     ``config``: a resolved ``TrackConfig`` instead of the three (``oovpipe.config.resolve``);
     ``models``: folders searched first for model names (then ``OOVPIPE_MODELS``, then the shipped
     models); ``sinks``: e.g. ``RerunSink("run.rrd")``,
-    each called with every frame. ``tracker(image, camera)`` -> ``Estimate`` (``pose``: T_cam_obj
-    or None, ``score``, ``lost``, ``reinit``: started afresh, i.e. (re-)detected, this frame).
+    each called with every frame; ``networks``: networks loaded by earlier trackers, by (file,
+    threads), shared and added to (``HeatmapperChoice.build``). ``tracker(image, camera)`` ->
+    ``Estimate`` (``pose``: T_cam_obj or None, ``score``, ``lost``, ``reinit``: started afresh,
+    i.e. (re-)detected, this frame).
     """
 
     def __init__(self, object: str | Path | ObjectModel = "chair", preset: str = "default",
                  settings: dict | None = None, *, config=None, models: str | Path | Iterable = (),
-                 sinks: Iterable = (), where: str = "the input", **options):
+                 sinks: Iterable = (), where: str = "the input", networks: dict | None = None, **options):
         from oovpipe.config import resolve
         from oovpipe.heatmaps.switching import HeatmapperChoice
         from oovpipe.objects import load_object
@@ -50,7 +52,7 @@ class Tracker:
         threads = cfg.threads or 2
         dirs = (Path(models),) if isinstance(models, (str, Path)) else tuple(Path(m) for m in models)
         heatmapper = HeatmapperChoice("default", cfg.model, cfg.in_view_model, cfg.oracle, threads, dirs).build(
-            obj, cfg.switching, where)
+            obj, cfg.switching, where, networks=networks)
         self._setup(obj, heatmapper, TRACKERS[cfg.tracker][0](cfg.stage), cfg.init, sinks)
         self.config = cfg
 

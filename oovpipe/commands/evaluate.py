@@ -114,6 +114,9 @@ def compare(
     frames: Annotated[str | None, typer.Option(help="With a --photos recording: only these frames, e.g. 80-109 "
                                                     "[default: every frame with a pose].")] = None,
     models: ModelDirs = None,
+    workers: Annotated[int | None, typer.Option(help="Shard the views over this many local processes (each with its "
+                                                     "own networks, cores / N threads); the same table as one "
+                                                     "process [default: one process].")] = None,
 ) -> None:
     """The paper's pose-recovery experiment: per visibility bin, median reprojection, translation
     and rotation errors, ADD@10%, 2D@5px, success (5 deg and 5%) and failures, per model;
@@ -130,6 +133,9 @@ def compare(
     from oovpipe.evaluate.compare import CompareConfig
     from oovpipe.evaluate.compare import compare as run_compare
 
+    from oovpipe.workers import check_workers
+
+    check_workers(workers)
     if object is None and photos is not None and photos.suffix.lower() == ".mcap":
         from oovpipe.io.mcap_source import McapSource
 
@@ -138,7 +144,7 @@ def compare(
     out = out or Path("runs") / f"compare-{object}-{tracker.value}{'-photos' if photos else ''}"
     cfg = CompareConfig(models=tuple(model_names), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
                         references=references, threads=threads, photos=photos, calib=calib, polish=polish,
-                        closer=closer, model_dirs=tuple(models or ()), frames=_frames(frames, photos))
+                        closer=closer, model_dirs=tuple(models or ()), frames=_frames(frames, photos), workers=workers)
     t0 = time.time()
     try:
         with progress() as bar:

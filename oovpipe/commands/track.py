@@ -30,6 +30,7 @@ class SourceOptions:
     record: Path | None = None
     image_topic: str | None = None
     max_frames: int | None = None
+    label: str | None = None           # the run's name in output files [default: the recording's stem]
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,7 @@ class SinkOptions:
     spawn: bool = False
     connect: bool = False
     out_mcap: Path | None = None
+    folder: Path = Path("runs")        # where the default .rrd name goes
 
 
 @dataclass(frozen=True)
@@ -61,7 +63,10 @@ def _alias(name: str, what: str) -> str:
 
 
 def track(
-    rec: Annotated[Path | None, typer.Argument(help="MCAP recording (or use --camera / --video).")] = None,
+    recs: Annotated[list[Path] | None, typer.Argument(
+        metavar="[RECORDINGS]...", show_default=False,
+        help="MCAP recording(s) (or use --camera / --video): several, a folder of them or a quoted glob make a fleet: "
+             "each one's outputs as alone, one table over all, and fleet.json beside them.")] = None,
     preset: Annotated[str, typer.Option(help=f"A whole composition: {' | '.join(PRESETS)} (default: s0.5, with the "
                                              "object's s1 while enough keypoints are in view and beside it in the "
                                              "close-ups, and the particle filter; s0.5-alone: s0.5 only; oracle: "
@@ -136,7 +141,15 @@ def track(
                                                                         "the pose one frame older); --no-overlap: one "
                                                                         "thing at a time [default: on]."),
                                                  show_default=False)] = None,
-    summary_json: Annotated[Path | None, typer.Option(help="Also write the summary alone as JSON here.")] = None,
+    summary_json: Annotated[Path | None, typer.Option(help="Also write the summary alone as JSON here (a fleet's: "
+                                                           "its fleet.json).")] = None,
+    workers: Annotated[int | None, typer.Option(help="A fleet's recordings in this many local processes, each with "
+                                                     "its own networks and cores / N ONNX Runtime threads [default: "
+                                                     "one after another in this process].")] = None,
+    ray: Annotated[bool, typer.Option("--ray", help="A fleet's recordings on Ray actors (pip install 'oovpipe[ray]'): "
+                                                   "a new local Ray, or the cluster at --ray-address.")] = False,
+    ray_address: Annotated[str | None, typer.Option(help="With --ray: the cluster's address (HOST:PORT of 'ray start "
+                                                         "--head', or auto: the one the environment names).")] = None,
 ) -> None:
     """Track the camera pose through a recording (or a live camera) and log every step to Rerun.
 
@@ -144,12 +157,21 @@ def track(
     [bold]oovpipe track recordings/chair.mcap --preset s0.5-alone[/bold];
     [bold]oovpipe track recordings/chair.mcap --set polish.iterations=5 --set particles=500[/bold];
     [bold]oovpipe track recordings/chair.mcap --model s1 --tracker optimise --set iterations=30[/bold];
-    [bold]oovpipe track --camera 0 --calib cam.yaml --object chair --record runs/live.mcap[/bold]
+    [bold]oovpipe track --camera 0 --calib cam.yaml --object chair --record runs/live.mcap[/bold];
+    [bold]oovpipe track recordings/*.mcap --workers 2[/bold] (a fleet)
     """
     from oovpipe.settings import parse_settings
+    from oovpipe.workers import check_workers
 
-    if rec is None and camera is None and video is None:
+    recs = list(recs or [])
+    if not recs and camera is None and video is None:
         raise typer.BadParameter("give a recording, --camera or --video")
+    check_workers(workers)
+    ray = ray or ray_address is not None
+    fleet = len(recs) > 1 or any(r.is_dir() or any(c in str(r) for c in "*?[") for r in recs) or bool(workers) or ray
+    if fleet and (camera is not None or video is not None or record_to is not None or spawn or connect):
+        raise typer.BadParameter("a fleet of recordings writes files: drop --camera, --video, --record, --spawn and --connect")
+    rec = recs[0] if recs else None
     flags = {"model": model, "in_view_model": in_view_model, "oracle": oracle,
              "tracker": tracker.value if tracker else None, "particles": particles, "weighting": weighting,
              "refine": refine, "corners": corners, "init": init, "threads": threads, "seed": seed, "crop": crop,
@@ -160,6 +182,10 @@ def track(
     opts = TrackOptions(SourceOptions(rec, camera, video, calib, object, record_to, image_topic, max_frames),
                         preset, settings, SinkOptions(rrd, log, heatmaps, spawn, connect, out_mcap),
                         tuple(models or ()))
+    if fleet:
+        from oovpipe.commands.fleet import track_fleet
+
+        raise typer.Exit(track_fleet(opts, recs, workers, ray, ray_address, summary_json))
     summary = run_track_command(opts, progress)
     if summary_json:
         import json
@@ -181,7 +207,7 @@ def _source(o: SourceOptions):
         from oovpipe.io.mcap_source import McapSource
 
         src = McapSource(o.rec, image_topic=o.image_topic, camera=cam, max_frames=o.max_frames)
-        return src, src.object_name, o.rec.stem, len(src)
+        return src, src.object_name, o.label or o.rec.stem, len(src)
     if cam is None:
         raise UserError("live input needs --calib CAL.yaml (OpenCV or ROS camera_info YAML)")
     from oovpipe.io.capture import video_frames
@@ -200,6 +226,15 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
     the run's record (``RUN.json`` beside ``RUN.rrd``, metadata of ``--out-mcap``). A signal stops
     the loop with the files finished and the summary over the frames done (``interrupted`` names
     the signal)."""
+    return track_recording(o, progress_factory)[0]
+
+
+def track_recording(o: TrackOptions, progress_factory, networks: dict | None = None, con: Console | None = None,
+                    object_must_be: str | None = None) -> tuple[dict, list]:
+    """``run_track_command``'s work, returning the summary and each frame's ``FrameResult`` (a
+    fleet pools them); ``networks``: loaded networks to take and add to (``Tracker``); ``con``:
+    where the summary is printed; ``object_must_be``: an object the recording must name, if it
+    names one (a fleet's ``--object``)."""
     from dataclasses import replace
 
     from oovpipe.config import resolve
@@ -208,19 +243,23 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
     from oovpipe.tracking import Tracker as Loop
 
     frames, rec_object, label, total = _source(o.source)
+    if object_must_be is not None and rec_object is not None and rec_object != object_must_be:
+        raise UserError(f"{o.source.rec}: the recording is of {rec_object!r}, not --object {object_must_be!r}; "
+                        "track it apart, or drop --object")
     object_name = o.source.object or rec_object or _no_object(o.source)
     obj = load_object(object_name)
     cfg = resolve(obj, o.preset, o.settings)
     if cfg.threads is None:
         cfg = replace(cfg, threads=1 if cfg.overlap and o.sinks.log else 2)
-    tracker = Loop(obj, config=cfg, models=o.models, where=str(o.source.rec or "the input"))
-    con = Console()
+    tracker = Loop(obj, config=cfg, models=o.models, where=str(o.source.rec or "the input"), networks=networks)
+    con = con or Console()
     rrd_path, sinks = None, []
     if o.sinks.log:
         from oovpipe.io.rerun_log import RerunSink
 
         if not (o.sinks.spawn or o.sinks.connect):
-            rrd_path = o.sinks.rrd or _default_rrd(label, obj, o.preset, cfg, tracker.heatmapper.label, con)
+            rrd_path = o.sinks.rrd or _default_rrd(label, obj, o.preset, cfg, tracker.heatmapper.label, con,
+                                                   o.sinks.folder)
         sinks.append(RerunSink(rrd_path, spawn=o.sinks.spawn, connect=o.sinks.connect, heatmaps=o.sinks.log_heatmaps,
                                background=cfg.overlap))
     record = run_record(o, object_name, cfg, tracker)
@@ -250,7 +289,7 @@ def run_track_command(o: TrackOptions, progress_factory) -> dict:
     if rrd_path:
         _write_json(rrd_path.with_suffix(".json"), {**record, "summary": summary})
         con.print(f"wrote {rrd_path} and {rrd_path.with_suffix('.json')}; open it with: [bold]rerun {rrd_path}[/bold]")
-    return summary
+    return summary, done
 
 
 def run_record(o: TrackOptions, object_name: str, cfg, tracker) -> dict:
@@ -286,7 +325,7 @@ def _write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def _default_rrd(label: str, obj, preset: str, cfg, nets: str, con: Console) -> Path:
+def _default_rrd(label: str, obj, preset: str, cfg, nets: str, con: Console, folder: Path = Path("runs")) -> Path:
     """``runs/<rec>-<tracker>-<networks>[-<name=value>...].rrd``: every setting that differs from
     the preset's own; the same name means the same settings, and replacing it is said aloud."""
     import hashlib
@@ -299,7 +338,7 @@ def _default_rrd(label: str, obj, preset: str, cfg, nets: str, con: Console) -> 
     tail = "-".join(diffs)
     if len(tail) > 80:
         tail = hashlib.sha256(tail.encode()).hexdigest()[:10]
-    path = Path("runs") / (f"{label}-{cfg.tracker}-{nets}" + (f"-{tail}" if tail else "") + ".rrd")
+    path = folder / (f"{label}-{cfg.tracker}-{nets}" + (f"-{tail}" if tail else "") + ".rrd")
     if path.exists():
         con.print(f"replacing {path} (a run of the same recording with the same settings; --rrd names another file)")
     return path

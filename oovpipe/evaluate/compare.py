@@ -50,6 +50,7 @@ class CompareConfig:
     polish: bool = False             # also each model polished in the view (``polish_name``: corners or edges)
     frames: tuple[int, ...] | None = None   # with a recording as ``photos``: only these frames (None: each with a pose)
     closer: str | None = None        # also each model after a closer look by this in-view model (``pose/closer.py``)
+    workers: int | None = None       # the views sharded over this many local processes (None: this one)
 
 
 def prior_pose(obj: ObjectModel) -> Pose:
@@ -361,6 +362,7 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
         entries += [(oracle_name(s), None, s, False) for s in scales] + [("epnp-gt", None, None, False)]
         if obj.target_corners is not None:
             entries.append((CLASSIC, None, None, False))
+    caches, todo = {}, []
     for name, m, s, polish in entries:
         key = re.sub(r"[^\w.+-]", "_", f"{name}-{cfg.tracker}")   # a model path names a file too
         cache = cfg.out / f"poses-{key}.npz"
@@ -368,34 +370,23 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
         stamp = f"s{s}" if m is None else f"{m.path.stat().st_size}-{int(m.path.stat().st_mtime)}"
         if name.endswith(CLOSER):   # the in-view model's file too
             stamp += f"-{closer.path.stat().st_size}-{int(closer.path.stat().st_mtime)}"
-        if cache.exists() and str(np.load(cache)["stamp"]) == f"{stamp}-{vpath.name}":
+        caches[name] = (cache, f"{stamp}-{vpath.name}")
+        if cache.exists() and str(np.load(cache)["stamp"]) == caches[name][1]:
             z = np.load(cache)
-            poses = {k: z[k] for k in ("R", "t", "ok", "prior")} | {"ms_net": float(z["ms_net"]), "ms_stage": float(z["ms_stage"])}
+            results[name] = {k: z[k] for k in ("R", "t", "ok", "prior")} | {"ms_net": float(z["ms_net"]),
+                                                                          "ms_stage": float(z["ms_stage"])}
         else:
-            if name == "epnp-gt":
-                poses = _epnp_gt(tv, obj, N)
-            elif name == CLASSIC:
-                poses = _classic(tv, obj, N)
-            elif name.endswith(CLOSER):   # after the model's own row
-                poses = _closer(results[name.removesuffix(CLOSER)], tv, obj, N, closer)
-            elif polish:   # after the model's own row (``entries``' order)
-                poses = _polished(results[name.removesuffix(suffix)], tv, obj, N)
-            elif m is None:
-                sigma = 4.0 * N / 128
-
-                def oracle_maps(a, b, s=s, sigma=sigma):
-                    out = []
-                    for i in range(a, b):
-                        h = Heatmaps(np.zeros((len(obj.keypoints), N, N), np.float32), s, N, tv.A[i])
-                        out.append(gaussian_heatmaps(h.to_heatmap(project(tv.camera, tv.pose(i), obj.keypoints)), N, sigma))
-                    return np.stack(out)
-
-                poses = _poses_for(name, oracle_maps, tv, obj, s, N, cfg.tracker, progress)
-            else:
-                poses = _poses_for(name, lambda a, b, m=m: run_network(m, tv.images[a:b]), tv, obj, m.s, N,
-                                   cfg.tracker, progress)
-            save_npz(cache, stamp=f"{stamp}-{vpath.name}", **{k: v for k, v in poses.items()})
-        results[name] = poses
+            todo.append((name, m, s, polish))
+    if todo and cfg.workers and cfg.workers > 1 and len(tv.images) > 1:
+        computed = _sharded(cfg, [e[0] for e in todo], results, vpath, len(tv.images), progress)
+    else:
+        computed = {}
+        for name, m, s, polish in todo:
+            computed[name] = results[name] = _row(name, m, s, polish, tv, obj, N, cfg.tracker, {**results, **computed},
+                                                  suffix, closer, progress)
+    for name, poses in computed.items():   # each row's cache whole, in the order the rows were listed
+        save_npz(caches[name][0], stamp=caches[name][1], **{k: v for k, v in poses.items()})
+    results = {name: results.get(name, computed.get(name)) for name, *_ in entries}
     # loop 2: metrics from the cache
     table = {name: metrics(p, tv, obj) for name, p in results.items()}
     scale_of = {name: s for name, _, s, _ in entries}
@@ -411,6 +402,110 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
     (cfg.out / "results.json").write_text(json.dumps(out, indent=1))
     plot(out, cfg.out / "plot.png", obj.name)
     return out
+
+
+def _row(name: str, m, s: float | None, polish: bool, tv: ViewSet, obj: ObjectModel, N: int, tracker: str,
+         results: dict, suffix: str | None, closer, progress=None) -> dict:
+    """One row's poses of every view of ``tv``: a reference, a model's own, or (after the model's
+    own row in ``results``) its polished or closer-look row."""
+    if name == "epnp-gt":
+        return _epnp_gt(tv, obj, N)
+    if name == CLASSIC:
+        return _classic(tv, obj, N)
+    if name.endswith(CLOSER):
+        return _closer(results[name.removesuffix(CLOSER)], tv, obj, N, closer)
+    if polish:
+        return _polished(results[name.removesuffix(suffix)], tv, obj, N)
+    if m is None:
+        sigma = 4.0 * N / 128
+
+        def oracle_maps(a, b):
+            out = []
+            for i in range(a, b):
+                h = Heatmaps(np.zeros((len(obj.keypoints), N, N), np.float32), s, N, tv.A[i])
+                out.append(gaussian_heatmaps(h.to_heatmap(project(tv.camera, tv.pose(i), obj.keypoints)), N, sigma))
+            return np.stack(out)
+
+        return _poses_for(name, oracle_maps, tv, obj, s, N, tracker, progress)
+    return _poses_for(name, lambda a, b: run_network(m, tv.images[a:b]), tv, obj, m.s, N, tracker, progress)
+
+
+def _sharded(cfg: CompareConfig, names: list[str], results: dict, vpath: Path, V: int, progress=None) -> dict:
+    """The rows ``names`` computed on ``cfg.workers`` shards of the views, each in a local process
+    with its own networks (``CompareShard``), then joined in view order: the same poses as one
+    process computes. ``results``: rows already at hand (a cached model row under a polished one)."""
+    from oovpipe.errors import UserError
+    from oovpipe.workers import Failed, Stopped, run_local, threads_per_worker
+
+    bounds = np.linspace(0, V, min(cfg.workers, V) + 1).round().astype(int)
+    shards = list(zip(bounds[:-1], bounds[1:]))
+    jobs = [(a, b, {k: _slice(p, a, b) for k, p in results.items()}) for a, b in shards]
+    parts: list[dict | None] = [None] * len(jobs)
+    done: dict[tuple[int, str], int] = {}
+
+    def on_result(i, out):
+        parts[i] = out
+
+    def on_report(i, msg):
+        name, count = msg
+        done[(i, name)] = count
+        if progress:
+            progress(name, sum(c for (_, n), c in done.items() if n == name))
+
+    shard_cfg = CompareShard(cfg, tuple(names), vpath, threads_per_worker(len(jobs)))
+    stopped = run_local(shard_cfg, jobs, len(jobs), on_result, on_report)
+    if stopped is not None:
+        raise KeyboardInterrupt
+    for p in parts:
+        if isinstance(p, (Failed, Stopped)) or p is None:
+            raise UserError(f"compare --workers: a shard of the views failed ({getattr(p, 'message', 'stopped')}); "
+                            "run it again without --workers to see why")
+    sizes = np.array([b - a for a, b in shards], float)
+    out = {}
+    for name in names:
+        rows = [p[name] for p in parts]
+        out[name] = {k: np.concatenate([r[k] for r in rows]) for k in ("R", "t", "ok", "prior")} | {
+            k: float(np.average([r[k] for r in rows], weights=sizes)) for k in ("ms_net", "ms_stage")}
+    return out
+
+
+def _slice(poses: dict, a: int, b: int) -> dict:
+    return {k: (v[a:b] if isinstance(v, np.ndarray) else v) for k, v in poses.items()}
+
+
+@dataclass(frozen=True)
+class CompareShard:
+    """A worker of ``compare --workers``: it loads the run's networks once and computes the rows
+    ``names`` on the views ``a:b`` of the cached view set ``vpath`` (``run((a, b, rows_at_hand))``)."""
+
+    cfg: CompareConfig
+    names: tuple[str, ...]
+    vpath: Path
+    threads: int
+
+    def __call__(self) -> CompareShard:
+        return self
+
+    def run(self, job, report) -> dict:
+        a, b, given = job
+        cfg = self.cfg
+        obj = load_object(cfg.object)
+        dirs = search_path(cfg.model_dirs)
+        models = {name: single(name, obj, self.threads, f"--object {obj.name}", dirs) for name in cfg.models}
+        closer = single(cfg.closer, obj, self.threads, f"--object {obj.name}", dirs) if cfg.closer else None
+        tv = ViewSet.load(self.vpath).subset(np.arange(a, b))
+        N = tv.images.shape[1]
+        suffix = polish_name(obj) if cfg.polish else None
+        scales = {m.s for m in models.values()} or {0.5}
+        results, out = dict(given), {}
+        for name in self.names:
+            base = _base(name)
+            m = models.get(base)
+            polish = suffix is not None and name == f"{base}{suffix}" and base in models
+            s = m.s if m is not None else next((x for x in scales if name == oracle_name(x)), None)
+            out[name] = results[name] = _row(name, m, s, polish, tv, obj, N, cfg.tracker, results, suffix, closer,
+                                             lambda n, k: report((n, k)))
+        return out
 
 
 def plot(res: dict, path: Path, object_name: str) -> None:

@@ -52,6 +52,11 @@ class ViewSet:
     def camera(self) -> Camera:
         return Camera(self.K, self.width, self.height)
 
+    def subset(self, idx: np.ndarray) -> ViewSet:
+        """The views ``idx`` (indices into this set), with the same photos."""
+        return ViewSet(self.object, self.images[idx], self.A[idx], self.R[idx], self.t[idx], self.visible[idx], self.K,
+                       self.width, self.height, None if self.source is None else self.source[idx], self.photos)
+
     def pose(self, i: int) -> Pose:
         return Pose(self.R[i], self.t[i])
 

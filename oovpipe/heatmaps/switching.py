@@ -157,22 +157,24 @@ class HeatmapperChoice:
         return model, in_view, oracle
 
     def build(self, obj: ObjectModel, cfg: SwitchingConfig = SwitchingConfig(), where: str = "the input",
-              models_dirs: Sequence[ModelDir | Path] | None = None, check: bool = True) -> SwitchingHeatmapper:
+              models_dirs: Sequence[ModelDir | Path] | None = None, check: bool = True,
+              networks: dict | None = None) -> SwitchingHeatmapper:
         """The composition for ``obj``, its short model names resolved in ``models_dirs`` (default:
         ``models.search_path(model_dirs)``); ``check``: that each network's keypoints are the
-        object's (``where`` names the input in the error)."""
+        object's (``where`` names the input in the error); ``networks``: the loaded networks of
+        earlier builds, by (file, threads), taken from there and added to (a worker reads each once)."""
         from oovpipe.models import search_path
 
         models_dirs = search_path(self.model_dirs) if models_dirs is None else models_dirs
         model, in_view, oracle = self.resolve(obj, models_dirs)
-        main, label = _network(model, obj, oracle, 0.5, self.threads, where if check else None, models_dirs)
+        main, label = _network(model, obj, oracle, 0.5, self.threads, where if check else None, models_dirs, networks)
         if in_view is not None and self.in_view_model in (None, "auto") and main.s >= 1:
             in_view = None   # a file given by path is s = 1 itself, whatever its name says
         second = None
         if in_view is not None:
             try:
                 second, second_label = _network(in_view, obj, oracle, 1.0, self.threads, where if check else None,
-                                                models_dirs)
+                                                models_dirs, networks)
                 label += "+" + second_label
             except UserError:
                 if self.in_view_model not in (None, "auto"):
@@ -182,7 +184,7 @@ class HeatmapperChoice:
 
 
 def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threads: int, where: str | None,
-             models_dirs: Sequence[ModelDir | Path]) -> tuple[Heatmapper, str]:
+             models_dirs: Sequence[ModelDir | Path], networks: dict | None = None) -> tuple[Heatmapper, str]:
     """The network that ``model`` names (with ``oracle``, perfect heatmaps at the s it names) and its label."""
     from oovpipe.models import oracle_name, resolve_model, scale_in_name
 
@@ -194,7 +196,10 @@ def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threa
     from oovpipe.heatmaps.onnx import OnnxHeatmapper
 
     path = resolve_model(model, obj.name, models_dirs)
-    h = OnnxHeatmapper(path, threads=threads)
+    networks = {} if networks is None else networks
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, threads)   # a file rewritten since is read again
+    h = networks.get(key) or networks.setdefault(key, OnnxHeatmapper(path, threads=threads))
     if where is not None:
         h.check_object(obj, where)
     return h, path.stem.removeprefix(obj.name + "_")
