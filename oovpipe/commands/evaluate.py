@@ -132,7 +132,6 @@ def compare(
 
     from oovpipe.evaluate.compare import CompareConfig
     from oovpipe.evaluate.compare import compare as run_compare
-
     from oovpipe.workers import check_workers
 
     check_workers(workers)
