@@ -125,6 +125,10 @@ eval-all:
 screenshot png="docs/viewer.png" frames="150":
     BIN={{bin}} scripts/screenshot.sh {{png}} {{frames}}
 
+# a fleet of the shipped recordings (twice) in one process, with --workers 2 and on a local Ray
+bench-fleet:
+    {{bin}}python benchmarks/fleet.py
+
 bench:
     {{bin}}python benchmarks/render.py
     {{bin}}python benchmarks/inference.py

@@ -193,3 +193,32 @@ def test_train_stopped_and_resumed(sig, tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert load_checkpoint(ckpt)["step"] == step + 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("workers", [None, 2], ids=["one-process", "two-workers"])
+def test_fleet_stopped(workers, tmp_path):
+    """Ctrl-C in a fleet: the recordings under way finish their files with the frames tracked,
+    fleet.json says which are done, every .rrd left is valid, and the exit code is SIGINT's."""
+    out = tmp_path / "out"
+    recs = []
+    for k in range(3):
+        (tmp_path / f"r{k}").mkdir()
+        recs.append(tmp_path / f"r{k}" / "chair.mcap")
+        recs[-1].symlink_to(CHAIR)
+    proc = start("track", *recs, "--oracle", "--particles", "20000", "--rrd", out, "--no-heatmaps",
+                 *(["--workers", str(workers)] if workers else []))
+    code, stdout, err = stop_when(proc, at_work_for(out / "chair-particle-oracle_s0.5-particles=20000.rrd.part", 4.0),
+                                  signal.SIGINT)
+    assert code == exit_code("SIGINT"), (code, stdout[-2000:], err[-2000:])
+    assert "Traceback" not in err, err
+    fleet = json.loads((out / "fleet.json").read_text())
+    status = [r["status"] for r in fleet["recordings"]]
+    assert fleet["interrupted"] == "SIGINT" and len(status) == 3 and "interrupted" in status, status
+    assert "stopped by SIGINT" in stdout
+    assert not no_part_files(tmp_path)
+    for r in fleet["recordings"]:
+        if r["rrd"]:
+            assert r["summary"]["all"]["frames"] > 0
+            v = rerun_verify(Path(r["rrd"]))
+            assert v.returncode == 0, v.stderr
