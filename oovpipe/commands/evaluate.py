@@ -123,7 +123,8 @@ def compare(
     results.json and plot.png. With --photos the views are cut from labelled real photos the same way.
 
     Example: [bold]oovpipe compare s1 s0.5 s0.33 s0.25 hourglass_s0.5 --views 2500[/bold];
-    [bold]oovpipe compare s0.5 s1 --object chessboard --photos DIR --calib CAL.yaml --views 350[/bold]
+    [bold]oovpipe compare s0.5 s1 --object chessboard --photos DIR --calib CAL.yaml --views 350[/bold];
+    [bold]oovpipe compare s1 s0.5 --views 2500 --workers 2[/bold] (the views in two processes)
     """
     import time
 
