@@ -50,6 +50,17 @@ class Step:
 
 
 @dataclass(frozen=True)
+class SurfacePoints:
+    """Points on the mesh's surface followed from the last frame (``pose.points``): ``followed``
+    [k x 2] where they are in this frame (px), ``kept`` [k] bool the inliers of their pose, ``used``:
+    whether the pose they gave was taken."""
+
+    followed: np.ndarray
+    kept: np.ndarray
+    used: bool
+
+
+@dataclass(frozen=True)
 class Diagnostics:
     """What a stage tells about a frame beyond its pose, for logging and scoring: the particles,
     the PnP fit on the peaks, the optimiser's final cost, the steps that ran."""
@@ -58,6 +69,7 @@ class Diagnostics:
     peaks: PeakFit | None = None
     cost: float | None = None
     steps: tuple[Step, ...] = ()
+    points: SurfacePoints | None = None
 
 
 @dataclass(frozen=True)

@@ -108,6 +108,7 @@ class RerunLogger:
         self.cmap = matplotlib.colormaps["viridis"]   # a copy per lookup: looked up once
         self._series: dict[str, list] = {}   # scalars per entity: (frame, capture ns, value), sent in batches
         self._flushed_at, self._now = 0, (0, 0)
+        self._points_shown = False   # surface points are on the image (``log_frame`` clears them on a frame without)
 
     def _scalar(self, entity: str, value: float) -> None:
         self._series.setdefault(entity, []).append((*self._now, float(value)))
@@ -184,6 +185,16 @@ class RerunLogger:
                 if frame.gt is not None:
                     rec.log("heatmaps/truth", rr.Points2D(heat.to_heatmap(project(cam, frame.gt, self.obj.keypoints)),
                                                           radii=1.0, colors=GT_COLOR))
+        if diag.points is not None:   # the surface points followed from the last frame: kept green, the rest red
+            pts = diag.points
+            colors = np.where(pts.kept[:, None], np.array([[60, 220, 60]]), np.array([[230, 60, 60]])).astype(np.uint8)
+            rec.log("world/camera/image/points", rr.Points2D(pts.followed, colors=colors, radii=1.5))
+            self._scalar("metrics/points/followed", float(len(pts.followed)))
+            self._scalar("metrics/points/kept", float(pts.kept.sum()))
+            self._points_shown = True
+        elif self._points_shown:   # none this frame: the last frame's are not this one's
+            rec.log("world/camera/image/points", rr.Clear(recursive=False))
+            self._points_shown = False
         if diag.particles is not None:
             t, q, w = diag.particles.t, diag.particles.q, diag.particles.weights
             sel = np.argsort(w)[-MAX_PARTICLES_LOGGED:]

@@ -85,6 +85,9 @@ class ObjectModel:
     # the image's gray values ([tracking] pictures; ``pose.picture``): for an object printed or
     # painted with a known picture (its texture baked from real frames: ``oovpipe texture``)
     pictures: bool = False
+    # whether the particle filter follows points on the mesh's surface from the previous frame
+    # ([tracking] points; ``pose.points``): for a textured object whose outline leaves a motion free
+    points: bool = False
 
     def target_grid(self) -> np.ndarray:
         """The target's inner corners in the object frame, in ``cv2.findChessboardCorners`` order:

@@ -26,7 +26,7 @@ KNOWN_KEYS = {
     "keypoints": ("names", "points", "symmetric"),
     "parts": ("name", "center", "size", "color", "texture", "texture_faces", "texture_extent"),
     "views": ("azimuth_deg", "elevation_deg"),
-    "tracking": ("in_view_points", "hand_over", "refine", "edges", "pictures"),
+    "tracking": ("in_view_points", "hand_over", "refine", "edges", "pictures", "points"),
     "target": ("chessboard", "square"),
 }
 
@@ -152,6 +152,9 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
     if pictures and not len(mesh.pictures):
         raise UserError(f"{where}: [tracking] pictures = true needs a mesh with picture textures (an OBJ with "
                         "a map_Kd, or [[parts]] with a picture); give one or drop the field")
+    points = tracking.get("points", False) if isinstance(tracking, dict) else False
+    if not isinstance(points, bool):
+        raise UserError(f"{where}: field 'tracking.points' must be true or false")
     hand_over = tracking.get("hand_over", 0) if isinstance(tracking, dict) else 0
     if not isinstance(hand_over, int) or isinstance(hand_over, bool) or hand_over < 0:
         raise UserError(f"{where}: field 'tracking.hand_over' must be a whole number from 0")
@@ -168,7 +171,7 @@ def parse_object(data: dict, where: str, base_dir: Path | None = None) -> Object
                             "and square = side in metres") from None
     settings = tuple(_nested_settings(tracking)) if isinstance(tracking, dict) else ()
     return ObjectModel(str(name), tuple(map(str, names)), pts, mesh, az, el, in_view, corners, square, refine,
-                       symmetry, hand_over, edges, settings, pictures)
+                       symmetry, hand_over, edges, settings, pictures, points)
 
 
 def _nested_settings(table: dict, prefix: str = ""):

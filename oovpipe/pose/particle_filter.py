@@ -29,6 +29,7 @@ from oovpipe.pose.edges import EdgeConfig
 from oovpipe.pose.optimiser import OptimiserConfig
 from oovpipe.pose.picture import PictureConfig
 from oovpipe.pose.pnp import PnPConfig, pose_from_heatmaps
+from oovpipe.pose.points import PointsConfig
 from oovpipe.pose.steps import FrameContext, steps_for
 from oovpipe.pose.steps.polish import Polish, polish_by_shape
 from oovpipe.pose.target import MIN_CORNERS
@@ -63,11 +64,13 @@ class ParticleConfig:
     corners: bool | None = None   # polish on a chessboard target's corners in the frame (None: when the object has one)
     edges: bool | None = None     # polish on the image's edges along the mesh (None: the object's [tracking] edges)
     pictures: bool | None = None  # ... then on the mesh's pictures (None: the object's [tracking] pictures)
+    points: bool | None = None    # follow points on the mesh's surface from the last frame first (None: [tracking] points)
     seed: int = 0
     polish: OptimiserConfig = OptimiserConfig()   # the polish's Newton steps (``--set polish.iterations=5``)
     pnp: PnPConfig = PnPConfig()                  # the start and re-detection from the heatmaps' peaks
     edge: EdgeConfig = EdgeConfig()               # the edge polish's search (``--set edge.search_px=15``)
     picture: PictureConfig = PictureConfig()      # the picture polish's alignment (``--set picture.min_ncc=0.8``)
+    point: PointsConfig = PointsConfig()          # the surface points' search (``--set point.min_points=20``)
 
     def __post_init__(self):
         for name, value, choices in (("weighting", self.weighting, WEIGHTINGS), ("motion", self.motion, MOTIONS)):
@@ -102,7 +105,9 @@ class ParticleFilter:
         if pictures and not len(obj.mesh.pictures):
             raise UserError(f"pictures=true: object {obj.name}'s mesh has no picture textures to align; "
                             "drop the setting or give an object with pictures (docs/objects.md)")
-        self.steps = steps_for(obj, self.cfg.refine, self.corners, edges, pictures) if self.composed is None else self.composed
+        points = obj.points if self.cfg.points is None else self.cfg.points
+        self.steps = (steps_for(obj, self.cfg.refine, self.corners, edges, pictures, points) if self.composed is None
+                      else self.composed)
         self.t = self.q = None
         self._R, self._R_of = None, None   # rotation matrices of the particles, for the q they are of
         self.velocity = (np.zeros(3), np.zeros(3))
@@ -235,7 +240,8 @@ class ParticleFilter:
         pose, score, found = self._check(ctx, pose, steps)
         if found:   # re-detected: the cloud was spread afresh around the pose
             w, ess, reinit = self.w, float(len(self.w)), True
-        diag = Diagnostics(particles=Particles(self.t.copy(), self.q.copy(), w, float(ess)), steps=tuple(steps))
+        diag = Diagnostics(particles=Particles(self.t.copy(), self.q.copy(), w, float(ess)), steps=tuple(steps),
+                           points=ctx.points)
         if not found:
             self._resample_cloud(w)                        # 4. resample
             self.locked = ctx.locked

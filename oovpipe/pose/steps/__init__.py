@@ -33,6 +33,7 @@ class FrameContext:
     settled: bool = False
     polished: bool = False
     edged: bool = False
+    points: object = None     # the surface points followed from the last frame (``estimate.SurfacePoints``)
     collapsed: bool = False   # (set by the filter: the score collapsed and no re-detection took)
 
 
@@ -50,19 +51,21 @@ class FilterStep:
 
 
 def steps_for(obj, refine: bool | None, corners: bool | None, edges: bool = False,
-              pictures: bool = False) -> tuple[FilterStep, ...]:
+              pictures: bool = False, points: bool = False) -> tuple[FilterStep, ...]:
     """The steps ``obj`` needs, in order: a near-symmetric object's twin (its maps read with their
     twins'; the track keeps its own twin); a printed target's corners followed from the last frame;
     the Newton polish (``refine``: True, False, or None: always where the keypoints span 3D, for a
     plane while it is partly out of the frame, near a plane never); a plane's other tilt after the
     polish; the target's corner polish; with ``edges``, the polish on the image's edges along the
     mesh, before the Newton polish, which then runs only where the edges did not move the estimate
-    (they bring it further); with ``pictures``, the polish on the mesh's pictures last.
+    (they bring it further), and with ``points`` before them the pose of the surface points followed
+    from the last frame; with ``pictures``, the polish on the mesh's pictures last.
     ``corners`` None: when the object has a ``[target]``."""
     from oovpipe.pose.solvers import is_planar
     from oovpipe.pose.steps.corners import CornerFollow, CornerPolish
     from oovpipe.pose.steps.edges import EdgePolish
     from oovpipe.pose.steps.pictures import PicturePolish
+    from oovpipe.pose.steps.points import FollowPoints
     from oovpipe.pose.steps.polish import Polish, polish_by_shape
     from oovpipe.pose.steps.tilt import TiltFlip
     from oovpipe.pose.steps.twin import Twin
@@ -72,6 +75,8 @@ def steps_for(obj, refine: bool | None, corners: bool | None, edges: bool = Fals
     out: list = [Twin()] if obj.symmetry is not None else []
     if on_target:
         out.append(CornerFollow())
+    if points:
+        out.append(FollowPoints())
     if edges:
         out.append(EdgePolish())
     if when != "never":
