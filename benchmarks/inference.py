@@ -1,5 +1,5 @@
-"""ms per frame and frames/s of the heatmap networks: lite and paper configs, ReNet and
-hourglass, ONNX Runtime vs torch eager, 2 threads, batch 1. Untrained weights (speed only).
+"""ms per frame and frames/s of the heatmap networks: lite and paper configs, ReNet, hourglass and
+EfficientNet-Lite0, ONNX Runtime vs torch eager, 2 threads, batch 1. Untrained weights (speed only).
 Prints JSON."""
 
 import json
@@ -34,7 +34,7 @@ def main(configs=("lite", "paper")):
     for config in configs:
         N = CONFIGS[config].N
         n = 30 if config == "lite" else 5
-        for arch in ("renet", "hourglass"):
+        for arch in ("renet", "hourglass", "effnet-lite0"):
             m = build_model(arch, config, 10).eval()
             x = torch.rand(1, 3, N, N)
             with torch.no_grad():
