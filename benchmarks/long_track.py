@@ -21,7 +21,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 os.chdir(ROOT)   # runs/ is relative to the repository, as for `oovpipe track` (the models come from the package)
 
-from oovpipe.commands.track import SinkOptions, SourceOptions, TrackOptions, run_track_command  # noqa: E402
+from oovpipe.commands.track_run import SinkOptions, SourceOptions, TrackOptions, run_track_command  # noqa: E402
 from oovpipe.io.mcap_source import McapSource  # noqa: E402
 from oovpipe.objects import load_object  # noqa: E402
 from oovpipe.synth.sequence import synthesize  # noqa: E402

@@ -70,7 +70,7 @@ class Row:
 
 @dataclass(frozen=True)
 class Job:
-    """One recording to track: its ``options`` (``commands.track.TrackOptions``), and the object
+    """One recording to track: its ``options`` (``commands.track_run.TrackOptions``), and the object
     it must be of where the fleet names one."""
 
     options: object
@@ -87,7 +87,7 @@ class TrackWorker:
     def run(self, job: Job, report=lambda msg: None) -> Row:
         from rich.console import Console
 
-        from oovpipe.commands.track import track_recording
+        from oovpipe.commands.track_run import track_recording
 
         o = job.options
         if self.threads is not None and "threads" not in o.settings:
