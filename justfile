@@ -297,3 +297,13 @@ train-cube-split: cube-recording
     {{bin}}oovpipe train cube --s 0.5 --arch renet --steps 2800 {{split}} --out checkpoints/split/cube_s0.5.pt & wait
     {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5.pt runs/split/cube_effnet-lite0_s0.5.onnx --recipe train-cube-split
     {{bin}}oovpipe export checkpoints/split/cube_s0.5.pt runs/split/cube_s0.5.onnx --recipe train-cube-split
+
+# the effnet s1 of the same split, from the effnet s0.5 (for the paper's s0.5 against s1 on real views)
+train-cube-split-s1: cube-recording
+    {{bin}}oovpipe train cube --s 1 --arch effnet-lite0 --steps 800 --lr 1e-3 {{split}} --init-from checkpoints/split/cube_effnet-lite0_s0.5.pt --out checkpoints/split/cube_effnet-lite0_s1.pt
+    {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s1.pt runs/split/cube_effnet-lite0_s1.onnx --recipe train-cube-split-s1
+
+# the split's figures: the paper's compare on frames 55-109 (no polish: the networks' own poses), PCK
+cube-split-figures:
+    {{bin}}oovpipe compare s0.5 effnet-lite0_s0.5 effnet-lite0_s1 --models runs/split --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-split
+    for m in s0.5 effnet-lite0_s0.5 effnet-lite0_s1; do {{bin}}oovpipe evaluate-heatmaps $m --object cube --models runs/split --photos runs/cube/labels-55-109.json --calib {{visp}}/cube.xml --views 350 --json runs/split/pck-$m.json; done
