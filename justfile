@@ -307,3 +307,10 @@ train-cube-split-s1: cube-recording
 cube-split-figures:
     {{bin}}oovpipe compare s0.5 effnet-lite0_s0.5 effnet-lite0_s1 --models runs/split --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-split
     for m in s0.5 effnet-lite0_s0.5 effnet-lite0_s1; do {{bin}}oovpipe evaluate-heatmaps $m --object cube --models runs/split --photos runs/cube/labels-55-109.json --calib {{visp}}/cube.xml --views 350 --json runs/split/pck-$m.json; done
+
+# the split's effnet s0.5 trained on: the same labels (0-54) with 30% of each batch rendered from
+# the cube's look baked from frames 0-54 alone (runs/split/tex), with a camera's look
+train-cube-split-mix: cube-recording
+    test -f runs/split/tex/cube.toml || {{bin}}oovpipe texture cube runs/cube/cube.mcap --out runs/split/tex --frames 0-54
+    {{bin}}oovpipe train runs/split/tex/cube.toml --s 0.5 --arch effnet-lite0 --steps 1200 --lr 5e-4 {{split}} --mix-synth 0.3 --camera-look --init-from checkpoints/split/cube_effnet-lite0_s0.5.pt --out checkpoints/split/cube_effnet-lite0_s0.5_mix.pt
+    mkdir -p runs/split/mix && {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5_mix.pt runs/split/mix/cube_effnet-lite0_s0.5.onnx --recipe train-cube-split-mix
