@@ -138,3 +138,14 @@ def test_a_fleet_on_a_local_ray_gives_the_one_process_tables(fleet_dir, tiny_mod
             assert (fleet["backend"], fleet["workers"]) == ("ray", 2)
     assert tables["ray"] == tables["one"]
     assert [t[1] for t in tables["one"]] == ["done", "done", "error"]
+
+
+def test_a_quoted_glob_and_an_empty_folder(fleet_dir, tiny_model, tmp_path):
+    r = oovpipe("track", str(fleet_dir / "a" / "*.mcap"), *COMMON, "--models", tiny_model.parent, "--no-log",
+                "--rrd", tmp_path / "out")
+    assert r.returncode == 0, (r.stdout[-2000:], r.stderr[-2000:])
+    rows = json.loads((tmp_path / "out" / "fleet.json").read_text())["recordings"]
+    assert [row["label"] for row in rows] == ["near", "tiny"] and all(row["status"] == "done" for row in rows)
+    (tmp_path / "empty").mkdir()
+    assert_one_line(oovpipe("track", tmp_path / "empty"), str(tmp_path / "empty"), "without .mcap")
+    assert_one_line(oovpipe("track", str(tmp_path / "none-*.mcap")), "no recording matches")
