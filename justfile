@@ -249,7 +249,7 @@ cube-recording:
     test -d {{visp}} || (apt-get update -q && apt-get install -y -q visp-images-data)
     mkdir -p runs/cube/frames-0-163 && for i in $(seq -f %04g 0 163); do ln -sf {{visp}}/cube/image$i.pgm runs/cube/frames-0-163/; done
     test -f runs/cube/cube.mcap || {{bin}}oovpipe record --images runs/cube/frames-0-163 --calib {{visp}}/cube.xml --poses ../shared/data/visp-cube/reference_0-109.txt --object cube --out runs/cube/cube.mcap
-    for r in 0-79 80-109 0-54 55-109; do test -f runs/cube/labels-$r.json || {{bin}}oovpipe label --from-poses runs/cube/cube.mcap --frames $r --out runs/cube/labels-$r.json; done
+    for r in 0-79 80-109 0-54 55-109 0-109; do test -f runs/cube/labels-$r.json || {{bin}}oovpipe label --from-poses runs/cube/cube.mcap --frames $r --out runs/cube/labels-$r.json; done
 
 # Issue 29 item 4 (b), the paper's way: train-cube-synth's s0.5 and s1 fine-tuned on the labelled
 # real frames 0-79 (the same turns, zooms and crops as the synthetic views), 1 thread; frames
@@ -314,3 +314,9 @@ train-cube-split-mix: cube-recording
     test -f runs/split/tex/cube.toml || {{bin}}oovpipe texture cube runs/cube/cube.mcap --out runs/split/tex --frames 0-54
     {{bin}}oovpipe train runs/split/tex/cube.toml --s 0.5 --arch effnet-lite0 --steps 1200 --lr 5e-4 {{split}} --mix-synth 0.3 --camera-look --init-from checkpoints/split/cube_effnet-lite0_s0.5.pt --out checkpoints/split/cube_effnet-lite0_s0.5_mix.pt
     mkdir -p runs/split/mix && {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5_mix.pt runs/split/mix/cube_effnet-lite0_s0.5.onnx --recipe train-cube-split-mix
+
+# the cube's in-view s1 as an effnet-lite0: the split's s1 (train-cube-split-s1) trained on with the
+# labels of every labelled frame (0-109), 600 steps at lr 5e-4
+train-cube-effnet-s1: cube-recording
+    {{bin}}oovpipe train cube --s 1 --arch effnet-lite0 --steps 600 --lr 5e-4 --data runs/cube/labels-0-109.json --val-data runs/cube/labels-80-109.json --threads 1 --val-every 200 --init-from checkpoints/split/cube_effnet-lite0_s1.pt --out checkpoints/cube_effnet-lite0_s1.pt
+    {{bin}}oovpipe export checkpoints/cube_effnet-lite0_s1.pt runs/cube/cube_effnet-lite0_s1.onnx --recipe train-cube-effnet-s1
