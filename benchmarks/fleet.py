@@ -3,7 +3,10 @@ process, with ``--workers 2`` and with ``--ray`` (a new local Ray), in one run o
 printed as JSON with each way's wall time, frames per second over the fleet and its speed-up over
 one process. ``--no-log`` unless ``--log`` (then every recording writes its .rrd too).
 
-    python benchmarks/fleet.py [--max-frames 300] [--workers 2] [--log] [--no-ray]
+    python benchmarks/fleet.py [--max-frames 300] [--workers 2] [--log] [--no-ray] [--set NAME=VALUE ...]
+
+``--set`` goes to every track (e.g. ``--set overlap=false --set threads=1``: one core a recording,
+where a fleet's workers are what spreads the work).
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ SHIPPED = ("chair", "screen", "keyboard", "chessboard")
 
 def run(recs: list[Path], out: Path, extra: list[str], a) -> dict:
     args = ["track", *map(str, recs), "--seed", "0", "--rrd", str(out), *extra]
+    for setting in a.settings:
+        args += ["--set", setting]
     if a.max_frames:
         args += ["--max-frames", str(a.max_frames)]
     if not a.log:
@@ -45,6 +50,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--log", action="store_true", help="log each recording to its .rrd as well")
     ap.add_argument("--no-ray", action="store_true", help="leave the Ray row out")
+    ap.add_argument("--set", dest="settings", action="append", default=[], help="a track setting for every run")
     a = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="oovpipe-fleet-"))
     recs = []
@@ -57,7 +63,7 @@ def main() -> None:
     if not a.no_ray:
         ways["--ray"] = ["--ray"]
     report = {"machine": os.uname().machine, "cpus": os.cpu_count(), "load_before": os.getloadavg()[0],
-              "recordings": len(recs), "log": a.log, "ways": {}}
+              "recordings": len(recs), "log": a.log, "settings": a.settings, "ways": {}}
     for i, (name, extra) in enumerate(ways.items()):
         report["ways"][name] = run(recs, tmp / f"out{i}", extra, a)
     one = report["ways"]["one process"]["wall_s"]

@@ -66,10 +66,16 @@ def surface_points(gray: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
         mask = cv2.erode(mask, np.ones((2 * cfg.margin_px + 1,) * 2, np.uint8))
     if not mask.any():
         return np.zeros((0, 2), np.float32), np.zeros((0, 3))
-    found = cv2.goodFeaturesToTrack(gray, cfg.max_points, cfg.quality, cfg.spacing_px, mask=mask)
+    # the corners within the object's box (and a border beyond the corner filter's reach): the
+    # same corners as over the whole frame, at a fraction of its cost
+    ys, xs = np.nonzero(mask)
+    x0, y0 = max(xs.min() - 8, 0), max(ys.min() - 8, 0)
+    x1, y1 = min(xs.max() + 9, camera.width), min(ys.max() + 9, camera.height)
+    found = cv2.goodFeaturesToTrack(np.ascontiguousarray(gray[y0:y1, x0:x1]), cfg.max_points, cfg.quality,
+                                    cfg.spacing_px, mask=np.ascontiguousarray(mask[y0:y1, x0:x1]))
     if found is None:
         return np.zeros((0, 2), np.float32), np.zeros((0, 3))
-    px = found.reshape(-1, 2).astype(np.float32)
+    px = found.reshape(-1, 2).astype(np.float32) + np.array([x0, y0], np.float32)
     ix = np.clip(np.round(px).astype(int), 0, [camera.width - 1, camera.height - 1])
     z = depth[ix[:, 1], ix[:, 0]].astype(np.float64)
     ok = np.isfinite(z)
