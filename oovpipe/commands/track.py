@@ -20,7 +20,7 @@ def _alias(name: str, what: str) -> str:
 
 def track(
     recs: Annotated[list[Path] | None, typer.Argument(
-        metavar="[RECORDINGS]...", show_default=False,
+        metavar="RECORDINGS", show_default=False,
         help="MCAP recording(s) (or use --camera / --video): several, a folder of them or a quoted glob make a fleet: "
              "each one's outputs as alone, one table over all, and fleet.json beside them.")] = None,
     preset: Annotated[str, typer.Option(help=f"A whole composition: {' | '.join(PRESETS)} (default: s0.5, with the "
