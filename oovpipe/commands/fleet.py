@@ -8,14 +8,24 @@ from __future__ import annotations
 
 import glob
 import io
-import json
-import os
 import time
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 
+from oovpipe.commands.track_run import write_json
 from oovpipe.errors import UserError
 from oovpipe.workers import Failed, Stopped, connect_ray, ray_workers, run_local, run_ray, threads_per_worker
+
+
+def is_pattern(path: Path) -> bool:
+    """A quoted glob (``"runs/*.mcap"``) rather than a file's name."""
+    return any(c in str(path) for c in "*?[") and not path.exists()
+
+
+def names_several(path: Path) -> bool:
+    """Whether one argument may name several recordings: a folder or a glob."""
+    return path.is_dir() or is_pattern(path)
 
 
 def expand_inputs(args: list[Path]) -> list[Path]:
@@ -28,7 +38,7 @@ def expand_inputs(args: list[Path]) -> list[Path]:
             if not found:
                 raise UserError(f"{a}: a folder without .mcap recordings; give recordings or a folder that holds them")
             out += found
-        elif any(c in str(a) for c in "*?[") and not a.exists():
+        elif is_pattern(a):
             found = sorted(Path(p) for p in glob.glob(str(a)))
             if not found:
                 raise UserError(f"{a}: no recording matches this pattern")
@@ -147,6 +157,11 @@ class FleetResult:
     def failed(self) -> list[Row]:
         return [r for r in self.rows if r.status == "error"]
 
+    @property
+    def frames(self) -> int:
+        """The frames tracked over the fleet."""
+        return sum(r.summary["all"]["frames"] for r in self.rows if r.summary)
+
 
 def run_fleet(jobs: list[Job], workers: int | None = None, ray=None, bar=None) -> FleetResult:
     """Track every job: in this process (``workers`` None), in ``workers`` local processes, or on
@@ -181,10 +196,10 @@ def run_fleet(jobs: list[Job], workers: int | None = None, ray=None, bar=None) -
     stopped = None
     if ray is not None:
         backend, n = "ray", ray_workers(ray, workers)
-        stopped = run_ray(_Factory(1), jobs, ray, n, on_result)   # an actor per CPU: 1 thread each
+        stopped = run_ray(partial(TrackWorker, 1), jobs, ray, n, on_result)   # an actor per CPU: 1 thread each
     elif workers:
         backend, n = "processes", workers
-        stopped = run_local(_Factory(threads_per_worker(workers)), jobs, workers, on_result, on_report)
+        stopped = run_local(partial(TrackWorker, threads_per_worker(workers)), jobs, workers, on_result, on_report)
     else:
         backend, n = "one process", 1
         worker = TrackWorker()
@@ -203,30 +218,12 @@ def run_fleet(jobs: list[Job], workers: int | None = None, ray=None, bar=None) -
     return FleetResult(done, summarise(frames) if frames else None, time.perf_counter() - t0, backend, n, stopped)
 
 
-@dataclass(frozen=True)
-class _Factory:
-    """A picklable ``TrackWorker`` maker for the worker processes and Ray actors."""
-
-    threads: int | None
-
-    def __call__(self) -> TrackWorker:
-        return TrackWorker(self.threads)
-
-
 def fleet_json(result: FleetResult, command: list[str]) -> dict:
-    frames = sum(r.summary["all"]["frames"] for r in result.rows if r.summary)
+    frames = result.frames
     return {"command": command, "backend": result.backend, "workers": result.workers, "wall_s": result.wall_s,
             "frames": frames, "fps": frames / result.wall_s if result.wall_s else None,
             "interrupted": result.interrupted, "recordings": [r.as_dict() for r in result.rows],
             "pooled": result.pooled}
-
-
-def write_json(path: Path, data: dict) -> None:
-    """Written whole or not at all (a temporary file renamed)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(data, indent=1, default=str))
-    os.replace(tmp, path)
 
 
 def track_fleet(o, recs: list[Path], workers: int | None, use_ray: bool, ray_address: str | None,
@@ -295,7 +292,7 @@ def print_fleet(con, result: FleetResult) -> None:
     if result.pooled is not None:
         t.add_row(*cells("pooled", result.pooled), end_section=False)
     con.print(t)
-    frames = sum(r.summary["all"]["frames"] for r in result.rows if r.summary)
+    frames = result.frames
     con.print(f"{frames} frames in {result.wall_s:.1f} s: {frames / max(result.wall_s, 1e-9):.1f} frames per second "
               "over the fleet")
     for r in result.rows:

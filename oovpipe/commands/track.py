@@ -124,7 +124,9 @@ def track(
         raise typer.BadParameter("give a recording, --camera or --video")
     check_workers(workers)
     ray = ray or ray_address is not None
-    fleet = len(recs) > 1 or any(r.is_dir() or any(c in str(r) for c in "*?[") for r in recs) or bool(workers) or ray
+    from oovpipe.commands.fleet import names_several
+
+    fleet = len(recs) > 1 or any(names_several(r) for r in recs) or bool(workers) or ray
     if fleet and (camera is not None or video is not None or record_to is not None or spawn or connect):
         raise typer.BadParameter("a fleet of recordings writes files: drop --camera, --video, --record, --spawn and --connect")
     rec = recs[0] if recs else None

@@ -146,7 +146,7 @@ def track_recording(o: TrackOptions, progress_factory, networks: dict | None = N
         con.print(f"stopped by {summary['interrupted']} after {len(done)}" + (f" of {total}" if total else "")
                   + " frames; the files hold the frames tracked")
     if rrd_path:
-        _write_json(rrd_path.with_suffix(".json"), {**record, "summary": summary})
+        write_json(rrd_path.with_suffix(".json"), {**record, "summary": summary})
         con.print(f"wrote {rrd_path} and {rrd_path.with_suffix('.json')}; open it with: [bold]rerun {rrd_path}[/bold]")
     return summary, done
 
@@ -175,10 +175,11 @@ def run_record(o: TrackOptions, object_name: str, cfg, tracker) -> dict:
             "settings_given": {k: v for k, v in o.settings.items()}, "networks": nets, "config": cfg.as_dict()}
 
 
-def _write_json(path: Path, data: dict) -> None:
-    """Written whole or not at all (a temporary file renamed)."""
+def write_json(path: Path, data: dict) -> None:
+    """Written whole or not at all (a temporary file renamed), its folder made if need be."""
     import json
 
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     tmp.write_text(json.dumps(data, indent=1, default=str))
     os.replace(tmp, path)

@@ -8,6 +8,7 @@ import json
 import re
 import time
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -378,15 +379,17 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
         else:
             todo.append((name, m, s, polish))
     if todo and cfg.workers and cfg.workers > 1 and len(tv.images) > 1:
-        computed = _sharded(cfg, [e[0] for e in todo], results, vpath, len(tv.images), progress)
+        specs = [(name, _base(name) if m is not None else None, s, polish) for name, m, s, polish in todo]
+        computed = _sharded(cfg, specs, results, vpath, len(tv.images), progress)
     else:
         computed = {}
         for name, m, s, polish in todo:
-            computed[name] = results[name] = _row(name, m, s, polish, tv, obj, N, cfg.tracker, {**results, **computed},
-                                                  suffix, closer, progress)
+            computed[name] = results[name] = _row(name, m, s, polish, tv, obj, N, cfg.tracker, results, suffix, closer,
+                                                  progress)
     for name, poses in computed.items():   # each row's cache whole, in the order the rows were listed
         save_npz(caches[name][0], stamp=caches[name][1], **{k: v for k, v in poses.items()})
-    results = {name: results.get(name, computed.get(name)) for name, *_ in entries}
+    results.update(computed)
+    results = {name: results[name] for name, *_ in entries}
     # loop 2: metrics from the cache
     table = {name: metrics(p, tv, obj) for name, p in results.items()}
     scale_of = {name: s for name, _, s, _ in entries}
@@ -430,10 +433,11 @@ def _row(name: str, m, s: float | None, polish: bool, tv: ViewSet, obj: ObjectMo
     return _poses_for(name, lambda a, b: run_network(m, tv.images[a:b]), tv, obj, m.s, N, tracker, progress)
 
 
-def _sharded(cfg: CompareConfig, names: list[str], results: dict, vpath: Path, V: int, progress=None) -> dict:
-    """The rows ``names`` computed on ``cfg.workers`` shards of the views, each in a local process
-    with its own networks (``CompareShard``), then joined in view order: the same poses as one
-    process computes. ``results``: rows already at hand (a cached model row under a polished one)."""
+def _sharded(cfg: CompareConfig, specs: list[tuple], results: dict, vpath: Path, V: int, progress=None) -> dict:
+    """The rows ``specs`` (name, model name or None, s, polish: ``compare``'s entries, by model
+    name) computed on ``cfg.workers`` shards of the views, each in a local process with its own
+    networks (``CompareShard``), then joined in view order: the same poses as one process
+    computes. ``results``: rows already at hand (a cached model row under a polished one)."""
     from oovpipe.errors import UserError
     from oovpipe.workers import Failed, Stopped, run_local, threads_per_worker
 
@@ -452,8 +456,8 @@ def _sharded(cfg: CompareConfig, names: list[str], results: dict, vpath: Path, V
         if progress:
             progress(name, sum(c for (_, n), c in done.items() if n == name))
 
-    shard_cfg = CompareShard(cfg, tuple(names), vpath, threads_per_worker(len(jobs)))
-    stopped = run_local(shard_cfg, jobs, len(jobs), on_result, on_report)
+    shard = partial(CompareShard, cfg, tuple(specs), vpath, threads_per_worker(len(jobs)))
+    stopped = run_local(shard, jobs, len(jobs), on_result, on_report)
     if stopped is not None:
         raise KeyboardInterrupt
     for p in parts:
@@ -462,7 +466,7 @@ def _sharded(cfg: CompareConfig, names: list[str], results: dict, vpath: Path, V
                             "run it again without --workers to see why")
     sizes = np.array([b - a for a, b in shards], float)
     out = {}
-    for name in names:
+    for name, *_ in specs:
         rows = [p[name] for p in parts]
         out[name] = {k: np.concatenate([r[k] for r in rows]) for k in ("R", "t", "ok", "prior")} | {
             k: float(np.average([r[k] for r in rows], weights=sizes)) for k in ("ms_net", "ms_stage")}
@@ -475,16 +479,14 @@ def _slice(poses: dict, a: int, b: int) -> dict:
 
 @dataclass(frozen=True)
 class CompareShard:
-    """A worker of ``compare --workers``: it loads the run's networks once and computes the rows
-    ``names`` on the views ``a:b`` of the cached view set ``vpath`` (``run((a, b, rows_at_hand))``)."""
+    """A worker of ``compare --workers``: it loads the run's networks and computes the rows
+    ``specs`` (``_sharded``) on the views ``a:b`` of the cached view set ``vpath``
+    (``run((a, b, rows_at_hand))``)."""
 
     cfg: CompareConfig
-    names: tuple[str, ...]
+    specs: tuple[tuple, ...]
     vpath: Path
     threads: int
-
-    def __call__(self) -> CompareShard:
-        return self
 
     def run(self, job, report) -> dict:
         a, b, given = job
@@ -496,13 +498,9 @@ class CompareShard:
         tv = ViewSet.load(self.vpath).subset(np.arange(a, b))
         N = tv.images.shape[1]
         suffix = polish_name(obj) if cfg.polish else None
-        scales = {m.s for m in models.values()} or {0.5}
         results, out = dict(given), {}
-        for name in self.names:
-            base = _base(name)
-            m = models.get(base)
-            polish = suffix is not None and name == f"{base}{suffix}" and base in models
-            s = m.s if m is not None else next((x for x in scales if name == oracle_name(x)), None)
+        for name, model, s, polish in self.specs:
+            m = models[model] if model is not None else None
             out[name] = results[name] = _row(name, m, s, polish, tv, obj, N, cfg.tracker, results, suffix, closer,
                                              lambda n, k: report((n, k)))
         return out

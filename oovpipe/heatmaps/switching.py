@@ -199,7 +199,9 @@ def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threa
     networks = {} if networks is None else networks
     st = path.stat()
     key = (str(path.resolve()), st.st_size, st.st_mtime_ns, threads)   # a file rewritten since is read again
-    h = networks.get(key) or networks.setdefault(key, OnnxHeatmapper(path, threads=threads))
+    if key not in networks:
+        networks[key] = OnnxHeatmapper(path, threads=threads)
+    h = networks[key]
     if where is not None:
         h.check_object(obj, where)
     return h, path.stem.removeprefix(obj.name + "_")
