@@ -315,8 +315,8 @@ train-cube-split-mix: cube-recording
     {{bin}}oovpipe train runs/split/tex/cube.toml --s 0.5 --arch effnet-lite0 --steps 1200 --lr 5e-4 {{split}} --mix-synth 0.3 --camera-look --init-from checkpoints/split/cube_effnet-lite0_s0.5.pt --out checkpoints/split/cube_effnet-lite0_s0.5_mix.pt
     mkdir -p runs/split/mix && {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5_mix.pt runs/split/mix/cube_effnet-lite0_s0.5.onnx --recipe train-cube-split-mix
 
-# the cube's in-view s1 as an effnet-lite0: the split's s1 (train-cube-split-s1) trained on with the
-# labels of every labelled frame (0-109), 600 steps at lr 5e-4
+# the shipped models/cube_s1.onnx, an effnet-lite0: the split's s1 (train-cube-split-s1) trained on
+# with the labels of every labelled frame (0-109), 600 steps at lr 5e-4
 train-cube-effnet-s1: cube-recording
     {{bin}}oovpipe train cube --s 1 --arch effnet-lite0 --steps 600 --lr 5e-4 --data runs/cube/labels-0-109.json --val-data runs/cube/labels-80-109.json --threads 1 --val-every 200 --init-from checkpoints/split/cube_effnet-lite0_s1.pt --out checkpoints/cube_effnet-lite0_s1.pt
-    {{bin}}oovpipe export checkpoints/cube_effnet-lite0_s1.pt runs/cube/cube_effnet-lite0_s1.onnx --recipe train-cube-effnet-s1
+    {{bin}}oovpipe export checkpoints/cube_effnet-lite0_s1.pt models/cube_s1.onnx --recipe train-cube-effnet-s1
