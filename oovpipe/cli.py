@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 from typer.core import TyperGroup
 
-from oovpipe.commands import evaluate, models, objects, recordings, track, training
+from oovpipe.commands import adapt, evaluate, models, objects, recordings, track, training
 from oovpipe.errors import UserError, exit_code, signal_name
 
 
@@ -47,7 +47,7 @@ def main(verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Debug lo
 
 
 for command in (training.train, training.export, recordings.synth, recordings.zoom, recordings.inspect, recordings.replay,
-                recordings.record, track.track, recordings.label, objects.texture):
+                recordings.record, track.track, recordings.label, objects.texture, adapt.adapt):
     app.command()(command)
 app.command("evaluate-heatmaps")(evaluate.evaluate_heatmaps)
 app.command()(evaluate.compare)

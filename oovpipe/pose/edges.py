@@ -255,3 +255,29 @@ def edge_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose,
     if used < cfg.min_points or moved_too_far(obj, pose, polished, cfg.max_turn_deg, cfg.max_shift):
         return EdgeFit(pose, used, len(pts))
     return EdgeFit(polished, used, len(pts))
+
+
+def edge_support(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, cfg: EdgeConfig = EdgeConfig(),
+                 edges=None, within_px: float = 2.0) -> tuple[int, int]:
+    """How well ``pose`` sits on ``image``'s edges, with no fit: of the mesh's edge samples seen at
+    ``pose`` (``edge_polish``'s, at its working scale), how many have an image edge across them
+    within ``within_px``, and how many were sampled."""
+    edges = mesh_edges(obj.mesh) if edges is None else edges
+    image, camera, _ = _working_scale(image, camera, obj, pose, cfg.work_px)
+    pts, dirs = _samples(obj, camera, pose, cfg, edges)
+    if not len(pts):
+        return 0, 0
+    K = camera.K
+    uv, _ = _project(K, pose.R, pose.t, pts)
+    inside = (uv >= 1).all(1) & (uv[:, 0] < camera.width - 2) & (uv[:, 1] < camera.height - 2)
+    if not inside.any():
+        return 0, int(len(pts))
+    gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    g = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), 1.0)
+    gx, gy = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3) / 8, cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3) / 8
+    tip, _ = _project(K, pose.R, pose.t, pts + 1e-3 * dirs / (np.linalg.norm(dirs, axis=1, keepdims=True) + 1e-12))
+    d = tip - uv
+    normal = np.stack([-d[:, 1], d[:, 0]], 1) / (np.linalg.norm(d, axis=1, keepdims=True) + 1e-12)
+    found = _search(gx, gy, uv[inside], normal[inside], within_px + 1, cfg.min_gradient, cfg.relative_gradient)
+    near = (np.abs(np.nan_to_num(found, nan=np.inf)) <= within_px).any(1)
+    return int(near.sum()), int(len(pts))

@@ -185,3 +185,26 @@ def picture_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Po
     if after < cfg.min_ncc or after < before or moved_too_far(obj, pose, polished, cfg.max_turn_deg, cfg.max_shift):
         return PictureFit(pose, (before, after), 0)
     return PictureFit(polished, (before, after), len(idx))
+
+
+def picture_agreement(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose,
+                      cfg: PictureConfig = PictureConfig()) -> tuple[float, int]:
+    """How well ``image`` looks like the object's render at ``pose``, with no fit: the normalised
+    cross-correlation over the render's pictured pixels of gradient ``min_gradient`` or more, at
+    ``picture_polish``'s working scale and finest blur, and how many pixels it spans (nan, 0 where
+    fewer than ``min_points``: no face in view has a picture)."""
+    if (pose.apply(obj.mesh.vertices)[:, 2] <= 1e-3).any():
+        return float("nan"), 0
+    image, camera, _ = _working_scale(image, camera, obj, pose, cfg.work_px)
+    image, camera, _ = _around(image, camera, obj, pose, None, margin=int(8 + 3 * max(cfg.blurs)))
+    if camera.width < 8 or camera.height < 8:
+        return float("nan"), 0
+    gray = (image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)).astype(np.float32)
+    T0, face, _ = render_flat(obj, camera, pose)
+    sigma = min(cfg.blurs)
+    T, img = cv2.GaussianBlur(T0, (0, 0), sigma), cv2.GaussianBlur(gray, (0, 0), sigma)
+    gT = np.hypot(cv2.Sobel(T, cv2.CV_32F, 1, 0), cv2.Sobel(T, cv2.CV_32F, 0, 1)) / 8
+    ok = textured_pixels(T0, face, cfg) & (gT >= cfg.min_gradient)
+    if ok.sum() < cfg.min_points:
+        return float("nan"), 0
+    return _ncc(img[ok], T[ok]), int(ok.sum())
