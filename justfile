@@ -315,6 +315,18 @@ train-cube-split-mix: cube-recording
     {{bin}}oovpipe train runs/split/tex/cube.toml --s 0.5 --arch effnet-lite0 --steps 1200 --lr 5e-4 {{split}} --mix-synth 0.3 --camera-look --init-from checkpoints/split/cube_effnet-lite0_s0.5.pt --out checkpoints/split/cube_effnet-lite0_s0.5_mix.pt
     mkdir -p runs/split/mix && {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5_mix.pt runs/split/mix/cube_effnet-lite0_s0.5.onnx --recipe train-cube-split-mix
 
+# Issue 37 item 2 on the split by viewpoint: the split's effnet s0.5 (train-cube-split: labels of
+# frames 0-54 only) adapted on the images of frames 110-163 (the user's video, no poses), tracked with
+# no in-view network (the shipped s1 has seen 55-109) and the cube's look baked from frames 0-54
+# alone; then the networks' own poses on views cut from 55-109, before and after each round
+adapt-cube-split: cube-recording
+    test -f runs/split/tex/cube.toml || {{bin}}oovpipe texture cube runs/cube/cube.mcap --out runs/split/tex --frames 0-54
+    {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5.pt runs/split/cube_effnet-lite0_s0.5.onnx --recipe train-cube-split
+    {{bin}}oovpipe adapt runs/cube/cube.mcap --object runs/split/tex/cube.toml --frames 110-163 --net checkpoints/split/cube_effnet-lite0_s0.5.pt --labels runs/cube/labels-0-54.json --val runs/cube/labels-55-109.json --set in_view_model=none --rounds 2 --steps 400 --threads 1 --out runs/adapt-split
+    mkdir -p runs/adapt-split/rows && cp runs/split/cube_effnet-lite0_s0.5.onnx runs/adapt-split/rows/start_s0.5.onnx
+    for r in 1 2; do cp runs/adapt-split/round$r/cube_effnet-lite0_s0.5.onnx runs/adapt-split/rows/round${r}_s0.5.onnx; done
+    {{bin}}oovpipe compare runs/adapt-split/rows/start_s0.5.onnx runs/adapt-split/rows/round1_s0.5.onnx runs/adapt-split/rows/round2_s0.5.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-adapt-split
+
 # the shipped models/cube_s1.onnx, an effnet-lite0: the split's s1 (train-cube-split-s1) trained on
 # with the labels of every labelled frame (0-109), 600 steps at lr 5e-4
 train-cube-effnet-s1: cube-recording

@@ -359,15 +359,19 @@ def _replace_dir(part: Path, final: Path) -> None:
 def track_and_check(rec: Path, obj: ObjectModel, object_ref: str, nets: list[Net], cfg: AdaptConfig,
                     on_frame=None) -> Checker:
     """Track ``rec`` from its first frame to the last of ``cfg.frames`` with ``nets`` (the s < 1
-    one as the main network, an s = 1 one in view) and check the chosen frames."""
+    one as the main network, an s = 1 one in view; with none, the preset's) and check the chosen
+    frames."""
     from oovpipe.config import resolve
     from oovpipe.io.mcap_source import McapSource
     from oovpipe.tracking import Tracker
 
     main = [n for n in nets if n.s < 1]
     in_view = [n for n in nets if n.s >= 1]
-    settings = {**cfg.settings, "model": str((main or nets)[0].onnx),
-                "in_view_model": str(in_view[0].onnx) if main and in_view else "none"}
+    settings = {**cfg.settings, "model": str((main or nets)[0].onnx)}
+    if main and in_view:
+        settings["in_view_model"] = str(in_view[0].onnx)
+    elif not main:
+        settings["in_view_model"] = "none"
     tcfg = resolve(obj, cfg.preset, settings)
     last = max(cfg.frames)
     src = McapSource(rec, max_frames=last + 1)

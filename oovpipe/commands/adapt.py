@@ -16,7 +16,8 @@ def adapt(
     frames: Annotated[str, typer.Option(help="The video's frames to learn from, e.g. 110-163 (the track runs from the "
                                              "recording's first frame to the last of them).")],
     net: Annotated[list[Path], typer.Option(help="A network to adapt: a checkpoint from 'oovpipe train' (or an exported "
-                                                 "ReNet .onnx); give the s < 1 one and, if any, the s = 1 one.")],
+                                                 "ReNet .onnx); give the s < 1 one and, if any, the s = 1 one (without one, the "
+                                                 "preset's in-view network tracks, unchanged).")],
     out: Annotated[Path, typer.Option(help="Folder for each round's files (roundK/) and report.json.")],
     object: Annotated[str | None, typer.Option(help="Object (built-in or TOML file) [default: the recording's].")] = None,
     labels: Annotated[Path | None, typer.Option(help="The user's COCO keypoints labels, trained on beside the "
