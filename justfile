@@ -183,6 +183,15 @@ chessboard-transfer photos calib:
     {{bin}}oovpipe export checkpoints/chess/s0.5_photos.pt runs/chess/s0.5_photos.onnx --recipe chessboard-transfer
     {{bin}}oovpipe compare s0.5 runs/chess/s0.5_baked.onnx runs/chess/s0.5_photos.onnx --object chessboard --photos runs/chess/labels-test.json --calib {{calib}} --views 350 --threads 1 --out runs/compare-chess-transfer
 
+# Issue 37: the chessboard's s0.5 by leave-photos-out with the ImageNet-pretrained encoder: trained on
+# the labels of 10 photos alone (chessboard-transfer's split: test 02 09 12), measured on the other 3
+# (not shipped: the photos have no licence)
+chessboard-leave-out photos calib:
+    test -f runs/chess/labels-train.json || {{bin}}oovpipe label {{photos}} --calib {{calib}} --out runs/chess/labels.json --split 0.8
+    {{bin}}oovpipe train chessboard --s 0.5 --arch effnet-lite0 --data runs/chess/labels-train.json --val-data runs/chess/labels-test.json --steps 1000 --lr 1e-3 --camera-look --threads 1 --val-every 250 --out checkpoints/chess/effnet_s0.5_photos.pt
+    {{bin}}oovpipe export checkpoints/chess/effnet_s0.5_photos.pt runs/chess/effnet_s0.5_photos.onnx --recipe chessboard-leave-out
+    {{bin}}oovpipe compare s0.5 runs/chess/effnet_s0.5_photos.onnx --object chessboard --photos runs/chess/labels-test.json --calib {{calib}} --views 350 --threads 1 --out runs/compare-chess-leaveout
+
 # Issue 29 item 8 from the networks' peaks alone: each row's pose looked at again, keypoint by
 # keypoint, in close-ups by the chessboard's s1 (pose/closer.py), its settings chosen on the renders
 # of the shipped recording only, then measured once on the photos.
@@ -326,6 +335,14 @@ adapt-cube-split: cube-recording
     mkdir -p runs/adapt-split/rows && cp runs/split/cube_effnet-lite0_s0.5.onnx runs/adapt-split/rows/start_s0.5.onnx
     for r in 1 2; do cp runs/adapt-split/round$r/cube_effnet-lite0_s0.5.onnx runs/adapt-split/rows/round${r}_s0.5.onnx; done
     {{bin}}oovpipe compare runs/adapt-split/rows/start_s0.5.onnx runs/adapt-split/rows/round1_s0.5.onnx runs/adapt-split/rows/round2_s0.5.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-adapt-split
+
+# Issue 37 item 2 for the shipped cube: its s0.5 (labels 0-79, then on from the shipped file with
+# labels 0-109) adapted on the images of frames 110-163, tracked by default (the shipped s1 in view);
+# ships the round's s0.5 and the look with the faces it filled (oovpipe/objects/data/cube/)
+adapt-cube: cube-recording
+    {{bin}}oovpipe adapt runs/cube/cube.mcap --frames 110-163 --net models/cube_s0.5.onnx --labels runs/cube/labels-0-109.json --val runs/cube/labels-80-109.json --rounds 1 --steps 600 --threads 1 --out runs/adapt-cube
+    cp runs/adapt-cube/round1/cube_renet_s0.5.onnx models/cube_s0.5.onnx
+    test ! -f runs/adapt-cube/round1/object/cube.toml || cp runs/adapt-cube/round1/object/cube.png runs/adapt-cube/round1/object/cube.obj runs/adapt-cube/round1/object/cube.mtl oovpipe/objects/data/cube/
 
 # the shipped models/cube_s1.onnx, an effnet-lite0: the split's s1 (train-cube-split-s1) trained on
 # with the labels of every labelled frame (0-109), 600 steps at lr 5e-4

@@ -356,7 +356,7 @@ def _replace_dir(part: Path, final: Path) -> None:
     os.replace(part, final)
 
 
-def track_and_check(rec: Path, obj: ObjectModel, object_ref: str, nets: list[Net], cfg: AdaptConfig,
+def track_and_check(rec: Path, obj: ObjectModel, nets: list[Net], cfg: AdaptConfig,
                     on_frame=None) -> Checker:
     """Track ``rec`` from its first frame to the last of ``cfg.frames`` with ``nets`` (the s < 1
     one as the main network, an s = 1 one in view; with none, the preset's) and check the chosen
@@ -460,7 +460,7 @@ def _round(r: int, rec: Path, source: dict, ref: str, nets: list[Net], part: Pat
         shutil.rmtree(part)
     part.mkdir()
     obj = load_object(ref)
-    checker = track_and_check(rec, obj, ref, nets, cfg,
+    checker = track_and_check(rec, obj, nets, cfg,
                               on_frame=(lambda i: progress(f"round {r}: track", i + 1, max(cfg.frames) + 1))
                               if progress else None)
     checks = checker.checks
@@ -508,7 +508,7 @@ def _reasons(checks: list[FrameCheck]) -> dict:
     out: dict[str, int] = {}
     for c in checks:
         if not c.accepted:
-            key = c.why.split(" ")[0] if not c.why[0].isdigit() else c.why.split(" ", 1)[1]
+            key = c.why.split(" ", 1)[1] if c.why[0].isdigit() else c.why if c.why == "no pose" else c.why.split(" ")[0]
             out[key] = out.get(key, 0) + 1
     return out
 
