@@ -183,12 +183,14 @@ def facet_tiles(obj: ObjectModel, facets, size: int) -> np.ndarray:
 @dataclass(frozen=True)
 class Filled:
     """What a round's bake did: ``toml`` the object with its new look (None: nothing to fill),
-    ``faces`` the faces filled (facet indices), ``lacking`` those without a picture before,
-    ``atlas_before``/``atlas_after`` [H x W x 3] uint8 pictures of the look."""
+    ``faces`` the faces filled (facet indices), ``lacking`` those without a picture before and
+    ``seen`` the share of each one's texels the accepted frames saw, ``atlas_before``/``atlas_after``
+    [H x W x 3] uint8 pictures of the look."""
 
     toml: Path | None
     faces: tuple[int, ...]
     lacking: tuple[int, ...]
+    seen: tuple[float, ...]
     atlas_before: np.ndarray
     atlas_after: np.ndarray
 
@@ -211,14 +213,16 @@ def fill_unseen(obj: ObjectModel, source: dict, frames: list[Frame], out_dir: Pa
                       for t in now])
     before = Baked(tuple(facets), tiles.copy(), np.ones(len(facets)), np.zeros(len(facets), np.int64), (), cfg)
     filled: tuple[int, ...] = ()
+    seen = tuple(0.0 for _ in lacking)
     if lacking and frames:
         new = bake(obj, frames, cfg)
+        seen = tuple(float(new.seen[i]) for i in lacking)
         filled = tuple(i for i in lacking if new.seen[i] >= min_seen)
         for i in filled:
             tiles[i] = new.tiles[i]
     after = replace(before, tiles=tiles)
     toml = write_textured_object(source, obj.mesh, after, out_dir, header) if filled else None
-    return Filled(toml, filled, lacking, atlas(before)[0], atlas(after)[0])
+    return Filled(toml, filled, lacking, seen, atlas(before)[0], atlas(after)[0])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -477,7 +481,8 @@ def _round(r: int, rec: Path, source: dict, ref: str, nets: list[Net], part: Pat
     row = {"round": r, "checked": len(checks), "accepted": n_pseudo,
            "accepted_share": round(n_pseudo / len(checks), 3) if checks else 0.0,
            "rejected": _reasons(checks),
-           "faces_filled": list(filled.faces) if filled else [], "faces_lacking": list(filled.lacking) if filled else []}
+           "faces_filled": list(filled.faces) if filled else [],
+           "faces_lacking": {i: round(v, 3) for i, v in zip(filled.lacking, filled.seen)} if filled else {}}
     if not sources:
         (part / "round.json").write_text(json.dumps(row, indent=1))
         _replace_dir(part, final)

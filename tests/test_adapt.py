@@ -122,7 +122,7 @@ def test_a_round_fills_the_missing_face_and_labels_only_accepted_frames(box, tmp
     assert lacking, "the partial look must lack a face for this test"
     report = json.loads((out / "report.json").read_text())["rounds"][0]
     filled = report["faces_filled"]
-    assert report["accepted"] == len(accepted) and sorted(report["faces_lacking"]) == lacking
+    assert report["accepted"] == len(accepted) and sorted(map(int, report["faces_lacking"])) == lacking
     assert filled and set(filled) < set(lacking), "the video shows a lacking face (not the bottom: it looks from above)"
     for i in range(len(facets)):
         if i in filled or i not in lacking:
