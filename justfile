@@ -332,16 +332,22 @@ adapt-cube-split: cube-recording
     test -f runs/split/tex/cube.toml || {{bin}}oovpipe texture cube runs/cube/cube.mcap --out runs/split/tex --frames 0-54
     {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5.pt runs/split/cube_effnet-lite0_s0.5.onnx --recipe train-cube-split
     {{bin}}oovpipe adapt runs/cube/cube.mcap --object runs/split/tex/cube.toml --frames 110-163 --net checkpoints/split/cube_effnet-lite0_s0.5.pt --labels runs/cube/labels-0-54.json --val runs/cube/labels-55-109.json --set in_view_model=none --rounds 2 --steps 400 --threads 1 --out runs/adapt-split
-    mkdir -p runs/adapt-split/rows && cp runs/split/cube_effnet-lite0_s0.5.onnx runs/adapt-split/rows/start_s0.5.onnx
-    for r in 1 2; do cp runs/adapt-split/round$r/cube_effnet-lite0_s0.5.onnx runs/adapt-split/rows/round${r}_s0.5.onnx; done
-    {{bin}}oovpipe compare runs/adapt-split/rows/start_s0.5.onnx runs/adapt-split/rows/round1_s0.5.onnx runs/adapt-split/rows/round2_s0.5.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-adapt-split
+    # the control: the same 400 steps on the labels of 0-54 alone
+    {{bin}}oovpipe train cube --s 0.5 --arch effnet-lite0 --data runs/cube/labels-0-54.json --val-data runs/cube/labels-55-109.json --steps 400 --lr 5e-4 --threads 1 --val-every 400 --init-from checkpoints/split/cube_effnet-lite0_s0.5.pt --out checkpoints/split/cube_effnet-lite0_s0.5_control.pt
+    # the paper's finding with the same labels: an s1 from round 2's s0.5, on round 2's labels
+    {{bin}}oovpipe train cube --s 1 --arch effnet-lite0 --data runs/adapt-split/round2/train.json --val-data runs/cube/labels-55-109.json --steps 800 --lr 1e-3 --threads 1 --val-every 400 --init-from runs/adapt-split/round2/cube_effnet-lite0_s0.5.pt --out checkpoints/split/cube_effnet-lite0_s1_adapted.pt
+    mkdir -p runs/adapt-split-rows && cp runs/split/cube_effnet-lite0_s0.5.onnx runs/adapt-split-rows/start_s0.5.onnx
+    for r in 1 2; do cp runs/adapt-split/round$r/cube_effnet-lite0_s0.5.onnx runs/adapt-split-rows/round${r}_s0.5.onnx; done
+    {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5_control.pt runs/adapt-split-rows/control_s0.5.onnx --recipe adapt-cube-split
+    {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s1_adapted.pt runs/adapt-split-rows/round2_s1.onnx --recipe adapt-cube-split
+    for fr in 55-109 55-82 83-109; do {{bin}}oovpipe compare runs/adapt-split-rows/start_s0.5.onnx runs/adapt-split-rows/control_s0.5.onnx runs/adapt-split-rows/round1_s0.5.onnx runs/adapt-split-rows/round2_s0.5.onnx runs/adapt-split-rows/round2_s1.onnx --object cube --photos runs/cube/cube.mcap --frames $fr --views 210 --workers 2 --out runs/compare-adapt-split-all-$fr; done
 
 # Issue 37 item 2 for the shipped cube: its s0.5 (labels 0-79, then on from the shipped file with
 # labels 0-109) adapted on the images of frames 110-163, tracked by default (the shipped s1 in view);
 # ships the round's s0.5 and the look with the faces it filled (oovpipe/objects/data/cube/)
 adapt-cube: cube-recording
     {{bin}}oovpipe adapt runs/cube/cube.mcap --frames 110-163 --net models/cube_s0.5.onnx --labels runs/cube/labels-0-109.json --val runs/cube/labels-80-109.json --rounds 1 --steps 600 --threads 1 --out runs/adapt-cube
-    cp runs/adapt-cube/round1/cube_renet_s0.5.onnx models/cube_s0.5.onnx
+    {{bin}}oovpipe export runs/adapt-cube/round1/cube_renet_s0.5.pt models/cube_s0.5.onnx --recipe adapt-cube
     test ! -f runs/adapt-cube/round1/object/cube.toml || cp runs/adapt-cube/round1/object/cube.png runs/adapt-cube/round1/object/cube.obj runs/adapt-cube/round1/object/cube.mtl oovpipe/objects/data/cube/
 
 # the shipped models/cube_s1.onnx, an effnet-lite0: the split's s1 (train-cube-split-s1) trained on

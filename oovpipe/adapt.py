@@ -324,7 +324,7 @@ def fine_tune(net: Net, object_toml: str, data: Path, val: Path | None, steps: i
     if result.get("interrupted"):
         raise KeyboardInterrupt(result["interrupted"])
     onnx = out.with_suffix(".onnx")
-    export(out, onnx, recipe="adapt")
+    export(out, onnx, recipe="oovpipe adapt")
     last = result["history"][-1] if result["history"] else {}
     return replace(net, path=out, onnx=onnx), {k[4:]: round(v, 4) for k, v in last.items() if k.startswith("val_")}
 
