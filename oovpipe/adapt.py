@@ -248,14 +248,18 @@ def write_pseudo_labels(frames: list[Frame], obj: ObjectModel, out: Path) -> int
 
 
 def merge_coco(files: Iterable[Path], out: Path) -> int:
-    """One COCO keypoints file of several (the same category), its image paths made absolute."""
+    """One COCO keypoints file of several (the same category); image paths relative to ``out``'s
+    folder where they lie under it (so that they hold when that folder is renamed), else absolute."""
     images, anns, cats = [], [], None
+    home = out.parent.resolve()
     for f in files:
         data = json.loads(Path(f).read_text())
         ids = {}
         for im in data["images"]:
             ids[im["id"]] = len(images) + 1
-            images.append({**im, "id": ids[im["id"]], "file_name": str((Path(f).parent / im["file_name"]).resolve())})
+            path = (Path(f).parent / im["file_name"]).resolve()
+            name = str(path.relative_to(home)) if path.is_relative_to(home) else str(path)
+            images.append({**im, "id": ids[im["id"]], "file_name": name})
         for a in data["annotations"]:
             anns.append({**a, "id": len(anns) + 1, "image_id": ids[a["image_id"]]})
         cats = cats or data["categories"]

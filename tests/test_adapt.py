@@ -113,6 +113,9 @@ def test_a_round_fills_the_missing_face_and_labels_only_accepted_frames(box, tmp
     coco = json.loads((rd / "pseudo.json").read_text())
     named = sorted(int(im["file_name"].rsplit("_", 1)[1].split(".")[0]) for im in coco["images"])
     assert named == sorted(accepted) and CORRUPT not in named
+    train = json.loads((rd / "train.json").read_text())   # what the round trained on, read after its rename
+    assert len(train["images"]) == len(accepted)
+    assert all((rd / im["file_name"]).is_file() for im in train["images"]), train["images"][:2]
     # the face the partial look lacked now shows the true picture; the others kept theirs
     truth, partial = load_object(box / "box.toml"), load_object(box / "partial" / "box.toml")
     after = load_object(rd / "object" / "box.toml")
