@@ -289,7 +289,11 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
     if not path.is_file():
         raise UserError(f"{path}: no such network; give a checkpoint from 'oovpipe train' (.pt) or an exported .onnx")
     if path.suffix == ".onnx":
-        meta = read_metadata(path)
+        try:
+            meta = read_metadata(path)
+        except Exception as e:  # noqa: BLE001 - whatever ONNX Runtime cannot open is not a model
+            raise UserError(f"{path}: not an ONNX model ({type(e).__name__}); give a model exported by "
+                            "'oovpipe export' or its checkpoint") from None
         if meta.get("arch") != "renet":
             raise UserError(f"{path}: an exported {meta.get('arch', 'unknown')} network cannot be trained on; give "
                             "its checkpoint (.pt) from 'oovpipe train'")
@@ -450,10 +454,11 @@ def adapt(rec: Path, object_ref: str, net_files: list[Path], out: Path, cfg: Ada
             raise
         rows.append(row)
         echo(_row_line(row))
-        (out / "report.json").write_text(json.dumps({"recording": str(rec), "object": str(object_ref),
-                                                     "frames": _span(cfg.frames), "labels": str(cfg.labels),
-                                                     "val": str(cfg.val), "config": _config(cfg), "rounds": rows},
-                                                    indent=1))
+        report = {"recording": str(rec), "object": str(object_ref), "frames": _span(cfg.frames),
+                  "labels": str(cfg.labels), "val": str(cfg.val), "config": _config(cfg), "rounds": rows}
+        tmp = out / "report.json.part"
+        tmp.write_text(json.dumps(report, indent=1))
+        tmp.replace(out / "report.json")
         if "val" not in row:
             echo(f"round {r}: no frame of {row['checked']} accepted and no --labels; nothing to train on, stopping")
             break

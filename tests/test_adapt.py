@@ -142,14 +142,16 @@ def test_a_round_fills_the_missing_face_and_labels_only_accepted_frames(box, tmp
 
 
 @pytest.mark.parametrize("case", ["no-frames", "model-of-another-object", "recording-of-another-object",
-                                  "missing-labels"])
+                                  "missing-labels", "not-a-network"])
 def test_bad_input_is_one_line_and_leaves_nothing(box, tmp_path, tiny_checkpoint, case):
     out = tmp_path / "adapt"
+    (tmp_path / "net.onnx").write_bytes(b"not a network")
     args, want = {
         "no-frames": (["--frames", "40-50"], "none of --frames"),
         "model-of-another-object": (["--net", str(tiny_checkpoint)], "not the box keypoints"),
         "recording-of-another-object": (["--object", "cube"], "the recording is of 'box'"),
         "missing-labels": (["--labels", str(tmp_path / "none.json")], "no such file"),
+        "not-a-network": (["--net", str(tmp_path / "net.onnx")], "not an ONNX model"),
     }[case]
     r = run_adapt(box, out, *args)
     assert r.exit_code == 2, r.output
