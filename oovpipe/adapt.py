@@ -144,14 +144,14 @@ def facet_tiles(obj: ObjectModel, facets, size: int) -> np.ndarray:
     """The object's current look of each planar face, sampled onto ``bake``'s tile grid (the
     interior texels, without the margin): [P x S' x S' x 3] float, the mesh's colour times its
     picture (or its colour alone where the face has none)."""
-    from oovpipe.objects.bake_texture import BakeConfig, _texel_points
-    from oovpipe.raster import _bilinear
+    from oovpipe.objects.bake_texture import BakeConfig, texel_points
+    from oovpipe.raster import bilinear_rgb
 
     cfg = BakeConfig(size=size)
     mesh = obj.mesh
     out = []
     for fa in facets:
-        P = _texel_points(fa, cfg)
+        P = texel_points(fa, cfg)
         inner = P.shape[0]
         pts = P.reshape(-1, 3)
         uv = fa.plane_uv(pts)
@@ -175,7 +175,7 @@ def facet_tiles(obj: ObjectModel, facets, size: int) -> np.ndarray:
             texuv = w @ tuv                                             # 0..1, v up
             img = mesh.pictures[pic][0]
             h, wd = img.shape[:2]
-            rgb[inside] = colour * _bilinear(img, texuv[:, 0] * wd - 0.5, (1 - texuv[:, 1]) * h - 0.5)
+            rgb[inside] = colour * bilinear_rgb(img, texuv[:, 0] * wd - 0.5, (1 - texuv[:, 1]) * h - 0.5)
         out.append(rgb.reshape(inner, inner, 3))
     return np.stack(out)
 

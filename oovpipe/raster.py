@@ -126,7 +126,7 @@ def uv_footprint(face: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return np.maximum(step(0), step(1)).astype(np.float32)
 
 
-def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def bilinear_rgb(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Bilinear samples of [H x W x 3] at pixel coordinates (clamped at the border): [n x 3]."""
     h, w = img.shape[:2]
     x, y = np.clip(x, 0, w - 1), np.clip(y, 0, h - 1)
@@ -149,9 +149,9 @@ def sample_mip(pyramid: tuple[np.ndarray, ...], uv: np.ndarray, footprint: np.nd
         sel = lo == L
         u, v = uv[sel, 0], 1 - uv[sel, 1]
         a = pyramid[L]
-        sa = _bilinear(a, u * a.shape[1] - 0.5, v * a.shape[0] - 0.5)
+        sa = bilinear_rgb(a, u * a.shape[1] - 0.5, v * a.shape[0] - 0.5)
         b = pyramid[min(L + 1, len(pyramid) - 1)]
-        sb = _bilinear(b, u * b.shape[1] - 0.5, v * b.shape[0] - 0.5)
+        sb = bilinear_rgb(b, u * b.shape[1] - 0.5, v * b.shape[0] - 0.5)
         out[sel] = sa * (1 - frac[sel]) + sb * frac[sel]
     outside = (uv[:, 0] < 0) | (uv[:, 0] > 1) | (uv[:, 1] < 0) | (uv[:, 1] > 1)
     out[outside] = 1.0

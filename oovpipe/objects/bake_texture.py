@@ -133,7 +133,7 @@ class Baked:
     config: BakeConfig
 
 
-def _texel_points(facet: Facet, cfg: BakeConfig) -> np.ndarray:
+def texel_points(facet: Facet, cfg: BakeConfig) -> np.ndarray:
     """The tile's interior texel centres as object points: [S' x S' x 3], S' = size - 2 margin."""
     inner = cfg.size - 2 * cfg.margin
     t = (np.arange(inner) + 0.5) / inner
@@ -157,7 +157,7 @@ def bake(obj: ObjectModel, frames: Iterable[Frame], cfg: BakeConfig = BakeConfig
     facet_of = np.full(len(obj.mesh.faces), -1, np.int64)
     for i, fa in enumerate(facets):
         facet_of[fa.triangles] = i
-    points = [_texel_points(fa, cfg) for fa in facets]
+    points = [texel_points(fa, cfg) for fa in facets]
     inner = cfg.size - 2 * cfg.margin
     acc = np.zeros((len(facets), inner, inner, 3), np.float64)
     wsum = np.zeros((len(facets), inner, inner), np.float64)
