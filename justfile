@@ -184,13 +184,17 @@ chessboard-transfer photos calib:
     {{bin}}oovpipe compare s0.5 runs/chess/s0.5_baked.onnx runs/chess/s0.5_photos.onnx --object chessboard --photos runs/chess/labels-test.json --calib {{calib}} --views 350 --threads 1 --out runs/compare-chess-transfer
 
 # Issue 37: the chessboard's s0.5 by leave-photos-out with the ImageNet-pretrained encoder: trained on
-# the labels of 10 photos alone (chessboard-transfer's split: test 02 09 12), measured on the other 3
-# (not shipped: the photos have no licence)
+# the labels of 10 photos alone (chessboard-transfer's split: test 02 09 12), 1000 + 1500 + 2000 steps,
+# measured on the other 3 after each (not shipped: the photos have no licence)
 chessboard-leave-out photos calib:
     test -f runs/chess/labels-train.json || {{bin}}oovpipe label {{photos}} --calib {{calib}} --out runs/chess/labels.json --split 0.8
     {{bin}}oovpipe train chessboard --s 0.5 --arch effnet-lite0 --data runs/chess/labels-train.json --val-data runs/chess/labels-test.json --steps 1000 --lr 1e-3 --camera-look --threads 1 --val-every 250 --out checkpoints/chess/effnet_s0.5_photos.pt
-    {{bin}}oovpipe export checkpoints/chess/effnet_s0.5_photos.pt runs/chess/effnet_s0.5_photos.onnx --recipe chessboard-leave-out
-    {{bin}}oovpipe compare s0.5 runs/chess/effnet_s0.5_photos.onnx --object chessboard --photos runs/chess/labels-test.json --calib {{calib}} --views 350 --threads 1 --out runs/compare-chess-leaveout
+    {{bin}}oovpipe train chessboard --s 0.5 --arch effnet-lite0 --data runs/chess/labels-train.json --val-data runs/chess/labels-test.json --steps 1500 --lr 5e-4 --camera-look --threads 1 --val-every 500 --init-from checkpoints/chess/effnet_s0.5_photos.pt --out checkpoints/chess/effnet_s0.5_photos2.pt
+    {{bin}}oovpipe train chessboard --s 0.5 --arch effnet-lite0 --data runs/chess/labels-train.json --val-data runs/chess/labels-test.json --steps 2000 --lr 5e-4 --camera-look --threads 1 --val-every 500 --init-from checkpoints/chess/effnet_s0.5_photos2.pt --out checkpoints/chess/effnet_s0.5_photos3.pt
+    for k in "" 2 3; do {{bin}}oovpipe export checkpoints/chess/effnet_s0.5_photos$k.pt runs/chess/effnet_s0.5_photos$k.onnx --recipe chessboard-leave-out; done
+    {{bin}}oovpipe compare s0.5 runs/chess/effnet_s0.5_photos.onnx runs/chess/effnet_s0.5_photos2.onnx runs/chess/effnet_s0.5_photos3.onnx --object chessboard --photos runs/chess/labels-test.json --calib {{calib}} --views 350 --threads 1 --out runs/compare-chess-leaveout3
+    # a second fold, the same three runs fixed beforehand (label --split 0.8 --seed 1: test photos 04 07 12)
+    bash scripts/chess_fold.sh {{photos}} {{calib}} 1
 
 # Issue 29 item 8 from the networks' peaks alone: each row's pose looked at again, keypoint by
 # keypoint, in close-ups by the chessboard's s1 (pose/closer.py), its settings chosen on the renders
