@@ -5,6 +5,7 @@ with nothing left behind. The track uses perfect heatmaps (``--preset oracle``, 
 renders were made at), so that the test is of the rounds and not of a 2-step network. No ViSP data."""
 
 import json
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -76,6 +77,7 @@ def box(tmp_path_factory):
     cfg = TrainConfig(object=str(d / "partial" / "box.toml"), config="tiny", steps=2, batch=2, full_views=10,
                       val_views=4, val_every=2, threads=1)
     train(cfg, d / "box_s0.5.pt", resume=False)
+    train(replace(cfg, s=1.0), d / "box_s1.pt", resume=False)
     return d
 
 
@@ -139,6 +141,27 @@ def test_a_round_fills_the_missing_face_and_labels_only_accepted_frames(box, tmp
 
     assert json.loads(read_metadata(rd / "box_renet_s0.5.onnx")["keypoint_names"]) == list(truth.keypoint_names)
     assert "val" in report and not list(out.glob(".*part"))
+
+
+def test_both_networks_are_adapted(box, tmp_path):
+    """An s0.5 and an s1 given: the track composes them (2-step networks accept few frames, so the
+    user's labels carry the fine-tunes), and each is fine-tuned and exported at its own s."""
+    out, labels = tmp_path / "adapt", tmp_path / "labels.json"
+    r = CliRunner().invoke(app, ["label", "--from-poses", str(box / "video.mcap"), "--object",
+                                 str(box / "partial" / "box.toml"), "--frames", "0-9", "--out", str(labels)])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(app, ["adapt", str(box / "video.mcap"), "--object", str(box / "partial" / "box.toml"),
+                                 "--frames", "30-37", "--net", str(box / "box_s0.5.pt"), "--net", str(box / "box_s1.pt"),
+                                 "--labels", str(labels), "--out", str(out), "--rounds", "1", "--steps", "2",
+                                 "--threads", "1", "--no-bake"])
+    assert r.exit_code == 0, r.output
+    from oovpipe.models import read_metadata
+
+    rd = out / "round1"
+    assert {read_metadata(p)["s"] for p in rd.glob("*.onnx")} == {"0.5", "1.0"}
+    report = json.loads((out / "report.json").read_text())["rounds"][0]
+    assert set(report["val"]) == {"box_renet_s0.5", "box_renet_s1"} and not (rd / "object").exists()
+    assert sorted(p.name for p in (out / "start").glob("*.onnx")) == ["box_s0.5.onnx", "box_s1.onnx"]
 
 
 @pytest.mark.parametrize("case", ["no-frames", "model-of-another-object", "recording-of-another-object",
