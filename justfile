@@ -347,10 +347,10 @@ adapt-cube-split: cube-recording
     for fr in 55-109 55-82 83-109; do {{bin}}oovpipe compare runs/adapt-split-rows/start_s0.5.onnx runs/adapt-split-rows/control_s0.5.onnx runs/adapt-split-rows/round1_s0.5.onnx runs/adapt-split-rows/round2_s0.5.onnx runs/adapt-split-rows/round2_s1.onnx --object cube --photos runs/cube/cube.mcap --frames $fr --views 210 --workers 2 --out runs/compare-adapt-split-all-$fr; done
 
 # Issue 37 item 2 for the shipped cube: its s0.5 (labels 0-79) adapted on the images of frames
-# 110-163 with the labels of 0-109, tracked by default (the shipped s1 in view);
-# ships the round's s0.5 and the look with the faces it filled (oovpipe/objects/data/cube/)
-# (it starts from train-cube-real-on's s0.5: its checkpoint, or else that commit's export under the
-# checkpoint's name, so that the provenance is one chain)
+# 110-163 with the labels of 0-109, tracked by default (the shipped s1 in view). It starts from
+# train-cube-real-on's s0.5: its checkpoint, or else that commit's export under the checkpoint's
+# name, so that the provenance is one chain.
+# the shipped cube's s0.5 adapted on frames 110-163; ships it and the look with any face it filled
 adapt-cube: cube-recording
     mkdir -p runs/adapt-cube-start && test -f checkpoints/cube_s0.5_real2.pt || git show 2b766b6:models/cube_s0.5.onnx > runs/adapt-cube-start/cube_s0.5_real2.onnx
     {{bin}}oovpipe adapt runs/cube/cube.mcap --frames 110-163 --net $(ls checkpoints/cube_s0.5_real2.pt 2>/dev/null || echo runs/adapt-cube-start/cube_s0.5_real2.onnx) --labels runs/cube/labels-0-109.json --val runs/cube/labels-80-109.json --rounds 1 --steps 600 --threads 1 --out runs/adapt-cube
