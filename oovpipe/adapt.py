@@ -299,13 +299,10 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
                             "its checkpoint (.pt) from 'oovpipe train'")
         names, s, arch, config, onnx = json.loads(meta["keypoint_names"]), float(meta["s"]), "renet", meta["config"], path
     else:
-        import torch
+        from oovpipe.nn.train import load_checkpoint
 
-        try:
-            ck = torch.load(path, map_location="cpu", weights_only=False)
-            tc = ck["train_config"]
-        except Exception as e:  # noqa: BLE001 - whatever torch cannot read is not a checkpoint
-            raise UserError(f"{path}: not a checkpoint of 'oovpipe train' ({type(e).__name__})") from None
+        ck = load_checkpoint(path, need=("model", "train_config"))
+        tc = ck["train_config"]
         names = ck.get("keypoint_names") or list(load_object(tc["object"]).keypoint_names)
         s, arch, config = float(tc["s"]), tc["arch"], tc["config"]
         onnx = where / f"{path.stem}.onnx"
@@ -327,7 +324,7 @@ def fine_tune(net: Net, object_toml: str, data: Path, val: Path | None, steps: i
 
     cfg = TrainConfig(object=object_toml, s=net.s, arch=net.arch, config=net.config, data=str(data),
                       val_data=str(val) if val else None, steps=steps, lr=lr, threads=threads,
-                      val_every=max(steps, 1), init_from=str(net.path))
+                      val_every=steps, init_from=str(net.path))
     result = train(cfg, out, resume=False, progress=progress)
     if result.get("interrupted"):
         raise KeyboardInterrupt(result["interrupted"])
