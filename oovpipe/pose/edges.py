@@ -132,6 +132,20 @@ def _project(K, R, t, pts):
     return uv, pc
 
 
+def _normals(K, R, t, pts, dirs) -> tuple[np.ndarray, np.ndarray]:
+    """The samples' projections [P x 2] and the image normals [P x 2] of their edges at (R, t)."""
+    uv, _ = _project(K, R, t, pts)
+    tip, _ = _project(K, R, t, pts + 1e-3 * dirs / (np.linalg.norm(dirs, axis=1, keepdims=True) + 1e-12))
+    d = tip - uv
+    return uv, np.stack([-d[:, 1], d[:, 0]], 1) / (np.linalg.norm(d, axis=1, keepdims=True) + 1e-12)
+
+
+def _gradients(gray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x and y gradients of a gray image blurred by 1 px, in gray levels per px."""
+    g = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), 1.0)
+    return cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3) / 8, cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3) / 8
+
+
 def _search(gx, gy, uv, normal, reach: float, min_gradient: float, relative: float = 0.0) -> np.ndarray:
     """For each point, the offsets along its normal (px, up to 3, strongest first; NaN: none) of the
     local maxima of the image gradient across it within ``reach``, from ``min_gradient`` and from
@@ -215,9 +229,7 @@ def edge_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose,
     if x1 - x0 < 3 or y1 - y0 < 3:
         return EdgeFit(pose, 0, len(pts))
     gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
-    roi = cv2.GaussianBlur(gray[y0:y1, x0:x1].astype(np.float32), (0, 0), 1.0)
-    gx = cv2.Sobel(roi, cv2.CV_32F, 1, 0, ksize=3) / 8   # gray levels per px
-    gy = cv2.Sobel(roi, cv2.CV_32F, 0, 1, ksize=3) / 8
+    gx, gy = _gradients(gray[y0:y1, x0:x1])
     if mask is not None:   # no gradient within 3 px of the mask's border
         keep = cv2.erode((mask[y0:y1, x0:x1] > 0).astype(np.uint8), np.ones((7, 7), np.uint8))
         gx, gy = gx * keep, gy * keep
@@ -225,10 +237,7 @@ def edge_polish(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose,
     fx, fy = K[0, 0], K[1, 1]
     for r in range(cfg.rounds):
         reach = max(cfg.search_px / 2**r, 2.0)
-        uv, _ = _project(K, R, t, pts)
-        tip, _ = _project(K, R, t, pts + 1e-3 * dirs / (np.linalg.norm(dirs, axis=1, keepdims=True) + 1e-12))
-        d = tip - uv
-        normal = np.stack([-d[:, 1], d[:, 0]], 1) / (np.linalg.norm(d, axis=1, keepdims=True) + 1e-12)
+        uv, normal = _normals(K, R, t, pts, dirs)
         found = uv[:, None, :] + _search(gx, gy, uv - [x0, y0], normal, reach, cfg.min_gradient, cfg.relative_gradient)[..., None] \
             * normal[:, None, :]                                            # [P x 3 x 2], NaN: none
         for _ in range(cfg.steps):
@@ -267,17 +276,11 @@ def edge_support(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose
     pts, dirs = _samples(obj, camera, pose, cfg, edges)
     if not len(pts):
         return 0, 0
-    K = camera.K
-    uv, _ = _project(K, pose.R, pose.t, pts)
+    uv, normal = _normals(camera.K, pose.R, pose.t, pts, dirs)
     inside = (uv >= 1).all(1) & (uv[:, 0] < camera.width - 2) & (uv[:, 1] < camera.height - 2)
     if not inside.any():
         return 0, int(len(pts))
-    gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
-    g = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), 1.0)
-    gx, gy = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3) / 8, cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3) / 8
-    tip, _ = _project(K, pose.R, pose.t, pts + 1e-3 * dirs / (np.linalg.norm(dirs, axis=1, keepdims=True) + 1e-12))
-    d = tip - uv
-    normal = np.stack([-d[:, 1], d[:, 0]], 1) / (np.linalg.norm(d, axis=1, keepdims=True) + 1e-12)
+    gx, gy = _gradients(image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY))
     found = _search(gx, gy, uv[inside], normal[inside], within_px + 1, cfg.min_gradient, cfg.relative_gradient)
     near = (np.abs(np.nan_to_num(found, nan=np.inf)) <= within_px).any(1)
     return int(near.sum()), int(len(pts))
