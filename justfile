@@ -362,3 +362,15 @@ adapt-cube: cube-recording
 train-cube-effnet-s1: cube-recording
     {{bin}}oovpipe train cube --s 1 --arch effnet-lite0 --steps 600 --lr 5e-4 --data runs/cube/labels-0-109.json --val-data runs/cube/labels-80-109.json --threads 1 --val-every 200 --init-from checkpoints/split/cube_effnet-lite0_s1.pt --out checkpoints/cube_effnet-lite0_s1.pt
     {{bin}}oovpipe export checkpoints/cube_effnet-lite0_s1.pt models/cube_s1.onnx --recipe train-cube-effnet-s1
+
+# Issue 37 item 1 for the shipped cube: both networks effnet-lite0 from ImageNet's weights, the s0.5 on
+# the labels of frames 0-109, adapted on the images of frames 110-163 (tracked by default), then the
+# s1 from the adapted s0.5 on the same labels and pseudo-labels; exported to runs/cube-effnet (copied
+# to models/ by hand once checked: docs/experiments.md)
+cube-effnet: cube-recording
+    {{bin}}oovpipe train cube --s 0.5 --arch effnet-lite0 --steps 1600 --lr 1e-3 --data runs/cube/labels-0-109.json --val-data runs/cube/labels-80-109.json --threads 1 --val-every 400 --out checkpoints/cube_effnet-lite0_s0.5.pt
+    {{bin}}oovpipe adapt runs/cube/cube.mcap --frames 110-163 --net checkpoints/cube_effnet-lite0_s0.5.pt --labels runs/cube/labels-0-109.json --val runs/cube/labels-80-109.json --rounds 1 --steps 600 --threads 1 --out runs/adapt-cube-effnet
+    {{bin}}oovpipe train cube --s 1 --arch effnet-lite0 --steps 800 --lr 1e-3 --data runs/adapt-cube-effnet/round1/train.json --val-data runs/cube/labels-80-109.json --threads 1 --val-every 400 --init-from runs/adapt-cube-effnet/round1/cube_effnet-lite0_s0.5.pt --out checkpoints/cube_effnet-lite0_s1_adapted.pt
+    mkdir -p runs/cube-effnet
+    {{bin}}oovpipe export runs/adapt-cube-effnet/round1/cube_effnet-lite0_s0.5.pt runs/cube-effnet/cube_s0.5.onnx --recipe cube-effnet
+    {{bin}}oovpipe export checkpoints/cube_effnet-lite0_s1_adapted.pt runs/cube-effnet/cube_s1.onnx --recipe cube-effnet

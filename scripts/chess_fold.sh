@@ -1,17 +1,19 @@
 #!/usr/bin/env bash
-# One fold of the chessboard's leave-photos-out (just chessboard-leave-out): PHOTOS CALIB SEED.
+# One fold of the chessboard's leave-photos-out (just chessboard-leave-out): PHOTOS CALIB SEED [TAG ARGS...].
 # The photos split 10 / 3 by `oovpipe label --split 0.8 --seed SEED`; an effnet-lite0 s0.5 trained on
 # the 10 in three runs (1000 steps at lr 1e-3, then 1500 and 2000 at 5e-4), each measured on the 3.
+# With TAG, ARGS go to every training run and the files are named by TAG (e.g. mix --mix-synth 0.3).
 set -euo pipefail
-photos=$1; calib=$2; seed=$3
+photos=$1; calib=$2; seed=$3; tag=${4:-}; extra=("${@:5}")
 bin=${OOVPIPE_BIN:-.venv/bin/}
-F=runs/chess/fold$seed; C=checkpoints/chess/fold$seed
+threads=${OOVPIPE_THREADS:-2}
+F=runs/chess/fold$seed; C=checkpoints/chess/fold$seed; n=s0.5${tag:+_$tag}
 mkdir -p "$F" "$C"
 test -f "$F/labels-train.json" || "${bin}oovpipe" label "$photos" --calib "$calib" --out "$F/labels.json" --split 0.8 --seed "$seed"
-A=(--data "$F/labels-train.json" --val-data "$F/labels-test.json" --camera-look --threads 2)
-"${bin}oovpipe" train chessboard --s 0.5 --arch effnet-lite0 "${A[@]}" --steps 1000 --lr 1e-3 --val-every 250 --out "$C/s0.5_a.pt"
-"${bin}oovpipe" train chessboard --s 0.5 --arch effnet-lite0 "${A[@]}" --steps 1500 --lr 5e-4 --val-every 500 --init-from "$C/s0.5_a.pt" --out "$C/s0.5_b.pt"
-"${bin}oovpipe" train chessboard --s 0.5 --arch effnet-lite0 "${A[@]}" --steps 2000 --lr 5e-4 --val-every 500 --init-from "$C/s0.5_b.pt" --out "$C/s0.5_c.pt"
-for k in a b c; do "${bin}oovpipe" export "$C/s0.5_$k.pt" "$F/s0.5_$k.onnx" --recipe chessboard-leave-out; done
-"${bin}oovpipe" compare s0.5 "$F/s0.5_a.onnx" "$F/s0.5_b.onnx" "$F/s0.5_c.onnx" --object chessboard --photos "$F/labels-test.json" \
-    --calib "$calib" --views 350 --threads 1 --out "runs/compare-chess-fold$seed"
+A=(--data "$F/labels-train.json" --val-data "$F/labels-test.json" --camera-look --threads "$threads" "${extra[@]}")
+"${bin}oovpipe" train chessboard --s 0.5 --arch effnet-lite0 "${A[@]}" --steps 1000 --lr 1e-3 --val-every 250 --out "$C/${n}_a.pt"
+"${bin}oovpipe" train chessboard --s 0.5 --arch effnet-lite0 "${A[@]}" --steps 1500 --lr 5e-4 --val-every 500 --init-from "$C/${n}_a.pt" --out "$C/${n}_b.pt"
+"${bin}oovpipe" train chessboard --s 0.5 --arch effnet-lite0 "${A[@]}" --steps 2000 --lr 5e-4 --val-every 500 --init-from "$C/${n}_b.pt" --out "$C/${n}_c.pt"
+for k in a b c; do "${bin}oovpipe" export "$C/${n}_$k.pt" "$F/${n}_$k.onnx" --recipe chessboard-leave-out; done
+"${bin}oovpipe" compare s0.5 "$F/${n}_a.onnx" "$F/${n}_b.onnx" "$F/${n}_c.onnx" --object chessboard --photos "$F/labels-test.json" \
+    --calib "$calib" --views 350 --threads 1 --out "runs/compare-chess-fold$seed${tag:+-$tag}"
