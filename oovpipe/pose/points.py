@@ -68,9 +68,9 @@ def surface_points(gray: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
         return np.zeros((0, 2), np.float32), np.zeros((0, 3))
     # the corners within the object's box (and a border beyond the corner filter's reach): the
     # same corners as over the whole frame, at a fraction of its cost
-    ys, xs = np.nonzero(mask)
-    x0, y0 = max(xs.min() - 8, 0), max(ys.min() - 8, 0)
-    x1, y1 = min(xs.max() + 9, camera.width), min(ys.max() + 9, camera.height)
+    bx, by, bw, bh = cv2.boundingRect(mask)
+    x0, y0 = max(bx - 8, 0), max(by - 8, 0)
+    x1, y1 = min(bx + bw + 8, camera.width), min(by + bh + 8, camera.height)
     found = cv2.goodFeaturesToTrack(np.ascontiguousarray(gray[y0:y1, x0:x1]), cfg.max_points, cfg.quality,
                                     cfg.spacing_px, mask=np.ascontiguousarray(mask[y0:y1, x0:x1]))
     if found is None:
