@@ -23,6 +23,7 @@ import numpy as np
 from oovpipe.errors import UserError
 from oovpipe.frame import Frame
 from oovpipe.geometry import Pose, project
+from oovpipe.io.files import write_json
 from oovpipe.objects import ObjectModel, load_object, object_file
 
 
@@ -232,6 +233,7 @@ def fill_unseen(obj: ObjectModel, source: dict, frames: list[Frame], out_dir: Pa
 def write_pseudo_labels(frames: list[Frame], obj: ObjectModel, out: Path) -> int:
     """``frames`` (each with its checked pose as ``gt``) as PNGs in ``OUT_frames/`` and a COCO
     keypoints file ``out`` naming them (``label --from-poses``'s format)."""
+    from oovpipe.io.files import write_png
     from oovpipe.io.photos import LabelledPhoto, write_coco
 
     folder = out.with_name(out.stem + "_frames")
@@ -239,8 +241,7 @@ def write_pseudo_labels(frames: list[Frame], obj: ObjectModel, out: Path) -> int
     photos = []
     for f in frames:
         png = folder / f"frame_{f.index:06d}.png"
-        if not cv2.imwrite(str(png), cv2.cvtColor(f.image, cv2.COLOR_RGB2BGR)):
-            raise UserError(f"{png}: cannot write the frame; check the folder")
+        write_png(png, f.image)
         photos.append(LabelledPhoto(png, f.image, f.gt, project(f.camera, f.gt, obj.keypoints), 0.0))
     if photos:
         write_coco(photos, frames[0].camera, obj, out)
@@ -453,9 +454,7 @@ def adapt(rec: Path, object_ref: str, net_files: list[Path], out: Path, cfg: Ada
         echo(_row_line(row))
         report = {"recording": str(rec), "object": str(object_ref), "frames": _span(cfg.frames),
                   "labels": str(cfg.labels), "val": str(cfg.val), "config": _config(cfg), "rounds": rows}
-        tmp = out / "report.json.part"
-        tmp.write_text(json.dumps(report, indent=1))
-        tmp.replace(out / "report.json")
+        write_json(out / "report.json", report)
         if "val" not in row:
             echo(f"round {r}: no frame of {row['checked']} accepted and no --labels; nothing to train on, stopping")
             break

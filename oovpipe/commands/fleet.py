@@ -13,8 +13,8 @@ from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 
-from oovpipe.commands.track_run import write_json
 from oovpipe.errors import UserError
+from oovpipe.io.files import write_json
 from oovpipe.workers import Failed, Stopped, connect_ray, ray_workers, run_local, run_ray, threads_per_worker
 
 

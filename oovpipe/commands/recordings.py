@@ -285,12 +285,10 @@ def _frames_dir(out: Path) -> Path:
 
 def _frames_as_photos(rec: Path, object_name: str | None, frames: str | None, out: Path):
     """The recording's frames with poses as labelled photos, each written as a PNG (whole files
-    only: written to a temporary name and renamed) for a COCO file to name."""
-    import os
+    only: ``io.files.write_png``) for a COCO file to name."""
     from dataclasses import replace
 
-    import cv2
-
+    from oovpipe.io.files import write_png
     from oovpipe.io.mcap_source import McapSource
     from oovpipe.io.photos import recording_photos
     from oovpipe.objects import load_object
@@ -303,9 +301,7 @@ def _frames_as_photos(rec: Path, object_name: str | None, frames: str | None, ou
     for ph in labelled:
         k = int(str(ph.path).rsplit("#", 1)[1])
         png = folder / f"frame_{k:06d}.png"
-        tmp = png.with_name(png.stem + ".part.png")
-        cv2.imwrite(str(tmp), cv2.cvtColor(ph.image, cv2.COLOR_RGB2BGR))
-        os.replace(tmp, png)
+        write_png(png, ph.image)
         written.append(replace(ph, path=png))
     return written, camera, obj
 

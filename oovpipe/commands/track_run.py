@@ -5,7 +5,6 @@ its outputs and its summary; ``commands/fleet.py`` runs it for many."""
 from __future__ import annotations
 
 import contextlib
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -13,6 +12,7 @@ from rich.console import Console
 from rich.table import Table
 
 from oovpipe.errors import UserError, signal_name
+from oovpipe.io.files import write_json
 
 
 @dataclass(frozen=True)
@@ -173,16 +173,6 @@ def run_record(o: TrackOptions, object_name: str, cfg, tracker) -> dict:
     return {"oovpipe": ours, "command": ["oovpipe", *sys.argv[1:]], "input": str(o.source.rec or "live"),
             "object": object_name, "object_keypoints": list(tracker.object.keypoint_names), "preset": o.preset,
             "settings_given": {k: v for k, v in o.settings.items()}, "networks": nets, "config": cfg.as_dict()}
-
-
-def write_json(path: Path, data: dict) -> None:
-    """Written whole or not at all (a temporary file renamed), its folder made if need be."""
-    import json
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(data, indent=1, default=str))
-    os.replace(tmp, path)
 
 
 def _default_rrd(label: str, obj, preset: str, cfg, nets: str, con: Console, folder: Path = Path("runs")) -> Path:

@@ -13,6 +13,7 @@ import numpy as np
 
 from oovpipe.evaluate.bins import PAPER
 from oovpipe.geometry import Camera, Pose, apply_affine
+from oovpipe.io.files import whole
 from oovpipe.objects import ObjectModel
 from oovpipe.synth.views import FullView, full_view_camera, make_view, render_full_views, sample_affine
 
@@ -22,12 +23,8 @@ TEST_SEED_OFFSET = 100_003                           # full views never rendered
 def save_npz(path: Path, compressed: bool = False, **arrays) -> None:
     """``np.savez`` by way of a temporary name, so that a run stopped while it writes leaves the old
     file or none, never half of one (``compare`` trusts its caches by name)."""
-    tmp = path.with_name(path.stem + ".part.npz")
-    try:
+    with whole(path) as tmp:
         (np.savez_compressed if compressed else np.savez)(tmp, **arrays)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ import numpy as np
 from oovpipe.errors import UserError
 from oovpipe.geometry import Camera, Pose, project
 from oovpipe.io.capture import read_image
+from oovpipe.io.files import write_json
 from oovpipe.io.undistort import Undistorter, distort_points
 from oovpipe.objects import ObjectModel
 
@@ -140,7 +141,4 @@ def write_coco(photos: list[LabelledPhoto], camera: Camera, obj: ObjectModel, ou
                      "area": float((x1 - x0) * (y1 - y0))})
     data = {"images": images, "annotations": anns,
             "categories": [{"id": 1, "name": obj.name, "keypoints": list(obj.keypoint_names), "skeleton": []}]}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".part")
-    tmp.write_text(json.dumps(data, indent=1))
-    tmp.replace(out)
+    write_json(out, data)

@@ -9,7 +9,6 @@ Gaussians at the scaled points p^s (eq. 2), also for points outside the crop.
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -19,6 +18,7 @@ import numpy as np
 from oovpipe.errors import UserError
 from oovpipe.geometry import scale_to_canvas
 from oovpipe.heatmaps.onnx import images_to_input
+from oovpipe.io.files import whole
 from oovpipe.io.photos import coco_annotations
 from oovpipe.objects import ObjectModel
 from oovpipe.objects.textures import texture_density, texture_stack
@@ -59,14 +59,9 @@ def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None, clo
             near = z["close"] if "close" in z else np.zeros(len(rgb), bool)
         return [FullView(rgb[i], alpha[i], kp[i], None, bool(near[i])) for i in range(len(rgb))]
     views = render_full_views(obj, count, seed, progress, close_fraction, tuple(close_distance))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")  # two trainings may render at once
-    try:
+    with whole(path) as tmp:   # two trainings may render at once: each its own temporary name
         np.savez(tmp, rgb=np.stack([v.rgb for v in views]), alpha=np.stack([v.alpha for v in views]),
                  kp=np.stack([v.keypoints for v in views]), close=np.array([v.close for v in views]))
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)   # stopped while writing: no half file left
     return views
 
 

@@ -11,6 +11,7 @@ import onnx
 import torch
 from torch import nn
 
+from oovpipe.io.files import whole
 from oovpipe.nn import provenance
 from oovpipe.nn.configs import CONFIGS
 from oovpipe.nn.train import load_checkpoint, model_from_checkpoint
@@ -35,15 +36,10 @@ def export(ckpt_path: Path, out: Path, opset: int = 17, recipe: str | None = Non
     N = CONFIGS[cfg.config].N
     wrapper = _Export(model).eval()
     x = torch.rand(2, 3, N, N, generator=torch.Generator().manual_seed(0))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".part.onnx")
-    try:
+    with whole(out) as tmp:   # a failed or stopped export leaves no half file
         diff, meta = _export_to(tmp, wrapper, x, ckpt, cfg, obj, N, opset, provenance.summary(provenance.runs_of(ckpt, ckpt_path), recipe))
         if diff > 1e-4:
             raise RuntimeError(f"ONNX Runtime and torch disagree by {diff:.2e} on {ckpt_path}")
-        tmp.replace(out)
-    finally:
-        tmp.unlink(missing_ok=True)   # a failed or stopped export leaves no half file
     return {"path": str(out), "max_abs_diff": diff, **meta}
 
 

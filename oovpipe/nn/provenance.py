@@ -7,6 +7,8 @@ import hashlib
 import json
 from pathlib import Path
 
+from oovpipe.io.files import whole
+
 
 def file_sha256(path: str | Path, digits: int = 16) -> str:
     """The first ``digits`` hex digits of a file's SHA-256 (16: enough to tell two weights files
@@ -77,6 +79,5 @@ def stamp(onnx_path: str | Path, prov: dict) -> None:
         p = m.metadata_props.add()
         p.key, p.value = k, v
     onnx.checker.check_model(m)
-    tmp = Path(onnx_path).with_suffix(".part.onnx")
-    onnx.save(m, str(tmp))
-    tmp.replace(onnx_path)
+    with whole(Path(onnx_path)) as tmp:
+        onnx.save(m, str(tmp))
