@@ -374,3 +374,14 @@ cube-effnet: cube-recording
     mkdir -p runs/cube-effnet
     {{bin}}oovpipe export runs/adapt-cube-effnet/round1/cube_effnet-lite0_s0.5.pt runs/cube-effnet/cube_s0.5.onnx --recipe cube-effnet
     {{bin}}oovpipe export checkpoints/cube_effnet-lite0_s1_adapted.pt runs/cube-effnet/cube_s1.onnx --recipe cube-effnet
+
+# adapt-cube-split's rounds for the lite ReNet (train-cube-split's ReNet line: labels of frames 0-54,
+# from scratch), to set the two architectures side by side after adapt on frames 55-109
+adapt-cube-split-renet: cube-recording
+    test -f checkpoints/split/cube_s0.5.pt || {{bin}}oovpipe train cube --s 0.5 --arch renet --steps 2800 {{split}} --out checkpoints/split/cube_s0.5.pt
+    test -f runs/split/tex/cube.toml || {{bin}}oovpipe texture cube runs/cube/cube.mcap --out runs/split/tex --frames 0-54
+    {{bin}}oovpipe adapt runs/cube/cube.mcap --object runs/split/tex/cube.toml --frames 110-163 --net checkpoints/split/cube_s0.5.pt --labels runs/cube/labels-0-54.json --val runs/cube/labels-55-109.json --set in_view_model=none --rounds 2 --steps 400 --threads 1 --out runs/adapt-split-renet
+    mkdir -p runs/adapt-split-renet-rows
+    {{bin}}oovpipe export checkpoints/split/cube_s0.5.pt runs/adapt-split-renet-rows/start_s0.5.onnx --recipe train-cube-split
+    for r in 1 2; do {{bin}}oovpipe export runs/adapt-split-renet/round$r/cube_renet_s0.5.pt runs/adapt-split-renet-rows/round${r}_s0.5.onnx --recipe adapt-cube-split-renet; done
+    {{bin}}oovpipe compare runs/adapt-split-renet-rows/start_s0.5.onnx runs/adapt-split-renet-rows/round1_s0.5.onnx runs/adapt-split-renet-rows/round2_s0.5.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --threads 1 --out runs/compare-adapt-split-renet
