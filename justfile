@@ -350,23 +350,23 @@ adapt-cube-split: cube-recording
 # 110-163 with the labels of 0-109, tracked by default (the shipped s1 in view). It starts from
 # train-cube-real-on's s0.5: its checkpoint, or else that commit's export under the checkpoint's
 # name, so that the provenance is one chain.
-# the shipped cube's s0.5 adapted on frames 110-163; ships it and the look with any face it filled
+# the ReNet s0.5 shipped before cube-effnet's, adapted on frames 110-163 (and the look with any face it filled)
 adapt-cube: cube-recording
     mkdir -p runs/adapt-cube-start && test -f checkpoints/cube_s0.5_real2.pt || git show 2b766b6:models/cube_s0.5.onnx > runs/adapt-cube-start/cube_s0.5_real2.onnx
     {{bin}}oovpipe adapt runs/cube/cube.mcap --frames 110-163 --net $(ls checkpoints/cube_s0.5_real2.pt 2>/dev/null || echo runs/adapt-cube-start/cube_s0.5_real2.onnx) --labels runs/cube/labels-0-109.json --val runs/cube/labels-80-109.json --rounds 1 --steps 600 --threads 1 --out runs/adapt-cube
-    {{bin}}oovpipe export runs/adapt-cube/round1/cube_renet_s0.5.pt models/cube_s0.5.onnx --recipe adapt-cube
+    {{bin}}oovpipe export runs/adapt-cube/round1/cube_renet_s0.5.pt runs/adapt-cube/cube_s0.5.onnx --recipe adapt-cube
     test ! -f runs/adapt-cube/round1/object/cube.toml || cp runs/adapt-cube/round1/object/cube.png runs/adapt-cube/round1/object/cube.obj runs/adapt-cube/round1/object/cube.mtl oovpipe/objects/data/cube/
 
-# the shipped models/cube_s1.onnx, an effnet-lite0: the split's s1 (train-cube-split-s1) trained on
+# the s1 shipped before cube-effnet's, an effnet-lite0: the split's s1 (train-cube-split-s1) trained on
 # with the labels of every labelled frame (0-109), 600 steps at lr 5e-4
 train-cube-effnet-s1: cube-recording
     {{bin}}oovpipe train cube --s 1 --arch effnet-lite0 --steps 600 --lr 5e-4 --data runs/cube/labels-0-109.json --val-data runs/cube/labels-80-109.json --threads 1 --val-every 200 --init-from checkpoints/split/cube_effnet-lite0_s1.pt --out checkpoints/cube_effnet-lite0_s1.pt
-    {{bin}}oovpipe export checkpoints/cube_effnet-lite0_s1.pt models/cube_s1.onnx --recipe train-cube-effnet-s1
+    {{bin}}oovpipe export checkpoints/cube_effnet-lite0_s1.pt runs/cube/cube_effnet-lite0_s1.onnx --recipe train-cube-effnet-s1
 
 # Issue 37 item 1 for the shipped cube: both networks effnet-lite0 from ImageNet's weights, the s0.5 on
 # the labels of frames 0-109, adapted on the images of frames 110-163 (tracked by default), then the
-# s1 from the adapted s0.5 on the same labels and pseudo-labels; exported to runs/cube-effnet (copied
-# to models/ by hand once checked: docs/experiments.md)
+# s1 from the adapted s0.5 on the same labels and pseudo-labels: the shipped models/cube_s0.5.onnx
+# and cube_s1.onnx (their checks: docs/experiments.md, seventh session)
 cube-effnet: cube-recording
     {{bin}}oovpipe train cube --s 0.5 --arch effnet-lite0 --steps 1600 --lr 1e-3 --data runs/cube/labels-0-109.json --val-data runs/cube/labels-80-109.json --threads 1 --val-every 400 --out checkpoints/cube_effnet-lite0_s0.5.pt
     {{bin}}oovpipe adapt runs/cube/cube.mcap --frames 110-163 --net checkpoints/cube_effnet-lite0_s0.5.pt --labels runs/cube/labels-0-109.json --val runs/cube/labels-80-109.json --rounds 1 --steps 600 --threads 1 --out runs/adapt-cube-effnet
@@ -374,6 +374,7 @@ cube-effnet: cube-recording
     mkdir -p runs/cube-effnet
     {{bin}}oovpipe export runs/adapt-cube-effnet/round1/cube_effnet-lite0_s0.5.pt runs/cube-effnet/cube_s0.5.onnx --recipe cube-effnet
     {{bin}}oovpipe export checkpoints/cube_effnet-lite0_s1_adapted.pt runs/cube-effnet/cube_s1.onnx --recipe cube-effnet
+    cp runs/cube-effnet/cube_s0.5.onnx runs/cube-effnet/cube_s1.onnx models/
 
 # adapt-cube-split's rounds for the lite ReNet (train-cube-split's ReNet line: labels of frames 0-54,
 # from scratch), to set the two architectures side by side after adapt on frames 55-109
