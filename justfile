@@ -365,8 +365,8 @@ train-cube-effnet-s1: cube-recording
 
 # Issue 37 item 1 for the shipped cube: both networks effnet-lite0 from ImageNet's weights, the s0.5 on
 # the labels of frames 0-109, adapted on the images of frames 110-163 (tracked by default), then the
-# s1 from the adapted s0.5 on the same labels and pseudo-labels: the shipped models/cube_s0.5.onnx
-# and cube_s1.onnx (their checks: docs/experiments.md, seventh session)
+# s1 from the adapted s0.5 on the same labels and pseudo-labels (checks: docs/experiments.md, seventh session)
+# the shipped models/cube_s0.5.onnx and cube_s1.onnx, both effnet-lite0, the s0.5 adapted on frames 110-163
 cube-effnet: cube-recording
     {{bin}}oovpipe train cube --s 0.5 --arch effnet-lite0 --steps 1600 --lr 1e-3 --data runs/cube/labels-0-109.json --val-data runs/cube/labels-80-109.json --threads 1 --val-every 400 --out checkpoints/cube_effnet-lite0_s0.5.pt
     {{bin}}oovpipe adapt runs/cube/cube.mcap --frames 110-163 --net checkpoints/cube_effnet-lite0_s0.5.pt --labels runs/cube/labels-0-109.json --val runs/cube/labels-80-109.json --rounds 1 --steps 600 --threads 1 --out runs/adapt-cube-effnet
@@ -377,7 +377,8 @@ cube-effnet: cube-recording
     cp runs/cube-effnet/cube_s0.5.onnx runs/cube-effnet/cube_s1.onnx models/
 
 # adapt-cube-split's rounds for the lite ReNet (train-cube-split's ReNet line: labels of frames 0-54,
-# from scratch), to set the two architectures side by side after adapt on frames 55-109
+# from scratch), to set the two architectures side by side after adapt
+# the split's ReNet s0.5 adapted on frames 110-163 and compared on 55-109, as adapt-cube-split does the effnet
 adapt-cube-split-renet: cube-recording
     test -f checkpoints/split/cube_s0.5.pt || {{bin}}oovpipe train cube --s 0.5 --arch renet --steps 2800 {{split}} --out checkpoints/split/cube_s0.5.pt
     test -f runs/split/tex/cube.toml || {{bin}}oovpipe texture cube runs/cube/cube.mcap --out runs/split/tex --frames 0-54
