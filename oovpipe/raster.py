@@ -34,9 +34,10 @@ def _clip_near(v: np.ndarray, uv: np.ndarray) -> list[tuple[np.ndarray, np.ndarr
             for k in range(1, len(out_v) - 1)]
 
 
-def rasterise(mesh: Mesh, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rasterise(mesh: Mesh, camera: Camera, pose: Pose, with_uv: bool = True) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
     """Z-buffer pass. Returns ``face`` [H x W] int32 (-1: background), ``uv`` [H x W x 2] float32
-    (metres on the face) and ``depth`` [H x W] float32 (inf: background)."""
+    (metres on the face; None with ``with_uv=False``, for callers that need only faces and depth, at
+    about half the cost) and ``depth`` [H x W] float32 (inf: background)."""
     H, W = camera.height, camera.width
     K = camera.K
     vc = pose.apply(mesh.vertices)
@@ -48,7 +49,7 @@ def rasterise(mesh: Mesh, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.nd
 
     depth = np.full((H, W), np.inf, np.float32)
     face = np.full((H, W), -1, np.int32)
-    uvbuf = np.zeros((H, W, 2), np.float32)
+    uvbuf = np.zeros((H, W, 2), np.float32) if with_uv else None
     for f in candidates:
         pieces = [(tri[f], mesh.uv[f])] if zmin[f] >= NEAR else _clip_near(tri[f], mesh.uv[f])
         for v, uv in pieces:
@@ -75,6 +76,8 @@ def rasterise(mesh: Mesh, camera: Camera, pose: Pose) -> tuple[np.ndarray, np.nd
             win = inside & (d < region)
             region[win] = d[win]
             face[y0:y1 + 1, x0:x1 + 1][win] = f
+            if not with_uv:
+                continue
             u = (b0 * (uv[0, 0] / z[0]) + b1 * (uv[1, 0] / z[1]) + b2 * (uv[2, 0] / z[2])) / iz
             w = (b0 * (uv[0, 1] / z[0]) + b1 * (uv[1, 1] / z[1]) + b2 * (uv[2, 1] / z[2])) / iz
             uvr = uvbuf[y0:y1 + 1, x0:x1 + 1]

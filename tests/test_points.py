@@ -33,6 +33,14 @@ def _image(obj, pose: Pose) -> np.ndarray:
     return flat(obj.mesh, face, uv, np.full((CAM.height, CAM.width, 3), 90, np.uint8))
 
 
+def test_the_z_buffer_without_uvs_has_the_same_faces_and_depths(cube):
+    pose = _turned(cube, 20.0)
+    face, uv, depth = rasterise(cube.mesh, CAM, pose)
+    f2, none, d2 = rasterise(cube.mesh, CAM, pose, with_uv=False)
+    assert none is None and (face >= 0).sum() > 1000
+    assert np.array_equal(face, f2) and np.array_equal(depth, d2)
+
+
 def test_the_lifted_points_lie_on_the_mesh_under_their_pixels(cube):
     from oovpipe.geometry import project
 

@@ -169,7 +169,7 @@ def bake(obj: ObjectModel, frames: Iterable[Frame], cfg: BakeConfig = BakeConfig
             continue
         used.append(frame.index)
         cam, pose = frame.camera, frame.gt
-        tri_img, _, _ = rasterise(obj.mesh, cam, pose)
+        tri_img, _, _ = rasterise(obj.mesh, cam, pose, with_uv=False)
         fac_img = np.where(tri_img >= 0, facet_of[np.maximum(tri_img, 0)], -1)
         image = frame.image.astype(np.float32)
         centre = pose.camera_centre()

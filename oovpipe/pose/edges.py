@@ -112,7 +112,7 @@ def _unhidden(obj, camera, pose, pts, dirs):
     K = camera.K.copy()
     K[:2] *= scale
     small = Camera(K, max(1, int(camera.width * scale)), max(1, int(camera.height * scale)))
-    _, _, depth = rasterise(obj.mesh, small, pose)
+    _, _, depth = rasterise(obj.mesh, small, pose, with_uv=False)
     pc = pose.apply(pts)
     uv = pc[:, :2] / pc[:, 2:3] * K[[0, 1], [0, 1]] + K[:2, 2]
     x = np.clip(np.round(uv[:, 0]).astype(int), 0, small.width - 1)

@@ -60,7 +60,7 @@ def surface_points(gray: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pos
                    cfg: PointsConfig = PointsConfig()) -> tuple[np.ndarray, np.ndarray]:
     """Corners of ``gray`` on the object's pixels at ``pose`` and the mesh points under them:
     ([k x 2] px float32, [k x 3] object frame, m)."""
-    face, _, depth = rasterise(obj.mesh, camera, pose)
+    face, _, depth = rasterise(obj.mesh, camera, pose, with_uv=False)
     mask = (face >= 0).astype(np.uint8)
     if cfg.margin_px > 0:
         mask = cv2.erode(mask, np.ones((2 * cfg.margin_px + 1,) * 2, np.uint8))
