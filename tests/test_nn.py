@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 
+import cv2
 import numpy as np
 import pytest
 
@@ -409,3 +410,35 @@ def test_init_from_a_shipped_onnx_goes_on_from_its_weights(tiny_model, tiny_chec
         with pytest.raises(UserError, match=rf"^{bad}: .*{says}"):
             train(TrainConfig(**{**cfg.__dict__, "init_from": str(bad)}), tmp_path / "bad.pt", resume=False)
         assert not (tmp_path / "bad.pt").exists()
+
+
+def test_perspective_warp_moves_the_image_with_its_labels_and_only_for_planar_objects(tmp_path):
+    """A full view with a bright dot at each keypoint: after a warped sample the dots are where the
+    sample's keypoints say (image and labels through the same homography); the cube is refused."""
+    from oovpipe.nn.train import TrainConfig, train
+    from oovpipe.synth.views import FullView, make_view
+
+    kp = np.array([[100.0, 110.0], [220.0, 120.0], [150.0, 230.0], [200, 200]])
+    rgb = np.zeros((320, 320, 3), np.uint8)
+    for x, y in kp:
+        cv2.circle(rgb, (int(x), int(y)), 2, (255, 255, 255), -1)
+    full = FullView(rgb, np.full((320, 320), 255, np.uint8), kp, None)
+    rng = np.random.default_rng(3)
+    moved = 0.0
+    for _ in range(10):
+        v = make_view([full], 0, 128, rng, "train", target_vis=1.0, jitter=False, perspective=0.4)
+        plain = make_view([full], 0, 128, np.random.default_rng(1), "train", target_vis=1.0, jitter=False)
+        gray = v.image.astype(float).sum(2)
+        for (x, y), inside in zip(v.keypoints, v.in_image):
+            if not inside or min(x, y) < 3 or max(x, y) > 124:
+                continue
+            patch = gray[int(round(y)) - 3:int(round(y)) + 4, int(round(x)) - 3:int(round(x)) + 4]
+            assert patch.max() > 400, (x, y)     # a dot under every label in view
+        assert v.A.shape == (3, 3) and plain.A.shape == (2, 3)
+        # the warp is not a similarity: the keypoints' distance ratios change
+        d = np.linalg.norm(v.keypoints[1:] - v.keypoints[0], axis=1)
+        d0 = np.linalg.norm(kp[1:] - kp[0], axis=1)
+        moved = max(moved, float(np.ptp(d / d0) / np.mean(d / d0)))
+    assert moved > 0.1
+    with pytest.raises(UserError, match="not on one plane"):
+        train(TrainConfig(object="cube", config="tiny", steps=1, perspective=0.3), tmp_path / "c.pt")

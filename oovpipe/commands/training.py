@@ -43,6 +43,8 @@ def train(
     precision: Annotated[str, typer.Option(help="auto (bf16 where the CPU/GPU has it natively, else fp32), fp32 or bf16.")] = "auto",
     camera_look: Annotated[bool, typer.Option(help="Make each sample look taken by a real camera (gray sensor, exposure, "
                                                    "vignetting, noise, blur, JPEG, glare, a hand over the edge).")] = False,
+    perspective: Annotated[float, typer.Option(help="Planar objects: warp each sample by a random perspective, the corners "
+                                                    "moved up to this share of the half side (e.g. 0.3): views the photos lack.")] = 0.0,
 ) -> None:
     """Train a heatmap network on synthetic views (or COCO-labelled photos).
 
@@ -58,7 +60,8 @@ def train(
                       lr=lr, sigma=sigma, full_views=full_views, seed=seed, threads=threads, device=device,
                       val_every=val_every, init_from=str(init_from) if init_from else None,
                       full_circle=full_circle, close_fraction=close_fraction, precision=precision,
-                      close_distance=close_distance, camera_look=camera_look, visible=visible)
+                      close_distance=close_distance, camera_look=camera_look, visible=visible,
+                      perspective=perspective)
     out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
     with progress() as bar:
         task = bar.add_task(f"train {out.name}", total=steps, info="")

@@ -25,6 +25,7 @@ from oovpipe.nn.hourglass import StackedHourglass
 from oovpipe.nn.provenance import file_sha256, run_record, runs_of
 from oovpipe.nn.renet import ReNetHeatmaps
 from oovpipe.objects import ObjectModel, load_object
+from oovpipe.pose.solvers import is_planar
 from oovpipe.synth.camera_look import LookConfig
 from oovpipe.synth.views import CLOSE_DISTANCE
 
@@ -56,6 +57,13 @@ class TrainConfig:
     precision: str = "auto"          # "fp32", "bf16" (autocast; weights stay fp32) or "auto"
     camera_look: bool = False        # a real camera's look on every sample (synth.camera_look)
     visible: tuple[float, float] = (0.25, 1.0)   # training crops' share of keypoints in view, drawn evenly
+    perspective: float = 0.0         # planar objects: random perspective warps of each sample (synth.views)
+
+
+def planar_object(obj: ObjectModel) -> bool:
+    """Keypoints on one plane and the mesh within 2% of it (a board's thickness): a perspective warp
+    of its views keeps the labels exact."""
+    return is_planar(obj.keypoints) and is_planar(obj.mesh.vertices, 0.02)
 
 
 PRECISIONS = ("auto", "fp32", "bf16")
@@ -216,6 +224,11 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     torch.set_num_threads(cfg.threads)
     device = torch.device(cfg.device)
     obj = load_object(cfg.object)
+    if not 0 <= cfg.perspective <= 0.6:
+        raise UserError(f"--perspective {cfg.perspective:g}: give a share of the half side in [0, 0.6] (e.g. 0.3)")
+    if cfg.perspective and not planar_object(obj):
+        raise UserError(f"--perspective: {obj.name}'s keypoints and mesh are not on one plane, and a warp would "
+                        "misplace its labels; leave --perspective out for it")
     if cfg.full_circle:
         obj = replace(obj, view_azimuth_deg=(-180.0, 180.0))
     net = CONFIGS[cfg.config]
@@ -260,7 +273,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     with _StopRequest(world == 1) as stop:
         while step < min(cfg.steps, stop_at or cfg.steps) and stop.signal is None:
             batch = make_batch(full, draw(train_pools, cfg, rng), rng, cfg.s, N, M, sigma, look=look,
-                               symmetry=obj.symmetry, visible=cfg.visible)
+                               symmetry=obj.symmetry, visible=cfg.visible, perspective=cfg.perspective)
             if picture is not None and step == 0 and rank == 0:
                 batch_picture(batch, cfg.s, picture)
             x = torch.from_numpy(batch.images).to(device, memory_format=torch.channels_last)

@@ -8,7 +8,7 @@ from the requested pool. That is ~20x cheaper than rendering every sample.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -94,7 +94,8 @@ def render_full_views(obj: ObjectModel, count: int, seed: int, progress=None, cl
 
 @dataclass(frozen=True)
 class View:
-    """One N x N sample. ``A``: 2x3 affine full-view px -> input px; ``keypoints``: [n x 2] input px."""
+    """One N x N sample. ``A``: 2x3 affine full-view px -> input px (a 3x3 homography for a training
+    view with a perspective warp, ``make_view``); ``keypoints``: [n x 2] input px."""
 
     image: np.ndarray
     keypoints: np.ndarray
@@ -139,10 +140,12 @@ def sample_affine(full: FullView, N: int, rng: np.random.Generator, target_vis: 
 
 def compose(full: FullView, A: np.ndarray, N: int, rng: np.random.Generator, pool: str,
             jitter: bool = True, look: LookConfig | None = None) -> np.ndarray:
-    """Warp the full view by ``A`` and paste it over a background from ``pool``: [N x N x 3] uint8;
-    with ``look`` (and ``jitter``), then what a real camera does to it (``camera_look``)."""
-    rgb = cv2.warpAffine(full.rgb, A, (N, N), flags=cv2.INTER_LINEAR)
-    alpha = cv2.warpAffine(full.alpha, A, (N, N), flags=cv2.INTER_LINEAR).astype(np.float32)[..., None] / 255
+    """Warp the full view by ``A`` (2x3 affine or 3x3 homography) and paste it over a background from
+    ``pool``: [N x N x 3] uint8; with ``look`` (and ``jitter``), then what a real camera does to it
+    (``camera_look``)."""
+    warp = cv2.warpAffine if A.shape[0] == 2 else cv2.warpPerspective
+    rgb = warp(full.rgb, A, (N, N), flags=cv2.INTER_LINEAR)
+    alpha = warp(full.alpha, A, (N, N), flags=cv2.INTER_LINEAR).astype(np.float32)[..., None] / 255
     bg = backgrounds.sample(rng, pool, N, N).astype(np.float32)
     img = rgb.astype(np.float32)
     if jitter:
@@ -159,11 +162,33 @@ def compose(full: FullView, A: np.ndarray, N: int, rng: np.random.Generator, poo
 
 def make_view(full_views: list[FullView], index: int, N: int, rng: np.random.Generator, pool: str,
               target_vis: float | None = None, jitter: bool = True, tries: int = 30, tol: float = 0.05,
-              look: LookConfig | None = None) -> View:
+              look: LookConfig | None = None, perspective: float = 0.0) -> View:
+    """A sample of full view ``index``; with ``perspective`` > 0 its plane first warped by
+    ``random_perspective`` (for planar objects only: the labels stay exact on the plane alone)."""
     full = full_views[index]
+    P = random_perspective(full.keypoints, rng, perspective) if perspective > 0 else None
+    if P is not None:
+        full = replace(full, keypoints=apply_homography(P, full.keypoints))
     A, vis = sample_affine(full, N, rng, target_vis, tries, tol)
     kp = apply_affine(A, full.keypoints)
-    return View(compose(full, A, N, rng, pool, jitter, look), kp, in_image(kp, N, N), vis, A, index)
+    H = A if P is None else np.vstack([A, [0.0, 0.0, 1.0]]) @ P
+    return View(compose(full, H, N, rng, pool, jitter, look), kp, in_image(kp, N, N), vis, H, index)
+
+
+def random_perspective(kp: np.ndarray, rng: np.random.Generator, strength: float) -> np.ndarray:
+    """A 3x3 homography that moves each corner of the square around the keypoints by up to
+    ``strength`` of its half side (as torchvision's RandomPerspective): for a plane, its view from
+    another camera, so a planar object gets viewpoints its photos lack with exact labels."""
+    c = (kp.min(0) + kp.max(0)) / 2
+    half = max(float(np.ptp(kp, axis=0).max()), 1.0) / 2
+    src = c + half * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+    dst = src + rng.uniform(-strength, strength, (4, 2)) * half
+    return cv2.getPerspectiveTransform(src.astype(np.float32), dst.astype(np.float32))
+
+
+def apply_homography(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """[n x 2] points through the 3x3 homography ``H``."""
+    return cv2.perspectiveTransform(np.asarray(pts, np.float64).reshape(-1, 1, 2), np.asarray(H, np.float64)).reshape(-1, 2)
 
 
 def gaussian_heatmaps(points_hm: np.ndarray, M: int, sigma: float) -> np.ndarray:
