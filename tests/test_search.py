@@ -94,6 +94,41 @@ def test_a_big_central_object_costs_one_look(chair):
     assert len(seen) == 1 and score(heat) > 0.9
 
 
+class GradedOracle(OracleHeatmapper):
+    """Perfect maps weakened by how far the square's centre is from the object's, in sides of the
+    square: a coarser square near the object scores higher than one beside it, as a network's do."""
+
+    def __call__(self, frame, A=None):
+        heat = super().__call__(frame, A)
+        q = apply_affine(heat.A, project(frame.camera, frame.gt, self.obj.keypoints)).mean(0)
+        weight = max(0.0, 1.0 - np.linalg.norm(q - (self.N - 1) / 2) / self.N)
+        return Heatmaps(heat.maps * weight, heat.s, heat.N, heat.A)
+
+
+@pytest.mark.parametrize("where", [(90.0, 80.0), (560.0, 400.0)])
+def test_smaller_squares_are_looked_at_only_inside_the_best_larger_ones(chair, where):
+    """Where the larger squares' best stand out, the smaller ones are looked at only inside them:
+    fewer runs, the same best square as over the whole grid; where none stands out (a network
+    that sees the object at one scale alone), the whole grid as before."""
+    gt = small_pose(chair, 70, where)
+    runs = {}
+    for kind in (GradedOracle, ScaleBoundOracle):
+        for narrow in (0, 2):
+            class Counting(kind):
+                seen = 0
+
+                def __call__(self, f, A=None):
+                    type(self).seen += 1
+                    return super().__call__(f, A)
+
+            heat = detect(Counting(chair), frame(chair, gt), SearchConfig(accept=1.0, narrow=narrow, refine=False))
+            runs[kind.__name__, narrow] = (Counting.seen, heat.A)
+    full, narrowed = runs["GradedOracle", 0], runs["GradedOracle", 2]
+    assert narrowed[0] < 0.7 * full[0] and np.allclose(narrowed[1], full[1])
+    assert runs["ScaleBoundOracle", 2][0] == runs["ScaleBoundOracle", 0][0]
+    assert np.allclose(runs["ScaleBoundOracle", 2][1], runs["ScaleBoundOracle", 0][1])
+
+
 def test_a_jump_of_a_small_object_is_found_again(chair):
     """The object jumps across the frame: the square around the last pose and the centre square
     see nothing; the second look searches the frame and the track goes on from the new place."""

@@ -14,7 +14,7 @@ import numpy as np
 
 from oovpipe.errors import UserError
 from oovpipe.frame import Frame
-from oovpipe.geometry import crop_affine
+from oovpipe.geometry import affine_scale, apply_affine, crop_affine, invert_affine
 from oovpipe.heatmaps.base import Heatmapper, Heatmaps, input_affine, object_crop
 
 
@@ -26,18 +26,24 @@ class SearchConfig:
     (``score``) from which the search stops, after the centre square (a big central object costs
     one run, as before) or after a scale's grid (smaller squares are not looked at); ``refine``:
     the best square is looked at once more as the tracker crops around an object (``object_crop``
-    of its peaks), kept where it scores higher."""
+    of its peaks), kept where it scores higher. ``narrow``: where a grid's best squares stand out
+    (score at least ``narrow_lead`` above the grid's median), the next smaller scale looks only at
+    squares centred inside its ``narrow`` best (0: every square of every grid)."""
 
     scales: tuple[float, ...] = (1.0, 0.5, 0.25)
     overlap: float = 0.5
     accept: float = 0.5
     refine: bool = True
+    narrow: int = 2
+    narrow_lead: float = 0.2
 
     def __post_init__(self):
         if not self.scales or any(not 0 < s <= 1 for s in self.scales):
             raise UserError(f"search.scales {self.scales}: give sides in (0, 1] of the frame's shorter side, e.g. 1,0.5,0.25")
         if not 0 <= self.overlap < 1:
             raise UserError(f"search.overlap {self.overlap}: give a share of the side in [0, 1)")
+        if self.narrow < 0:
+            raise UserError(f"search.narrow {self.narrow}: give how many squares the next scale looks inside (0: all)")
 
 
 def score(heat: Heatmaps) -> float:
@@ -61,6 +67,19 @@ def grid_crops(width: int, height: int, N: int, scale: float, overlap: float) ->
         return np.linspace(side / 2 - 0.5, length - side / 2 - 0.5, n) if n > 1 else np.array([(length - 1) / 2])
 
     return [crop_affine(np.array([x, y]), side, N) for y in centres(height) for x in centres(width)]
+
+
+def _square(A: np.ndarray, N: int) -> tuple[np.ndarray, float]:
+    """A square crop's centre (frame px) and side (frame px) from its frame -> input affine."""
+    return apply_affine(invert_affine(A), np.array([(N - 1) / 2, (N - 1) / 2])), N / affine_scale(A)
+
+
+def _box(c: np.ndarray, side: float) -> np.ndarray:
+    return np.array([c[0] - side / 2, c[1] - side / 2, c[0] + side / 2, c[1] + side / 2])
+
+
+def _inside(p: np.ndarray, box: np.ndarray) -> bool:
+    return bool(box[0] <= p[0] <= box[2] and box[1] <= p[1] <= box[3])
 
 
 def run_crops(net: Heatmapper, frame: Frame, affines: list[np.ndarray]) -> list[Heatmaps]:
@@ -93,13 +112,21 @@ def detect(net: Heatmapper, frame: Frame, cfg: SearchConfig = SearchConfig(),
     if seen is not None and seen is not centre and score(seen) > best_score:
         best, best_score = seen, score(seen)
     scales = [s for s in cfg.scales if s < 1 and s * min(W, H) >= extent]
+    within: list[np.ndarray] = []   # the frame boxes (x0, y0, x1, y1) the next scale looks inside
     for s in sorted(scales, reverse=True):   # larger squares first: fewer of them
-        for heat in run_crops(net, frame, grid_crops(W, H, net.N, s, cfg.overlap)):
-            sc = score(heat)
-            if sc > best_score:
-                best, best_score = heat, sc
+        crops = grid_crops(W, H, net.N, s, cfg.overlap)
+        if within:
+            crops = [A for A in crops if any(_inside(_square(A, net.N)[0], box) for box in within)]
+        heats = run_crops(net, frame, crops)
+        scores = np.array([score(h) for h in heats])
+        k = int(np.argmax(scores))
+        if scores[k] > best_score:
+            best, best_score = heats[k], float(scores[k])
         if best_score >= cfg.accept:
             break
+        top = np.argsort(-scores)[:cfg.narrow]
+        stand_out = cfg.narrow > 0 and scores[top].min() >= np.median(scores) + cfg.narrow_lead
+        within = [_box(*_square(heats[i].A, net.N)) for i in top] if stand_out else []
     if cfg.refine and best is not centre:
         p, _ = best.peaks()
         again = net(frame, object_crop(p, W, H, net.N))
