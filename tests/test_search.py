@@ -178,3 +178,22 @@ def test_the_shipped_chair_network_finds_a_small_chair_in_a_corner(chair, corner
     est = t(image, CAM, gt=gt)
     e = None if est.pose is None else pose_error(est.pose, gt, CAM, chair.keypoints)
     assert (e is not None and e.rot_deg < 10 and e.trans_pct < 5) == found, e
+
+
+def test_a_one_thread_session_runs_the_squares_two_at_once_with_the_same_maps(chair, corner_chair):
+    """``many`` on the shipped network: two threads on one session give each square the maps one
+    run at a time gives it, in the same order."""
+    from oovpipe.heatmaps.onnx import OnnxHeatmapper
+
+    net = OnnxHeatmapper(ROOT / "models" / "chair_s0.5.onnx", threads=1)
+    image, gt = corner_chair
+    f = Frame(0, 0, image, CAM, gt)
+    crops = grid_crops(CAM.width, CAM.height, net.N, 0.5, 0.5)[:6]
+    net.parallel = 1
+    one = net.many(f, crops)
+    net.parallel = 2
+    two = net.many(f, crops)
+    assert len(two) == len(crops)
+    for a, b, A in zip(one, two, crops):
+        assert np.array_equal(a.maps, b.maps) and np.array_equal(b.A, A)
+    assert not np.array_equal(one[0].maps, one[-1].maps)   # the squares differ: the order is checked

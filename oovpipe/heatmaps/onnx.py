@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 from pathlib import Path
 
 import cv2
@@ -88,7 +89,10 @@ class OnnxHeatmapper:
             self.session = ort.InferenceSession(str(self.path), opts, providers=providers)
             # a batch of crops runs in one go on a GPU; on a few CPU cores a batch of 16 measured
             # no faster per crop than one at a time (ORT 1.32, 2 cores), and holds more memory
-            self.batch = 16 if self.session.get_providers()[0] != "CPUExecutionProvider" else 1
+            on_cpu = self.session.get_providers()[0] == "CPUExecutionProvider"
+            self.batch = 1 if on_cpu else 16
+            # on the CPU a session of one thread runs two inputs at once where two cores are free
+            self.parallel = 2 if on_cpu and threads == 1 and (os.cpu_count() or 1) >= 2 else 1
         except Exception as e:
             raise UserError(f"{self.path}: cannot load ONNX model ({type(e).__name__}); re-export it with 'oovpipe export'") from None
         meta = self.session.get_modelmeta().custom_metadata_map
@@ -122,12 +126,19 @@ class OnnxHeatmapper:
         """``__call__`` for each affine, ``batch`` inputs per run (default ``self.batch``; ``oovpipe
         export`` writes a dynamic batch dimension; a graph with a fixed one runs that many at a time)."""
         batch = self.fixed_batch or batch or self.batch
-        out = []
-        for i in range(0, len(affines), batch):
-            part = affines[i:i + batch]
+        parts = [affines[i:i + batch] for i in range(0, len(affines), batch)]
+
+        def one(part: list[np.ndarray]) -> list[Heatmaps]:
             x = np.stack([to_input(frame.image, A, self.N) for A in part])
             if self.fixed_batch and len(part) < batch:   # the last run padded to the fixed size
                 x = np.concatenate([x, np.zeros((batch - len(part), *x.shape[1:]), x.dtype)])
-            maps = self.run(x)
-            out += [Heatmaps(m, self.s, self.N, A) for m, A in zip(maps, part)]
-        return out
+            return [Heatmaps(m, self.s, self.N, A) for m, A in zip(self.run(x), part)]
+
+        if self.parallel > 1 and len(parts) > 1:   # a session's run() may be called from threads at once
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(self.parallel, thread_name_prefix="oovpipe-search") as pool:
+                done = list(pool.map(one, parts))
+        else:
+            done = [one(part) for part in parts]
+        return [h for hs in done for h in hs]
