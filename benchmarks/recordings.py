@@ -2,7 +2,8 @@
 shipped chair recording, in turn on the same load, best of ``--passes``; printed as JSON with each
 recording's frame rate over the chair's (e.g. a real recording made by ``record --images ...
 --poses ...``, whose frame rate the issue asks to be at least half the chair's), over all frames
-and over those after the first (whose detection looks over the whole frame once).
+and over those after the first (whose detection looks over the whole frame once); and each pass's
+ratio of the two runs next to each other in time, with their median.
 
     python benchmarks/recordings.py runs/cube/cube.mcap [MORE.mcap ...] [--passes 2] [--set NAME=VALUE]
         [--object OBJECT]
@@ -17,6 +18,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -55,7 +58,13 @@ def main() -> None:
               "fps_over_chair": {name: round(b["fps"] / best["chair"]["fps"], 3) for name, b in best.items()
                                  if name != "chair"},
               "fps_after_first_over_chair": {name: round(b["fps_after_first"] / best["chair"]["fps_after_first"], 3)
-                                             for name, b in best.items() if name != "chair"}}
+                                             for name, b in best.items() if name != "chair"},
+              # each pass's ratio of runs next to each other in time, and their median: steadier than
+              # the bests where the machine's speed drifts between passes
+              "fps_over_chair_per_pass": {name: [round(r["fps"] / c["fps"], 3) for r, c in zip(rs, runs["chair"])]
+                                          for name, rs in runs.items() if name != "chair"},
+              "fps_over_chair_median": {name: round(float(np.median([r["fps"] / c["fps"] for r, c in zip(rs, runs["chair"])])), 3)
+                                        for name, rs in runs.items() if name != "chair"}}
     print(json.dumps(report, indent=1))
 
 
