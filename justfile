@@ -195,8 +195,8 @@ chessboard-leave-out photos calib:
     {{bin}}oovpipe compare s0.5 runs/chess/effnet_s0.5_photos.onnx runs/chess/effnet_s0.5_photos2.onnx runs/chess/effnet_s0.5_photos3.onnx --object chessboard --photos runs/chess/labels-test.json --calib {{calib}} --views 350 --threads 1 --out runs/compare-chess-leaveout3
     # a second fold, the same three runs fixed beforehand (label --split 0.8 --seed 1: test photos 04 07 12)
     bash scripts/chess_fold.sh {{photos}} {{calib}} 1
-    # folds 1 and 2 again with perspective warps of the board's photos (planar: exact labels; --perspective 0.3 fixed beforehand)
-    for k in 1 2; do OOVPIPE_THREADS=1 bash scripts/chess_fold.sh {{photos}} {{calib}} $k persp --perspective 0.3; done
+    # the three folds again with perspective warps of the board's photos (planar: exact labels; --perspective 0.3 fixed beforehand)
+    for k in 0 1 2; do OOVPIPE_THREADS=1 bash scripts/chess_fold.sh {{photos}} {{calib}} $k persp --perspective 0.3; done
 
 # Issue 29 item 8 from the networks' peaks alone: each row's pose looked at again, keypoint by
 # keypoint, in close-ups by the chessboard's s1 (pose/closer.py), its settings chosen on the renders

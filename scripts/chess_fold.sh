@@ -2,7 +2,7 @@
 # One fold of the chessboard's leave-photos-out (just chessboard-leave-out): PHOTOS CALIB SEED [TAG ARGS...].
 # The photos split 10 / 3 by `oovpipe label --split 0.8 --seed SEED`; an effnet-lite0 s0.5 trained on
 # the 10 in three runs (1000 steps at lr 1e-3, then 1500 and 2000 at 5e-4), each measured on the 3.
-# With TAG, ARGS go to every training run and the files are named by TAG (e.g. mix --mix-synth 0.3).
+# With TAG, ARGS go to every training run and the files are named by TAG (e.g. persp --perspective 0.3).
 set -euo pipefail
 photos=$1; calib=$2; seed=$3; tag=${4:-}; extra=("${@:5}")
 bin=${OOVPIPE_BIN:-.venv/bin/}
