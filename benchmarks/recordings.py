@@ -54,6 +54,7 @@ def main() -> None:
         for name, (rec, settings, obj) in flows.items():
             runs[name].append(timed(rec, out, settings, obj))
     best = {name: min(rs, key=lambda r: r["ms_frame"]) for name, rs in runs.items()}
+    per_pass = {name: [r["fps"] / c["fps"] for r, c in zip(rs, runs["chair"])] for name, rs in runs.items() if name != "chair"}
     report = {"machine": os.uname().machine, "cpus": os.cpu_count(), "load": os.getloadavg()[0], "flows": best,
               "fps_over_chair": {name: round(b["fps"] / best["chair"]["fps"], 3) for name, b in best.items()
                                  if name != "chair"},
@@ -61,10 +62,8 @@ def main() -> None:
                                              for name, b in best.items() if name != "chair"},
               # each pass's ratio of runs next to each other in time, and their median: steadier than
               # the bests where the machine's speed drifts between passes
-              "fps_over_chair_per_pass": {name: [round(r["fps"] / c["fps"], 3) for r, c in zip(rs, runs["chair"])]
-                                          for name, rs in runs.items() if name != "chair"},
-              "fps_over_chair_median": {name: round(float(np.median([r["fps"] / c["fps"] for r, c in zip(rs, runs["chair"])])), 3)
-                                        for name, rs in runs.items() if name != "chair"}}
+              "fps_over_chair_per_pass": {name: [round(x, 3) for x in r] for name, r in per_pass.items()},
+              "fps_over_chair_median": {name: round(float(np.median(r)), 3) for name, r in per_pass.items()}}
     print(json.dumps(report, indent=1))
 
 
