@@ -231,6 +231,51 @@ def test_full_view_keeps_a_small_object_at_the_photos_resolution():
     assert np.allclose(full_view_affine(small + [0, 20], 480, 640), whole)   # a point below the photo
 
 
+def test_camera_turn_matches_a_render_from_the_turned_camera_and_needs_the_photos_camera(tmp_path):
+    """``rotate``: the full view warped by K R K^-1 is the render from the camera turned by R (mask and
+    keypoints), make_view maps image and labels through the same homography, and photos need their
+    calibration (undistorted by it, sized as it says)."""
+    from oovpipe.geometry import Camera, Pose, project
+    from oovpipe.io.calibration import save_calibration
+    from oovpipe.nn.dataset import coco_full_views
+    from oovpipe.nn.train import TrainConfig, train
+    from oovpipe.objects import load_object
+    from oovpipe.raster import rasterise
+    from oovpipe.synth.views import apply_homography, full_view_camera, make_view, random_rotation, render_full_views
+
+    obj = load_object("cube")
+    full = render_full_views(obj, 1, seed=2)[0]
+    cam = full_view_camera()
+    rng = np.random.default_rng(5)
+    angles = []
+    for _ in range(3):
+        H = random_rotation(full.K, full.keypoints, rng, 20.0)
+        R = np.linalg.inv(cam.K) @ H @ cam.K
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-9) and np.linalg.det(R) > 0
+        angles.append(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))))
+        turned = Pose(R @ full.pose.R, R @ full.pose.t)
+        assert np.allclose(apply_homography(H, full.keypoints), project(cam, turned, obj.keypoints), atol=1e-6)
+        face = rasterise(obj.mesh, cam, turned)[0] >= 0
+        warped = cv2.warpPerspective(full.alpha, H, (cam.width, cam.height)) > 127
+        assert (face & warped).sum() / (face | warped).sum() > 0.95
+    assert 0 < max(angles) <= 20 and np.ptp(angles) > 0
+    v = make_view([full], 0, 128, np.random.default_rng(1), "train", target_vis=0.8, jitter=False, rotate=20.0)
+    assert v.A.shape == (3, 3) and np.allclose(v.keypoints, apply_homography(v.A, full.keypoints), atol=1e-6)
+    # photos: their calibration undistorts them and gives each full view its K; a photo of another size is refused
+    coco = _coco(tmp_path, "kb.json", 2)
+    K = np.array([[250.0, 0, 150], [0, 250, 100], [0, 0, 1]])
+    save_calibration(Camera(K, 300, 200, np.array([-0.2, 0.05, 0, 0, 0])), tmp_path / "cal.yaml")
+    save_calibration(Camera(K, 640, 480), tmp_path / "other.yaml")
+    kb = load_object("keyboard")
+    raw, und = coco_full_views(kb, coco)[0], coco_full_views(kb, coco, str(tmp_path / "cal.yaml"))[0]
+    assert raw.K is None and und.K is not None and not np.allclose(raw.keypoints, und.keypoints, atol=0.5)
+    with pytest.raises(UserError, match="300 x 200 px"):
+        coco_full_views(kb, coco, str(tmp_path / "other.yaml"))
+    with pytest.raises(UserError, match="--calib"):
+        train(TrainConfig(object="keyboard", config="tiny", data=str(coco), steps=1, rotate=10.0), tmp_path / "r.pt")
+    assert not (tmp_path / "r.pt").exists()
+
+
 def _coco(tmp_path, name, count):
     """A COCO file of ``count`` copies of one drawn keyboard, every keypoint labelled."""
     import cv2

@@ -45,6 +45,10 @@ def train(
                                                    "vignetting, noise, blur, JPEG, glare, a hand over the edge).")] = False,
     perspective: Annotated[float, typer.Option(help="Planar objects: warp each sample by a random perspective, the corners "
                                                     "moved up to this share of the half side (e.g. 0.3): views the photos lack.")] = 0.0,
+    rotate: Annotated[float, typer.Option(help="Turn the camera about its centre by up to this many degrees per sample "
+                                               "(any object; photos need --calib): the object off the optical axis.")] = 0.0,
+    calib: Annotated[Path | None, typer.Option(help="The photos' calibration (OpenCV / ROS YAML, ViSP XML): they are "
+                                                    "undistorted as the tracker's frames are; needed by --rotate.")] = None,
 ) -> None:
     """Train a heatmap network on synthetic views (or COCO-labelled photos).
 
@@ -61,7 +65,7 @@ def train(
                       val_every=val_every, init_from=str(init_from) if init_from else None,
                       full_circle=full_circle, close_fraction=close_fraction, precision=precision,
                       close_distance=close_distance, camera_look=camera_look, visible=visible,
-                      perspective=perspective)
+                      perspective=perspective, rotate=rotate, calib=str(calib) if calib else None)
     out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
     with progress() as bar:
         task = bar.add_task(f"train {out.name}", total=steps, info="")

@@ -18,13 +18,16 @@ import numpy as np
 from oovpipe.errors import UserError
 from oovpipe.geometry import scale_to_canvas
 from oovpipe.heatmaps.onnx import images_to_input
+from oovpipe.io.calibration import load_calibration
 from oovpipe.io.files import whole
 from oovpipe.io.photos import coco_annotations
+from oovpipe.io.undistort import Undistorter
 from oovpipe.objects import ObjectModel
 from oovpipe.objects.textures import texture_density, texture_stack
 from oovpipe.pose.symmetry import canonical
 from oovpipe.synth.camera_look import LookConfig
-from oovpipe.synth.views import CLOSE_DISTANCE, FULL_SIZE, FullView, View, gaussian_heatmaps, make_view, render_full_views
+from oovpipe.synth.views import (CLOSE_DISTANCE, FULL_SIZE, FullView, View, full_view_camera, gaussian_heatmaps,
+                                 make_view, render_full_views)
 
 CACHE_DIR = Path("runs/cache")
 
@@ -57,7 +60,8 @@ def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None, clo
         with np.load(path) as z:  # each z[key] reads the whole array again: read each once
             rgb, alpha, kp = z["rgb"], z["alpha"], z["kp"]
             near = z["close"] if "close" in z else np.zeros(len(rgb), bool)
-        return [FullView(rgb[i], alpha[i], kp[i], None, bool(near[i])) for i in range(len(rgb))]
+        K = full_view_camera().K
+        return [FullView(rgb[i], alpha[i], kp[i], None, bool(near[i]), K) for i in range(len(rgb))]
     views = render_full_views(obj, count, seed, progress, close_fraction, tuple(close_distance))
     with whole(path) as tmp:   # two trainings may render at once: each its own temporary name
         np.savez(tmp, rgb=np.stack([v.rgb for v in views]), alpha=np.stack([v.alpha for v in views]),
@@ -65,21 +69,34 @@ def synth_full_views(obj: ObjectModel, count: int, seed: int, progress=None, clo
     return views
 
 
-def coco_full_views(obj: ObjectModel, coco_json: Path) -> list[FullView]:
+def coco_full_views(obj: ObjectModel, coco_json: Path, calib: str | None = None) -> list[FullView]:
     """Full views from COCO keypoints (CVAT / Label Studio export). The category's keypoint names
-    must be the object's; every keypoint must be labelled (full views, as in the paper)."""
+    must be the object's; every keypoint must be labelled (full views, as in the paper). With the
+    photos' calibration ``calib``, each is undistorted as the tracker's frames are and its full view
+    carries its pinhole K (for ``make_view``'s rotations)."""
     views = []
+    und = None
     for path, kp in coco_annotations(coco_json, obj):
         if (kp[:, 2] == 0).any():
             continue  # not every point labelled: not a full view
         bgr = cv2.imread(str(path)) if path.is_file() else None
         if bgr is None:
             raise UserError(f"{path}: cannot read image listed in {coco_json}; put it there or fix its file_name")
-        A = full_view_affine(kp[:, :2], *bgr.shape[:2])
         h, w = bgr.shape[:2]
+        mask = np.full((h, w), 255, np.uint8)
+        K = None
+        if calib:
+            und = und or Undistorter(load_calibration(calib, (w, h)))
+            if (w, h) != (und.raw.width, und.raw.height):
+                raise UserError(f"{path}: {w} x {h} px, but {calib} is a {und.raw.width} x {und.raw.height} "
+                                "camera; give the calibration these photos were taken with")
+            bgr, mask, kp = und(bgr), und(mask), np.column_stack([und.points(kp[:, :2]), kp[:, 2]])
+        A = full_view_affine(kp[:, :2], h, w)
+        if und is not None:
+            K = np.vstack([A, [0.0, 0.0, 1.0]]) @ und.camera.K
         rgb = cv2.warpAffine(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), A, (FULL_SIZE, FULL_SIZE))
-        alpha = cv2.warpAffine(np.full((h, w), 255, np.uint8), A, (FULL_SIZE, FULL_SIZE))
-        views.append(FullView(rgb, alpha, kp[:, :2] @ A[:, :2].T + A[:, 2], None))
+        alpha = cv2.warpAffine(mask, A, (FULL_SIZE, FULL_SIZE))
+        views.append(FullView(rgb, alpha, kp[:, :2] @ A[:, :2].T + A[:, 2], None, K=K))
     if not views:
         raise UserError(f"{coco_json}: no annotation has all {len(obj.keypoint_names)} keypoints labelled")
     return views
@@ -127,11 +144,11 @@ def _canonical_view(v: View, symmetry: tuple[int, ...]) -> View:
 def make_batch(full_views: list[FullView], indices: np.ndarray, rng: np.random.Generator, s: float, N: int,
                M: int, sigma: float, pool: str = "train", jitter: bool = True, look: LookConfig | None = None,
                symmetry: tuple[int, ...] | None = None, visible: tuple[float, float] = (0.25, 1.0),
-               perspective: float = 0.0) -> Batch:
+               perspective: float = 0.0, rotate: float = 0.0) -> Batch:
     """``symmetry``: the object's; labels then follow ``pose.symmetry.canonical``; each view's share
-    of keypoints in view is drawn evenly from ``visible``; ``perspective``: see ``make_view``."""
+    of keypoints in view is drawn evenly from ``visible``; ``perspective``, ``rotate``: see ``make_view``."""
     views = [make_view(full_views, int(i), N, rng, pool, target_vis=rng.uniform(*visible), jitter=jitter, look=look,
-                       perspective=perspective) for i in indices]
+                       perspective=perspective, rotate=rotate) for i in indices]
     if symmetry is not None:
         views = [_canonical_view(v, symmetry) for v in views]
     return Batch(images_to_input(np.stack([v.image for v in views])),

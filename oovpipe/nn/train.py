@@ -58,6 +58,8 @@ class TrainConfig:
     camera_look: bool = False        # a real camera's look on every sample (synth.camera_look)
     visible: tuple[float, float] = (0.25, 1.0)   # training crops' share of keypoints in view, drawn evenly
     perspective: float = 0.0         # planar objects: random perspective warps of each sample (synth.views)
+    rotate: float = 0.0              # the camera turned about its centre by up to this (deg) per sample
+    calib: str | None = None         # the photos' calibration: undistorts them, and K for ``rotate``
 
 
 def planar_object(obj: ObjectModel) -> bool:
@@ -229,6 +231,11 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     if cfg.perspective and not planar_object(obj):
         raise UserError(f"--perspective: {obj.name}'s keypoints and mesh are not on one plane, and a warp would "
                         "misplace its labels; leave --perspective out for it")
+    if not 0 <= cfg.rotate <= 45:
+        raise UserError(f"--rotate {cfg.rotate:g}: give the largest turn of the camera in degrees, in [0, 45] (e.g. 15)")
+    if cfg.rotate and cfg.data != "synth" and not cfg.calib:
+        raise UserError(f"--rotate: turning the camera of {cfg.data}'s photos needs their camera; give --calib FILE "
+                        "(the calibration they were taken with)")
     if cfg.full_circle:
         obj = replace(obj, view_azimuth_deg=(-180.0, 180.0))
     net = CONFIGS[cfg.config]
@@ -273,7 +280,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     with _StopRequest(world == 1) as stop:
         while step < min(cfg.steps, stop_at or cfg.steps) and stop.signal is None:
             batch = make_batch(full, draw(train_pools, cfg, rng), rng, cfg.s, N, M, sigma, look=look,
-                               symmetry=obj.symmetry, visible=cfg.visible, perspective=cfg.perspective)
+                               symmetry=obj.symmetry, visible=cfg.visible, perspective=cfg.perspective, rotate=cfg.rotate)
             if picture is not None and step == 0 and rank == 0:
                 batch_picture(batch, cfg.s, picture)
             x = torch.from_numpy(batch.images).to(device, memory_format=torch.channels_last)
@@ -312,10 +319,10 @@ def training_views(obj: ObjectModel, cfg: TrainConfig) -> tuple[list, list[np.nd
         raise UserError(f"--mix-synth {cfg.mix_synth:g}: give a share in [0, 1) of each batch from renders")
     if cfg.data == "synth" and cfg.mix_synth:
         raise UserError("--mix-synth mixes renders into labelled photos: give --data COCO.json with it")
-    full = renders() if cfg.data == "synth" else coco_full_views(obj, Path(cfg.data))
+    full = renders() if cfg.data == "synth" else coco_full_views(obj, Path(cfg.data), cfg.calib)
     train_idx, val_idx = split(len(full), cfg.seed)
     if cfg.val_data:   # validated on other frames: every labelled view of ``data`` trains
-        train_idx, val_views = np.arange(len(full)), coco_full_views(obj, Path(cfg.val_data))
+        train_idx, val_views = np.arange(len(full)), coco_full_views(obj, Path(cfg.val_data), cfg.calib)
     else:
         val_views = [full[i] for i in val_idx]
     pools = [train_idx]

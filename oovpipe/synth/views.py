@@ -26,13 +26,15 @@ FULL_HFOV = 50.0
 
 @dataclass(frozen=True)
 class FullView:
-    """``rgb``: [S x S x 3] uint8, ``alpha``: [S x S] uint8, ``keypoints``: [n x 2] px."""
+    """``rgb``: [S x S x 3] uint8, ``alpha``: [S x S] uint8, ``keypoints``: [n x 2] px; ``K``: the
+    pinhole camera of these px where known (renders, calibrated photos), for ``random_rotation``."""
 
     rgb: np.ndarray
     alpha: np.ndarray
     keypoints: np.ndarray
     pose: Pose
     close: bool = False   # rendered from close range (most of the object out of view)
+    K: np.ndarray | None = None
 
 
 def full_view_camera() -> Camera:
@@ -86,7 +88,8 @@ def render_full_views(obj: ObjectModel, count: int, seed: int, progress=None, cl
         pose = close_viewpoint(obj, rng, close_distance) if close else random_viewpoint(obj, rng, camera)
         face, uv, _ = rasterise(obj.mesh, camera, pose)
         rgb = shade(obj.mesh, pose, face, uv, black, rng, cfg)
-        views.append(FullView(rgb, (face >= 0).astype(np.uint8) * 255, project(camera, pose, obj.keypoints), pose, close))
+        views.append(FullView(rgb, (face >= 0).astype(np.uint8) * 255, project(camera, pose, obj.keypoints), pose, close,
+                              camera.K))
         if progress:
             progress(i)
     return views
@@ -162,13 +165,21 @@ def compose(full: FullView, A: np.ndarray, N: int, rng: np.random.Generator, poo
 
 def make_view(full_views: list[FullView], index: int, N: int, rng: np.random.Generator, pool: str,
               target_vis: float | None = None, jitter: bool = True, tries: int = 30, tol: float = 0.05,
-              look: LookConfig | None = None, perspective: float = 0.0) -> View:
-    """A sample of full view ``index``; with ``perspective`` > 0 its plane first warped by
-    ``random_perspective`` (for planar objects only: the labels stay exact on the plane alone)."""
+              look: LookConfig | None = None, perspective: float = 0.0, rotate: float = 0.0) -> View:
+    """A sample of full view ``index``; with ``rotate`` > 0 (degrees) first seen by its camera turned
+    about its centre (``random_rotation``: exact for any object), with ``perspective`` > 0 then its
+    plane warped by ``random_perspective`` (planar objects only: the labels stay exact on the plane)."""
     full = full_views[index]
-    P = random_perspective(full.keypoints, rng, perspective) if perspective > 0 else None
-    if P is not None:
+    P = None
+    if rotate > 0:
+        if full.K is None:
+            raise ValueError("rotate needs the full view's camera K (renders, or photos with their calibration)")
+        P = random_rotation(full.K, full.keypoints, rng, rotate)
         full = replace(full, keypoints=apply_homography(P, full.keypoints))
+    if perspective > 0:
+        Q = random_perspective(full.keypoints, rng, perspective)
+        full = replace(full, keypoints=apply_homography(Q, full.keypoints))
+        P = Q if P is None else Q @ P
     A, vis = sample_affine(full, N, rng, target_vis, tries, tol)
     kp = apply_affine(A, full.keypoints)
     H = A if P is None else np.vstack([A, [0.0, 0.0, 1.0]]) @ P
@@ -184,6 +195,26 @@ def random_perspective(kp: np.ndarray, rng: np.random.Generator, strength: float
     src = c + half * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
     dst = src + rng.uniform(-strength, strength, (4, 2)) * half
     return cv2.getPerspectiveTransform(src.astype(np.float32), dst.astype(np.float32))
+
+
+def random_rotation(K: np.ndarray, kp: np.ndarray, rng: np.random.Generator, max_deg: float) -> np.ndarray:
+    """The 3x3 homography K R K^-1 of the camera turned about its centre by up to ``max_deg`` about a
+    random axis: the same scene from the same point, so the labels stay exact for any object (no new
+    face, but the object's perspective off the optical axis). Halved until every keypoint's ray stays
+    within 70 deg of the turned axis."""
+    rays = np.column_stack([kp, np.ones(len(kp))]) @ np.linalg.inv(K).T
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    angle = np.radians(rng.uniform(0, max_deg))
+    for _ in range(8):
+        R = cv2.Rodrigues(axis * angle)[0]
+        if (rays @ R.T)[:, 2].min() > np.cos(np.radians(70)):
+            break
+        angle /= 2
+    else:
+        R = np.eye(3)
+    return K @ R @ np.linalg.inv(K)
 
 
 def apply_homography(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
