@@ -26,8 +26,7 @@ from oovpipe.objects import ObjectModel
 from oovpipe.objects.textures import texture_density, texture_stack
 from oovpipe.pose.symmetry import canonical
 from oovpipe.synth.camera_look import LookConfig
-from oovpipe.synth.views import (CLOSE_DISTANCE, FULL_SIZE, FullView, View, full_view_camera, gaussian_heatmaps,
-                                 make_view, render_full_views)
+from oovpipe.synth.views import CLOSE_DISTANCE, FULL_SIZE, FullView, View, full_view_camera, gaussian_heatmaps, make_view, render_full_views
 
 CACHE_DIR = Path("runs/cache")
 
