@@ -325,6 +325,13 @@ cube-split-figures:
     {{bin}}oovpipe compare s0.5 effnet-lite0_s0.5 effnet-lite0_s1 --models runs/split --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-split
     for m in s0.5 effnet-lite0_s0.5 effnet-lite0_s1; do {{bin}}oovpipe evaluate-heatmaps $m --object cube --models runs/split --photos runs/cube/labels-55-109.json --calib {{visp}}/cube.xml --views 350 --json runs/split/pck-$m.json; done
 
+# the split's effnet s0.5 as train-cube-split's, each sample seen by the camera turned about its
+# centre by up to 15 deg (--rotate 15, fixed beforehand), measured beside it on frames 55-109
+train-cube-split-rotate: cube-recording
+    {{bin}}oovpipe train cube --s 0.5 --arch effnet-lite0 --steps 1600 --lr 1e-3 {{split}} --rotate 15 --calib {{visp}}/cube.xml --out checkpoints/split/cube_effnet-lite0_s0.5_rot.pt
+    mkdir -p runs/split-rot && {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5_rot.pt runs/split-rot/rotate_s0.5.onnx --recipe train-cube-split-rotate
+    {{bin}}oovpipe compare runs/split-rot/rotate_s0.5.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-split-rot
+
 # the split's effnet s0.5 trained on: the same labels (0-54) with 30% of each batch rendered from
 # the cube's look baked from frames 0-54 alone (runs/split/tex), with a camera's look
 train-cube-split-mix: cube-recording
