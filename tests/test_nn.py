@@ -274,6 +274,9 @@ def test_camera_turn_matches_a_render_from_the_turned_camera_and_needs_the_photo
     with pytest.raises(UserError, match="--calib"):
         train(TrainConfig(object="keyboard", config="tiny", data=str(coco), steps=1, rotate=10.0), tmp_path / "r.pt")
     assert not (tmp_path / "r.pt").exists()
+    train(TrainConfig(object="keyboard", config="tiny", data=str(coco), val_data=str(coco), steps=1, batch=2, val_views=2,
+                      val_every=1, threads=1, rotate=10.0, calib=str(tmp_path / "cal.yaml")), tmp_path / "r.pt")
+    assert (tmp_path / "r.pt").exists()
 
 
 def _coco(tmp_path, name, count):
