@@ -326,11 +326,15 @@ cube-split-figures:
     for m in s0.5 effnet-lite0_s0.5 effnet-lite0_s1; do {{bin}}oovpipe evaluate-heatmaps $m --object cube --models runs/split --photos runs/cube/labels-55-109.json --calib {{visp}}/cube.xml --views 350 --json runs/split/pck-$m.json; done
 
 # the split's effnet s0.5 as train-cube-split's, each sample seen by the camera turned about its
-# centre by up to 15 deg (--rotate 15, fixed beforehand), measured beside it on frames 55-109
+# centre by up to 15 deg (--rotate 15, fixed beforehand), measured on frames 55-109, then adapted
 train-cube-split-rotate: cube-recording
     {{bin}}oovpipe train cube --s 0.5 --arch effnet-lite0 --steps 1600 --lr 1e-3 {{split}} --rotate 15 --calib {{visp}}/cube.xml --out checkpoints/split/cube_effnet-lite0_s0.5_rot.pt
     mkdir -p runs/split-rot && {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5_rot.pt runs/split-rot/rotate_s0.5.onnx --recipe train-cube-split-rotate
     {{bin}}oovpipe compare runs/split-rot/rotate_s0.5.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-split-rot
+    # then adapted as adapt-cube-split's (a second start for the issue's first measure)
+    test -f runs/split/tex/cube.toml || {{bin}}oovpipe texture cube runs/cube/cube.mcap --out runs/split/tex --frames 0-54
+    {{bin}}oovpipe adapt runs/cube/cube.mcap --object runs/split/tex/cube.toml --frames 110-163 --net checkpoints/split/cube_effnet-lite0_s0.5_rot.pt --labels runs/cube/labels-0-54.json --val runs/cube/labels-55-109.json --set in_view_model=none --rounds 2 --steps 400 --threads 1 --out runs/adapt-split-rot
+    {{bin}}oovpipe compare runs/adapt-split-rot/round1/cube_effnet-lite0_s0.5.onnx runs/adapt-split-rot/round2/cube_effnet-lite0_s0.5.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-adapt-split-rot
 
 # the split's effnet s0.5 trained on: the same labels (0-54) with 30% of each batch rendered from
 # the cube's look baked from frames 0-54 alone (runs/split/tex), with a camera's look
