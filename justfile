@@ -197,8 +197,10 @@ chessboard-leave-out photos calib:
     bash scripts/chess_fold.sh {{photos}} {{calib}} 1
     # the three folds again with perspective warps of the board's photos (planar: exact labels; --perspective 0.3 fixed beforehand)
     for k in 0 1 2; do OOVPIPE_THREADS=1 bash scripts/chess_fold.sh {{photos}} {{calib}} $k persp --perspective 0.3; done
-    # a fourth run (2000 steps more) for folds 0 and 2, added after their 4500-step figures were seen
-    for k in 0 2; do {{bin}}oovpipe train chessboard --s 0.5 --arch effnet-lite0 --data runs/chess/fold$k/labels-train.json --val-data runs/chess/fold$k/labels-test.json --camera-look --threads 1 --perspective 0.3 --steps 2000 --lr 5e-4 --val-every 500 --init-from checkpoints/chess/fold$k/s0.5_persp_c.pt --out checkpoints/chess/fold$k/s0.5_persp_d.pt; {{bin}}oovpipe export checkpoints/chess/fold$k/s0.5_persp_d.pt runs/chess/fold$k/s0.5_persp_d.onnx --recipe chessboard-leave-out; {{bin}}oovpipe compare s0.5 runs/chess/fold$k/s0.5_persp_c.onnx runs/chess/fold$k/s0.5_persp_d.onnx --object chessboard --photos runs/chess/fold$k/labels-test.json --calib {{calib}} --views 350 --threads 1 --out runs/compare-chess-fold$k-persp-d; done
+    # a fourth run (2000 steps more) for each fold, added after their 4500-step figures were seen
+    for k in 0 1 2; do {{bin}}oovpipe train chessboard --s 0.5 --arch effnet-lite0 --data runs/chess/fold$k/labels-train.json --val-data runs/chess/fold$k/labels-test.json --camera-look --threads 1 --perspective 0.3 --steps 2000 --lr 5e-4 --val-every 500 --init-from checkpoints/chess/fold$k/s0.5_persp_c.pt --out checkpoints/chess/fold$k/s0.5_persp_d.pt; {{bin}}oovpipe export checkpoints/chess/fold$k/s0.5_persp_d.pt runs/chess/fold$k/s0.5_persp_d.onnx --recipe chessboard-leave-out; {{bin}}oovpipe compare s0.5 runs/chess/fold$k/s0.5_persp_c.onnx runs/chess/fold$k/s0.5_persp_d.onnx --object chessboard --photos runs/chess/fold$k/labels-test.json --calib {{calib}} --views 350 --threads 1 --out runs/compare-chess-fold$k-persp-d; done
+    # the four runs fixed as the recipe, once on a fold whose test photos (01 08 11) no fold had tested
+    OOVPIPE_FOURTH=1 OOVPIPE_THREADS=1 bash scripts/chess_fold.sh {{photos}} {{calib}} 11 persp --perspective 0.3
 
 # Issue 29 item 8 from the networks' peaks alone: each row's pose looked at again, keypoint by
 # keypoint, in close-ups by the chessboard's s1 (pose/closer.py), its settings chosen on the renders
