@@ -279,6 +279,23 @@ def test_camera_turn_matches_a_render_from_the_turned_camera_and_needs_the_photo
     assert (tmp_path / "r.pt").exists()
 
 
+def test_samples_turn_in_the_image_by_up_to_turn_degrees():
+    """``turn``: the similarity's turn is drawn from +-turn (30 by default), so a wider one reaches rolls
+    the default never gives."""
+    from oovpipe.synth.views import FullView, sample_affine
+
+    kp = np.array([[100.0, 110.0], [220.0, 120.0], [150.0, 230.0]])
+    full = FullView(np.zeros((320, 320, 3), np.uint8), np.full((320, 320), 255, np.uint8), kp, None)
+
+    def angles(**kw):
+        rng = np.random.default_rng(0)
+        return np.abs([np.degrees(np.arctan2(A[1, 0], A[0, 0])) for A, _ in (sample_affine(full, 128, rng, **kw)
+                                                                               for _ in range(200))])
+    assert angles().max() <= 30.0 + 1e-9 and angles().max() > 25
+    wide = angles(turn=90.0)
+    assert wide.max() <= 90.0 + 1e-9 and (wide > 45).mean() > 0.3
+
+
 def _coco(tmp_path, name, count):
     """A COCO file of ``count`` copies of one drawn keyboard, every keypoint labelled."""
     import cv2

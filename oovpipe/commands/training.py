@@ -47,6 +47,8 @@ def train(
                                                     "moved up to this share of the half side (e.g. 0.3): views the photos lack.")] = 0.0,
     rotate: Annotated[float, typer.Option(help="Turn the camera about its centre by up to this many degrees per sample "
                                                "(any object; photos need --calib): the object off the optical axis.")] = 0.0,
+    turn: Annotated[float, typer.Option(help="Turn each sample in the image by up to this many degrees (180: any roll, "
+                                             "for a camera held at any angle).")] = 30.0,
     calib: Annotated[Path | None, typer.Option(help="The photos' calibration (OpenCV / ROS YAML, ViSP XML): they are "
                                                     "undistorted as the tracker's frames are; needed by --rotate.")] = None,
 ) -> None:
@@ -65,7 +67,8 @@ def train(
                       val_every=val_every, init_from=str(init_from) if init_from else None,
                       full_circle=full_circle, close_fraction=close_fraction, precision=precision,
                       close_distance=close_distance, camera_look=camera_look, visible=visible,
-                      perspective=perspective, rotate=rotate, calib=str(calib) if calib else None)
+                      perspective=perspective, rotate=rotate, calib=str(calib) if calib else None,
+                      turn=turn)
     out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
     with progress() as bar:
         task = bar.add_task(f"train {out.name}", total=steps, info="")

@@ -143,11 +143,11 @@ def _canonical_view(v: View, symmetry: tuple[int, ...]) -> View:
 def make_batch(full_views: list[FullView], indices: np.ndarray, rng: np.random.Generator, s: float, N: int,
                M: int, sigma: float, pool: str = "train", jitter: bool = True, look: LookConfig | None = None,
                symmetry: tuple[int, ...] | None = None, visible: tuple[float, float] = (0.25, 1.0),
-               perspective: float = 0.0, rotate: float = 0.0) -> Batch:
+               perspective: float = 0.0, rotate: float = 0.0, turn: float = 30.0) -> Batch:
     """``symmetry``: the object's; labels then follow ``pose.symmetry.canonical``; each view's share
-    of keypoints in view is drawn evenly from ``visible``; ``perspective``, ``rotate``: see ``make_view``."""
+    of keypoints in view is drawn evenly from ``visible``; ``perspective``, ``rotate``, ``turn``: see ``make_view``."""
     views = [make_view(full_views, int(i), N, rng, pool, target_vis=rng.uniform(*visible), jitter=jitter, look=look,
-                       perspective=perspective, rotate=rotate) for i in indices]
+                       perspective=perspective, rotate=rotate, turn=turn) for i in indices]
     if symmetry is not None:
         views = [_canonical_view(v, symmetry) for v in views]
     return Batch(images_to_input(np.stack([v.image for v in views])),

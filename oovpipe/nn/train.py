@@ -60,6 +60,7 @@ class TrainConfig:
     perspective: float = 0.0         # planar objects: random perspective warps of each sample (synth.views)
     rotate: float = 0.0              # the camera turned about its centre by up to this (deg) per sample
     calib: str | None = None         # the photos' calibration: undistorts them, and K for ``rotate``
+    turn: float = 30.0               # each sample turned in the image by up to this (deg)
 
 
 def planar_object(obj: ObjectModel) -> bool:
@@ -236,6 +237,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     if cfg.rotate and cfg.data != "synth" and not cfg.calib:
         raise UserError(f"--rotate: turning the camera of {cfg.data}'s photos needs their camera; give --calib FILE "
                         "(the calibration they were taken with)")
+    if not 0 <= cfg.turn <= 180:
+        raise UserError(f"--turn {cfg.turn:g}: give the largest turn in the image in degrees, in [0, 180] (e.g. 30)")
     if cfg.full_circle:
         obj = replace(obj, view_azimuth_deg=(-180.0, 180.0))
     net = CONFIGS[cfg.config]
@@ -280,7 +283,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     with _StopRequest(world == 1) as stop:
         while step < min(cfg.steps, stop_at or cfg.steps) and stop.signal is None:
             batch = make_batch(full, draw(train_pools, cfg, rng), rng, cfg.s, N, M, sigma, look=look,
-                               symmetry=obj.symmetry, visible=cfg.visible, perspective=cfg.perspective, rotate=cfg.rotate)
+                               symmetry=obj.symmetry, visible=cfg.visible, perspective=cfg.perspective, rotate=cfg.rotate, turn=cfg.turn)
             if picture is not None and step == 0 and rank == 0:
                 batch_picture(batch, cfg.s, picture)
             x = torch.from_numpy(batch.images).to(device, memory_format=torch.channels_last)

@@ -109,8 +109,8 @@ class View:
 
 
 def sample_affine(full: FullView, N: int, rng: np.random.Generator, target_vis: float | None = None,
-                  tries: int = 30, tol: float = 0.05) -> tuple[np.ndarray, float]:
-    """A random similarity (rotation +-30 deg, zoom, shift) from full-view px to N x N input px.
+                  tries: int = 30, tol: float = 0.05, turn: float = 30.0) -> tuple[np.ndarray, float]:
+    """A random similarity (rotation +-``turn`` deg, zoom, shift) from full-view px to N x N input px.
 
     With ``target_vis`` (0.3..1), draws until the visible fraction is within ``tol`` of it
     (``tries`` draws at most; then the closest).
@@ -129,7 +129,7 @@ def sample_affine(full: FullView, N: int, rng: np.random.Generator, target_vis: 
     for _ in range(tries):
         zoom = np.exp(rng.uniform(np.log(0.7), np.log(4.0)))
         scale = zoom * 0.8 * N / extent
-        angle = rng.uniform(-30, 30)
+        angle = rng.uniform(-turn, turn)
         shift = rng.uniform(-0.5, 0.5, 2) * extent * min(zoom, 2.0) * 0.5
         A = cv2.getRotationMatrix2D((float(c[0] + shift[0]), float(c[1] + shift[1])), angle, scale)
         A[:, 2] += (N - 1) / 2 - (c + shift)
@@ -165,7 +165,8 @@ def compose(full: FullView, A: np.ndarray, N: int, rng: np.random.Generator, poo
 
 def make_view(full_views: list[FullView], index: int, N: int, rng: np.random.Generator, pool: str,
               target_vis: float | None = None, jitter: bool = True, tries: int = 30, tol: float = 0.05,
-              look: LookConfig | None = None, perspective: float = 0.0, rotate: float = 0.0) -> View:
+              look: LookConfig | None = None, perspective: float = 0.0, rotate: float = 0.0,
+              turn: float = 30.0) -> View:
     """A sample of full view ``index``; with ``rotate`` > 0 (degrees) first seen by its camera turned
     about its centre (``random_rotation``: exact for any object), with ``perspective`` > 0 then its
     plane warped by ``random_perspective`` (planar objects only: the labels stay exact on the plane)."""
@@ -180,7 +181,7 @@ def make_view(full_views: list[FullView], index: int, N: int, rng: np.random.Gen
         Q = random_perspective(full.keypoints, rng, perspective)
         full = replace(full, keypoints=apply_homography(Q, full.keypoints))
         P = Q if P is None else Q @ P
-    A, vis = sample_affine(full, N, rng, target_vis, tries, tol)
+    A, vis = sample_affine(full, N, rng, target_vis, tries, tol, turn)
     kp = apply_affine(A, full.keypoints)
     H = A if P is None else np.vstack([A, [0.0, 0.0, 1.0]]) @ P
     return View(compose(full, H, N, rng, pool, jitter, look), kp, in_image(kp, N, N), vis, H, index)
