@@ -201,6 +201,10 @@ chessboard-leave-out photos calib:
     for k in 0 1 2; do {{bin}}oovpipe train chessboard --s 0.5 --arch effnet-lite0 --data runs/chess/fold$k/labels-train.json --val-data runs/chess/fold$k/labels-test.json --camera-look --threads 1 --perspective 0.3 --steps 2000 --lr 5e-4 --val-every 500 --init-from checkpoints/chess/fold$k/s0.5_persp_c.pt --out checkpoints/chess/fold$k/s0.5_persp_d.pt; {{bin}}oovpipe export checkpoints/chess/fold$k/s0.5_persp_d.pt runs/chess/fold$k/s0.5_persp_d.onnx --recipe chessboard-leave-out; {{bin}}oovpipe compare s0.5 runs/chess/fold$k/s0.5_persp_c.onnx runs/chess/fold$k/s0.5_persp_d.onnx --object chessboard --photos runs/chess/fold$k/labels-test.json --calib {{calib}} --views 350 --threads 1 --out runs/compare-chess-fold$k-persp-d; done
     # the four runs fixed as the recipe, once on a fold whose test photos (01 08 11) no fold had tested
     OOVPIPE_FOURTH=1 OOVPIPE_THREADS=1 bash scripts/chess_fold.sh {{photos}} {{calib}} 11 persp --perspective 0.3
+    # then, after seeing it (not blind): 1000 steps more with the samples turned by up to 90 deg
+    {{bin}}oovpipe train chessboard --s 0.5 --arch effnet-lite0 --data runs/chess/fold11/labels-train.json --val-data runs/chess/fold11/labels-test.json --camera-look --threads 2 --perspective 0.3 --turn 90 --steps 1000 --lr 5e-4 --val-every 500 --init-from checkpoints/chess/fold11/s0.5_persp_d.pt --out checkpoints/chess/fold11/s0.5_persp_turn.pt
+    {{bin}}oovpipe export checkpoints/chess/fold11/s0.5_persp_turn.pt runs/chess/fold11/s0.5_persp_turn.onnx --recipe chessboard-leave-out
+    {{bin}}oovpipe compare s0.5 runs/chess/fold11/s0.5_persp_d.onnx runs/chess/fold11/s0.5_persp_turn.onnx --object chessboard --photos runs/chess/fold11/labels-test.json --calib {{calib}} --views 350 --threads 2 --out runs/compare-chess-fold11-turn
 
 # Issue 29 item 8 from the networks' peaks alone: each row's pose looked at again, keypoint by
 # keypoint, in close-ups by the chessboard's s1 (pose/closer.py), its settings chosen on the renders
