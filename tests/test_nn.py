@@ -291,7 +291,8 @@ def test_samples_turn_in_the_image_by_up_to_turn_degrees():
         rng = np.random.default_rng(0)
         return np.abs([np.degrees(np.arctan2(A[1, 0], A[0, 0])) for A, _ in (sample_affine(full, 128, rng, **kw)
                                                                                for _ in range(200))])
-    assert angles().max() <= 30.0 + 1e-9 and angles().max() > 25
+    default = angles()
+    assert default.max() <= 30.0 + 1e-9 and default.max() > 25
     wide = angles(turn=90.0)
     assert wide.max() <= 90.0 + 1e-9 and (wide > 45).mean() > 0.3
 

@@ -74,7 +74,7 @@ def coco_full_views(obj: ObjectModel, coco_json: Path, calib: str | None = None)
     photos' calibration ``calib``, each is undistorted as the tracker's frames are and its full view
     carries its pinhole K (for ``make_view``'s rotations)."""
     views = []
-    und = None
+    und = und_mask = None   # the calibration's undistorter and its undistorted all-255 mask, made once
     for path, kp in coco_annotations(coco_json, obj):
         if (kp[:, 2] == 0).any():
             continue  # not every point labelled: not a full view
@@ -83,16 +83,15 @@ def coco_full_views(obj: ObjectModel, coco_json: Path, calib: str | None = None)
             raise UserError(f"{path}: cannot read image listed in {coco_json}; put it there or fix its file_name")
         h, w = bgr.shape[:2]
         mask = np.full((h, w), 255, np.uint8)
-        K = None
         if calib:
             und = und or Undistorter(load_calibration(calib, (w, h)))
             if (w, h) != (und.raw.width, und.raw.height):
                 raise UserError(f"{path}: {w} x {h} px, but {calib} is a {und.raw.width} x {und.raw.height} "
                                 "camera; give the calibration these photos were taken with")
-            bgr, mask, kp = und(bgr), und(mask), np.column_stack([und.points(kp[:, :2]), kp[:, 2]])
+            und_mask = und(mask) if und_mask is None else und_mask
+            bgr, mask, kp = und(bgr), und_mask, np.column_stack([und.points(kp[:, :2]), kp[:, 2]])
         A = full_view_affine(kp[:, :2], h, w)
-        if und is not None:
-            K = np.vstack([A, [0.0, 0.0, 1.0]]) @ und.camera.K
+        K = None if und is None else np.vstack([A, [0.0, 0.0, 1.0]]) @ und.camera.K
         rgb = cv2.warpAffine(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), A, (FULL_SIZE, FULL_SIZE))
         alpha = cv2.warpAffine(mask, A, (FULL_SIZE, FULL_SIZE))
         views.append(FullView(rgb, alpha, kp[:, :2] @ A[:, :2].T + A[:, 2], None, K=K))

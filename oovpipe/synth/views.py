@@ -203,7 +203,8 @@ def random_rotation(K: np.ndarray, kp: np.ndarray, rng: np.random.Generator, max
     random axis: the same scene from the same point, so the labels stay exact for any object (no new
     face, but the object's perspective off the optical axis). Halved until every keypoint's ray stays
     within 70 deg of the turned axis."""
-    rays = np.column_stack([kp, np.ones(len(kp))]) @ np.linalg.inv(K).T
+    K_inv = np.linalg.inv(K)
+    rays = np.column_stack([kp, np.ones(len(kp))]) @ K_inv.T
     rays /= np.linalg.norm(rays, axis=1, keepdims=True)
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
@@ -215,7 +216,7 @@ def random_rotation(K: np.ndarray, kp: np.ndarray, rng: np.random.Generator, max
         angle /= 2
     else:
         R = np.eye(3)
-    return K @ R @ np.linalg.inv(K)
+    return K @ R @ K_inv
 
 
 def apply_homography(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
