@@ -207,6 +207,8 @@ chessboard-leave-out photos calib:
     {{bin}}oovpipe compare s0.5 runs/chess/fold11/s0.5_persp_d.onnx runs/chess/fold11/s0.5_persp_turn.onnx --object chessboard --photos runs/chess/fold11/labels-test.json --calib {{calib}} --views 350 --threads 2 --out runs/compare-chess-fold11-turn
     # the four runs with --turn 90 from the start, fixed before any figure, on a fold testing photos 03 06 13 (never tested)
     OOVPIPE_FOURTH=1 OOVPIPE_THREADS=2 bash scripts/chess_fold.sh {{photos}} {{calib}} 216 turn --perspective 0.3 --turn 90
+    # and on the first seed after it whose test photos hold photo10, the one photo no fold had tested (01 08 10)
+    OOVPIPE_FOURTH=1 OOVPIPE_THREADS=2 bash scripts/chess_fold.sh {{photos}} {{calib}} 217 turn --perspective 0.3 --turn 90
 
 # Issue 29 item 8 from the networks' peaks alone: each row's pose looked at again, keypoint by
 # keypoint, in close-ups by the chessboard's s1 (pose/closer.py), its settings chosen on the renders
