@@ -12,12 +12,17 @@ from typing import NamedTuple
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from oovpipe.objects import load_object
 from oovpipe.synth.sequence import synthesize
 
 ROOT = Path(__file__).resolve().parents[1]
 REQUIRE_TORCH = os.environ.get("OOVPIPE_REQUIRE_TORCH", "") not in ("", "0")
+
+# no per-example deadline: a test's verdict never rests on a timing (a loaded machine runs an example slowly)
+settings.register_profile("oovpipe", deadline=None)
+settings.load_profile("oovpipe")
 _torch_skips: list[str] = []
 
 
