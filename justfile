@@ -209,6 +209,10 @@ chessboard-leave-out photos calib:
     OOVPIPE_FOURTH=1 OOVPIPE_THREADS=2 bash scripts/chess_fold.sh {{photos}} {{calib}} 216 turn --perspective 0.3 --turn 90
     # and on the first seed after it whose test photos hold photo10, the one photo no fold had tested (01 08 10)
     OOVPIPE_FOURTH=1 OOVPIPE_THREADS=2 bash scripts/chess_fold.sh {{photos}} {{calib}} 217 turn --perspective 0.3 --turn 90
+    # then, after seeing it (not blind): a fifth run, 2000 steps more, to see whether the length still pays
+    {{bin}}oovpipe train chessboard --s 0.5 --arch effnet-lite0 --data runs/chess/fold217/labels-train.json --val-data runs/chess/fold217/labels-test.json --camera-look --threads 2 --perspective 0.3 --turn 90 --steps 2000 --lr 5e-4 --val-every 500 --init-from checkpoints/chess/fold217/s0.5_turn_d.pt --out checkpoints/chess/fold217/s0.5_turn_e.pt
+    {{bin}}oovpipe export checkpoints/chess/fold217/s0.5_turn_e.pt runs/chess/fold217/s0.5_turn_e.onnx --recipe chessboard-leave-out
+    {{bin}}oovpipe compare s0.5 runs/chess/fold217/s0.5_turn_d.onnx runs/chess/fold217/s0.5_turn_e.onnx --object chessboard --photos runs/chess/fold217/labels-test.json --calib {{calib}} --views 350 --threads 2 --out runs/compare-chess-fold217-turn-e
 
 # Issue 29 item 8 from the networks' peaks alone: each row's pose looked at again, keypoint by
 # keypoint, in close-ups by the chessboard's s1 (pose/closer.py), its settings chosen on the renders
