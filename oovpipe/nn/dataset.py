@@ -26,7 +26,17 @@ from oovpipe.objects import ObjectModel
 from oovpipe.objects.textures import texture_density, texture_stack
 from oovpipe.pose.symmetry import canonical
 from oovpipe.synth.camera_look import LookConfig
-from oovpipe.synth.views import CLOSE_DISTANCE, FULL_SIZE, FullView, View, full_view_camera, gaussian_heatmaps, make_view, render_full_views
+from oovpipe.synth.views import (
+    CLOSE_DISTANCE,
+    FULL_SIZE,
+    TURN_DEG,
+    FullView,
+    View,
+    full_view_camera,
+    gaussian_heatmaps,
+    make_view,
+    render_full_views,
+)
 
 CACHE_DIR = Path("runs/cache")
 
@@ -142,7 +152,7 @@ def _canonical_view(v: View, symmetry: tuple[int, ...]) -> View:
 def make_batch(full_views: list[FullView], indices: np.ndarray, rng: np.random.Generator, s: float, N: int,
                M: int, sigma: float, pool: str = "train", jitter: bool = True, look: LookConfig | None = None,
                symmetry: tuple[int, ...] | None = None, visible: tuple[float, float] = (0.25, 1.0),
-               perspective: float = 0.0, rotate: float = 0.0, turn: float = 30.0) -> Batch:
+               perspective: float = 0.0, rotate: float = 0.0, turn: float = TURN_DEG) -> Batch:
     """``symmetry``: the object's; labels then follow ``pose.symmetry.canonical``; each view's share
     of keypoints in view is drawn evenly from ``visible``; ``perspective``, ``rotate``, ``turn``: see ``make_view``."""
     views = [make_view(full_views, int(i), N, rng, pool, target_vis=rng.uniform(*visible), jitter=jitter, look=look,

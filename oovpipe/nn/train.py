@@ -27,7 +27,7 @@ from oovpipe.nn.renet import ReNetHeatmaps
 from oovpipe.objects import ObjectModel, load_object
 from oovpipe.pose.solvers import is_planar
 from oovpipe.synth.camera_look import LookConfig
-from oovpipe.synth.views import CLOSE_DISTANCE
+from oovpipe.synth.views import CLOSE_DISTANCE, TURN_DEG
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,7 @@ class TrainConfig:
     perspective: float = 0.0         # planar objects: random perspective warps of each sample (synth.views)
     rotate: float = 0.0              # the camera turned about its centre by up to this (deg) per sample
     calib: str | None = None         # the photos' calibration: undistorts them, and K for ``rotate``
-    turn: float = 30.0               # each sample turned in the image by up to this (deg)
+    turn: float = TURN_DEG           # each sample turned in the image by up to this (deg)
 
 
 def planar_object(obj: ObjectModel) -> bool:

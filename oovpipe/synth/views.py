@@ -54,6 +54,7 @@ def random_viewpoint(obj: ObjectModel, rng: np.random.Generator, camera: Camera)
 
 
 CLOSE_DISTANCE = (0.45, 1.0)   # object diameters between a close-up camera and the point it looks at
+TURN_DEG = 30.0                # a sample's largest turn in the image by default (train --turn)
 
 
 def close_viewpoint(obj: ObjectModel, rng: np.random.Generator, distance: tuple[float, float] = CLOSE_DISTANCE) -> Pose:
@@ -109,7 +110,7 @@ class View:
 
 
 def sample_affine(full: FullView, N: int, rng: np.random.Generator, target_vis: float | None = None,
-                  tries: int = 30, tol: float = 0.05, turn: float = 30.0) -> tuple[np.ndarray, float]:
+                  tries: int = 30, tol: float = 0.05, turn: float = TURN_DEG) -> tuple[np.ndarray, float]:
     """A random similarity (rotation +-``turn`` deg, zoom, shift) from full-view px to N x N input px.
 
     With ``target_vis`` (0.3..1), draws until the visible fraction is within ``tol`` of it
@@ -166,7 +167,7 @@ def compose(full: FullView, A: np.ndarray, N: int, rng: np.random.Generator, poo
 def make_view(full_views: list[FullView], index: int, N: int, rng: np.random.Generator, pool: str,
               target_vis: float | None = None, jitter: bool = True, tries: int = 30, tol: float = 0.05,
               look: LookConfig | None = None, perspective: float = 0.0, rotate: float = 0.0,
-              turn: float = 30.0) -> View:
+              turn: float = TURN_DEG) -> View:
     """A sample of full view ``index``; with ``rotate`` > 0 (degrees) first seen by its camera turned
     about its centre (``random_rotation``: exact for any object), with ``perspective`` > 0 then its
     plane warped by ``random_perspective`` (planar objects only: the labels stay exact on the plane)."""
