@@ -3,7 +3,8 @@
 # The photos split 10 / 3 by `oovpipe label --split 0.8 --seed SEED`; an effnet-lite0 s0.5 trained on
 # the 10 in three runs (1000 steps at lr 1e-3, then 1500 and 2000 at 5e-4), each measured on the 3.
 # With TAG, ARGS go to every training run and the files are named by TAG (e.g. persp --perspective 0.3).
-# OOVPIPE_FOURTH=1 adds a fourth run (2000 steps more at 5e-4) and measures it beside the others.
+# OOVPIPE_FOURTH=1 adds a fourth run (2000 steps more at 5e-4) and measures it beside the others;
+# OOVPIPE_FIFTH=1 a fifth after it (2000 more again).
 set -euo pipefail
 photos=$1; calib=$2; seed=$3; tag=${4:-}; extra=("${@:5}")
 bin=${OOVPIPE_BIN:-.venv/bin/}
@@ -19,6 +20,10 @@ runs=(a b c)
 if [ "${OOVPIPE_FOURTH:-0}" = 1 ]; then
     "${bin}oovpipe" train chessboard --s 0.5 --arch effnet-lite0 "${A[@]}" --steps 2000 --lr 5e-4 --val-every 500 --init-from "$C/${n}_c.pt" --out "$C/${n}_d.pt"
     runs+=(d)
+fi
+if [ "${OOVPIPE_FIFTH:-0}" = 1 ]; then
+    "${bin}oovpipe" train chessboard --s 0.5 --arch effnet-lite0 "${A[@]}" --steps 2000 --lr 5e-4 --val-every 500 --init-from "$C/${n}_d.pt" --out "$C/${n}_e.pt"
+    runs+=(e)
 fi
 nets=()
 for k in "${runs[@]}"; do "${bin}oovpipe" export "$C/${n}_$k.pt" "$F/${n}_$k.onnx" --recipe chessboard-leave-out; nets+=("$F/${n}_$k.onnx"); done
