@@ -21,6 +21,23 @@ def test_help_has_examples(cmd):
     assert "Example" in r.output
 
 
+def test_help_keeps_every_bracketed_word():
+    """An option's help that names a TOML table ([tracking]) or an extra (oovpipe[ray]) shows it:
+    rich markup would take an unescaped [word] for a style and drop it."""
+    import re
+
+    import typer
+
+    group = typer.main.get_command(app)
+    for name, cmd in group.commands.items():
+        words = {w for p in cmd.params for w in re.findall(r"\\?\[[a-z_]+\]", p.help or "")}
+        if not words:
+            continue
+        out = " ".join(runner.invoke(app, [name, "--help"], env={"COLUMNS": "400"}).output.split())
+        for w in words:
+            assert w.lstrip("\\") in out, f"oovpipe {name} --help lost {w}"
+
+
 def test_synth_inspect_replay(tmp_path):
     rec = tmp_path / "s.mcap"
     r = runner.invoke(app, ["synth", "screen", "--out", str(rec), "--frames", "6", "--width", "160", "--height", "120"])

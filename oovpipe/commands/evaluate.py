@@ -105,8 +105,8 @@ def compare(
     calib: Annotated[Path | None, typer.Option(help="With --photos: the calibration of their camera.")] = None,
     polish: Annotated[bool, typer.Option(help="Also a row per model with each pose polished in the view: on a "
                                               "chessboard target's corners (MODEL+corners), or on the image's edges "
-                                              "for an object with [tracking] edges (MODEL+edges), and on its "
-                                              "pictures with [tracking] pictures (MODEL+edges+pictures).")] = False,
+                                              "for an object with \\[tracking] edges (MODEL+edges), and on its "
+                                              "pictures with \\[tracking] pictures (MODEL+edges+pictures).")] = False,
     closer: Annotated[str | None, typer.Option(metavar="MODEL", help="Also a row NAME+closer per model NAME: its "
                                                                     "poses solved again on this in-view model's (e.g. "
                                                                     "s1) close-ups of each keypoint they put in view, "

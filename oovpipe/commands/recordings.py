@@ -201,7 +201,7 @@ def record(
                                                      "of 8 or 16 bits), in name order.")] = None,
     object: Annotated[str | None, typer.Option(help="Object in view, stored in the metadata.")] = None,
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many frames.")] = None,
-    ground_truth: Annotated[bool, typer.Option(help="With an --object whose [target] labels itself (chessboard): "
+    ground_truth: Annotated[bool, typer.Option(help="With an --object whose \\[target] labels itself (chessboard): "
                                                     "write each frame's pose from the target's corners where found.")] = False,
     poses: Annotated[Path | None, typer.Option(help="Reference poses onto /object/pose: one a line, KEY tx ty tz qx qy qz "
                                                     "qw (T_cam_obj, metres, quaternion xyzw); frames without one carry "
@@ -327,7 +327,7 @@ def label(
                                                        "chessboard); or give --from-poses.")] = None,
     calib: Annotated[Path | None, typer.Option(help="Calibration of the camera that took the photos (OpenCV or ROS "
                                                     "YAML, ViSP XML).")] = None,
-    object: Annotated[str | None, typer.Option(help="Object: with a [target] for photos (default chessboard); for "
+    object: Annotated[str | None, typer.Option(help="Object: with a \\[target] for photos (default chessboard); for "
                                                     "--from-poses the recording's.")] = None,
     from_poses: Annotated[Path | None, typer.Option(help="Label a recording's frames by their poses (/object/pose, "
                                                          "e.g. from 'record --poses'): each frame written as a PNG "

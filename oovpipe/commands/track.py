@@ -27,7 +27,7 @@ def track(
                                              "object's s1 while enough keypoints are in view and beside it in the "
                                              "close-ups, and the particle filter; s0.5-alone: s0.5 only; oracle: "
                                              "perfect heatmaps at s0.5). Settings come from the defaults, then the "
-                                             "object's [tracking], then the preset, then --set and the flags.")] = "default",
+                                             "object's \\[tracking], then the preset, then --set and the flags.")] = "default",
     set_: Annotated[list[str] | None, typer.Option("--set", help="Any setting, NAME=VALUE (repeatable): the run's, "
                                                                  "the switching's or the pose stage's fields, nested ones "
                                                                  "dotted, e.g. --set particles=500, --set polish.iterations=5, "
@@ -57,7 +57,7 @@ def track(
                               "maps alone)."), show_default=False)] = None,
     corners: Annotated[bool | None, typer.Option(
         help=_alias("corners", "Particle filter: polish each estimate on a chessboard target's corners in the frame "
-                               "(default: for an object with a [target])."), show_default=False)] = None,
+                               "(default: for an object with a \\[target])."), show_default=False)] = None,
     heatmaps: Annotated[bool, typer.Option(help="Log heatmaps to Rerun (--no-heatmaps: faster, smaller).")] = True,
     log: Annotated[bool, typer.Option(help="Log to Rerun at all (--no-log for timing).")] = True,
     init: Annotated[str | None, typer.Option(help=_alias("init", "Initial pose: pnp (from the first frame's "
@@ -81,7 +81,7 @@ def track(
                             "(the fixed centre square) [default: object]."))] = None,
     in_view_points: Annotated[int | None, typer.Option(
         min=1, help=_alias("in_view_points", "Keypoints in the frame that switch to the in-view model alone "
-                                             "(default: the object's [tracking] in_view_points, or 4)."))] = None,
+                                             "(default: the object's \\[tracking] in_view_points, or 4)."))] = None,
     close_up_weight: Annotated[float | None, typer.Option(
         min=0.0, help=_alias("close_up_weight", "Particle tracker, close-ups (fewer than in_view_points keypoints "
                                                 "in the frame): both models run, and the in-view model's heatmap "
@@ -90,7 +90,7 @@ def track(
     hand_over: Annotated[int | None, typer.Option(
         min=0, help=_alias("hand_over", "From in_view_points keypoints in the frame, for this many counts more the "
                                         "main model's heatmaps still weigh beside the in-view model's (default: the "
-                                        "object's [tracking] hand_over, or 0)."))] = None,
+                                        "object's \\[tracking] hand_over, or 0)."))] = None,
     overlap: Annotated[bool | None, typer.Option(help=_alias("overlap", "Read the next frame and run its networks, "
                                                                         "and log to Rerun, in threads beside the pose "
                                                                         "stage (the next frame's square then comes from "
@@ -102,7 +102,7 @@ def track(
     workers: Annotated[int | None, typer.Option(help="A fleet's recordings in this many local processes, each with "
                                                      "its own networks and cores / N ONNX Runtime threads [default: "
                                                      "one after another in this process].")] = None,
-    ray: Annotated[bool, typer.Option("--ray", help="A fleet's recordings on Ray actors (pip install 'oovpipe[ray]'): "
+    ray: Annotated[bool, typer.Option("--ray", help="A fleet's recordings on Ray actors (pip install 'oovpipe\\[ray]'): "
                                                    "a new local Ray, or the cluster at --ray-address.")] = False,
     ray_address: Annotated[str | None, typer.Option(help="With --ray: the cluster's address (HOST:PORT of 'ray start "
                                                          "--head', or auto: the one the environment names).")] = None,

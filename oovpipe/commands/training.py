@@ -34,7 +34,7 @@ def train(
     resume: Annotated[bool, typer.Option(help="Resume from OUT if it exists.")] = True,
     picture: Annotated[Path | None, typer.Option(help="Write a PNG of the first batch (image beside heatmaps).")] = None,
     init_from: Annotated[Path | None, typer.Option(help="Start from these weights where shapes fit (a .pt, or a ReNet .onnx).")] = None,
-    full_circle: Annotated[bool, typer.Option(help="Views from all azimuths, not only the object's [views] envelope.")] = False,
+    full_circle: Annotated[bool, typer.Option(help="Views from all azimuths, not only the object's \\[views] envelope.")] = False,
     close_fraction: Annotated[float, typer.Option(min=0.0, max=1.0, help="Share of views rendered from close range.")] = 0.0,
     close_distance: Annotated[tuple[float, float], typer.Option(help="Close views: NEAR FAR distance, diameters.")] = (0.45, 1.0),
     visible: Annotated[tuple[float, float], typer.Option(help="Training crops: LO HI, the share of the keypoints in "
