@@ -112,6 +112,16 @@ def test_heatmaps_mapping_and_sampling():
     assert np.allclose(peaks, [[100, 100], [500, 400]], atol=1.0)
 
 
+def test_gaussian_labels_are_the_gaussian_of_the_distance_and_empty_off_the_canvas():
+    pts = np.array([[20.3, 40.7], [63.2, 0.2], [70.0, 10.0], [-0.6, 30.0]])   # canvas: pixel centres 0..63
+    maps = gaussian_heatmaps(pts, 64, 3.0)
+    yy, xx = np.mgrid[0:64, 0:64]
+    for i in range(2):
+        want = np.exp(-((xx - pts[i, 0]) ** 2 + (yy - pts[i, 1]) ** 2) / (2 * 3.0**2))
+        assert np.abs(maps[i] - want).max() < 1e-5
+    assert maps.dtype == np.float32 and not maps[2].any() and not maps[3].any()
+
+
 def test_subpixel_peaks():
     pts = np.array([[20.3, 40.7], [5.5, 60.2], [33.25, 12.6]])
     p, v = find_peaks(gaussian_heatmaps(pts, 64, 3.0))

@@ -229,9 +229,10 @@ def gaussian_heatmaps(points_hm: np.ndarray, M: int, sigma: float) -> np.ndarray
     """[n x 2] heatmap px -> [n x M x M] float32 Gaussians (peak 1); a point whose centre is off
     the M x M canvas gets an empty map."""
     g = np.arange(M, dtype=np.float32)
-    dx = (g[None, :] - points_hm[:, 0:1].astype(np.float32)) ** 2           # [n x M]
-    dy = (g[None, :] - points_hm[:, 1:2].astype(np.float32)) ** 2
-    maps = np.exp(-(dy[:, :, None] + dx[:, None, :]) / (2 * sigma**2))
+    k = np.float32(-1 / (2 * sigma**2))
+    ex = np.exp(k * (g[None, :] - points_hm[:, 0:1].astype(np.float32)) ** 2)   # [n x M]
+    ey = np.exp(k * (g[None, :] - points_hm[:, 1:2].astype(np.float32)) ** 2)
+    maps = ey[:, :, None] * ex[:, None, :]     # separable: 2 n M exponentials, not n M^2
     on = in_image(points_hm, M, M)
     maps[~on] = 0
     return maps.astype(np.float32)
