@@ -66,6 +66,39 @@ def test_twin_mixed_maps_give_the_pose_and_the_image_the_twin(board, turn):
     assert pose_error(back, pose, CAM, board.keypoints).rot_deg < 2
 
 
+def test_many_pairs_find_the_pose_from_the_surest_pairs_ways_alone():
+    """The board with every inner corner a keypoint (27 pairs, 2^26 labellings): a third of the
+    pairs drawn at their twins' places; the pose comes from the surest pairs' ways, the others
+    labelled by it, in a bounded number of solves."""
+    from conftest import ROOT
+
+    from oovpipe.pose.solvers import solve_pnp_ransac
+    from oovpipe.pose.symmetry import EXHAUSTIVE_WAYS, pose_from_pairs
+
+    board = load_object(ROOT / "recipes" / "chessboard_corners.toml")
+    pose = board_pose(100)
+    heat = OracleHeatmapper(board)(Frame(0, 0, np.zeros((512, 640, 3), np.uint8), CAM, pose))
+    maps = heat.maps.copy()
+    for i in range(0, 27, 3):
+        j = board.symmetry[i]
+        maps[i], maps[j] = heat.maps[j], heat.maps[i]
+    mixed = symmetrized(Heatmaps(maps, heat.s, heat.N, heat.A), board)
+    calls = []
+
+    def solve(p3, p2):
+        calls.append(len(p3))
+        found = solve_pnp_ransac(p3, p2, CAM.K, 4.0, front=board.keypoints)
+        return None if found is None else found[0]
+
+    found = pose_from_pairs(mixed, CAM, board, 0.3, solve)
+    assert found is not None and len(calls) <= 2 * EXHAUSTIVE_WAYS
+    if pose_error(found, pose, CAM, board.keypoints).rot_deg > 90:
+        found = twin(found, board)
+    e = pose_error(found, pose, CAM, board.keypoints)
+    assert e.rot_deg < 1 and e.trans_pct < 1
+    assert max(calls) == 54                  # the last solves had every corner
+
+
 def test_symmetric_names_must_pair_both_ways(tmp_path):
     (tmp_path / "x.toml").write_text('name = "x"\n[keypoints]\nnames = ["a", "b", "c"]\n'
                                      'points = [[0, 0, 0], [1, 0, 0], [0, 1, 0]]\nsymmetric = ["b", "c", "a"]\n'

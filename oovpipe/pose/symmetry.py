@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from oovpipe.geometry import Camera, Pose, rotation_deg
+from oovpipe.geometry import Camera, Pose, project, rotation_deg
 from oovpipe.heatmaps.base import Heatmaps
 from oovpipe.heatmaps.peaks import find_peaks
 from oovpipe.objects import ObjectModel
@@ -75,10 +75,15 @@ def _two_peaks(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack([p1, p2]), np.concatenate([v1, v2])
 
 
+EXHAUSTIVE_WAYS = 16   # up to this many labellings every one is tried; beyond, the surest pairs' ways only
+
+
 def pose_from_pairs(heat: Heatmaps, camera: Camera, obj: ObjectModel, min_confidence: float, solve) -> Pose | None:
     """The pose (up to the symmetry) from symmetrized maps: a pair's two peaks belong to its two
-    keypoints one way or the other; of every way for every pair, the pose (``solve(pts3, pts2)``)
-    whose projections the maps hold best."""
+    keypoints one way or the other; of the ways tried, the pose (``solve(pts3, pts2)``) whose
+    projections the maps hold best. With few pairs every way of every pair is tried; with many
+    (2^pairs past ``EXHAUSTIVE_WAYS``) every way of the surest pairs, each pose then labelling the
+    other pairs by its own projections and solved again on all of them."""
     perm = obj.symmetry
     n = len(perm)
     pairs = [(i, perm[i]) for i in range(n) if perm[i] > i]
@@ -88,31 +93,49 @@ def pose_from_pairs(heat: Heatmaps, camera: Camera, obj: ObjectModel, min_confid
         p, v = _two_peaks(heat.maps[i])
         peaks[(i, j)] = (heat.to_frame(p), v)
     single_p, single_v = heat.peaks()
-    best, best_score = None, -np.inf
     # every pair swapped gives the twin of the unswapped fit, which the maps hold alike: where the
     # symmetry is a rigid motion of the keypoints, the first pair is tried one way only
-    choices = [(0,) if is_rigid(obj) else (0, 1)] + [(0, 1)] * (len(pairs) - 1) if pairs else []
-    for ways in itertools.product(*choices):
-        pts3, pts2 = [], []
-        for i in singles:
-            if single_v[i] >= min_confidence:
-                pts3.append(obj.keypoints[i])
-                pts2.append(single_p[i])
-        for (i, j), w in zip(pairs, ways):
+    rigid = is_rigid(obj)
+    k = len(pairs)
+    while k > 0 and 2 ** (k - rigid) > EXHAUSTIVE_WAYS:
+        k -= 1
+    if k < len(pairs):   # the surest pairs (their weaker peak the strongest) decide the ways
+        pairs = sorted(pairs, key=lambda ij: -peaks[ij][1].min())
+    sure, rest = pairs[:k], pairs[k:]
+
+    def points(labelled):
+        pts3 = [obj.keypoints[i] for i in singles if single_v[i] >= min_confidence]
+        pts2 = [single_p[i] for i in singles if single_v[i] >= min_confidence]
+        for (i, j), w in labelled:
             p, v = peaks[(i, j)]
-            for k, point in ((0, i if w == 0 else j), (1, j if w == 0 else i)):
-                if v[k] >= min_confidence:
+            for q, point in ((0, i if w == 0 else j), (1, j if w == 0 else i)):
+                if v[q] >= min_confidence:
                     pts3.append(obj.keypoints[point])
-                    pts2.append(p[k])
+                    pts2.append(p[q])
+        return np.array(pts3), np.array(pts2)
+
+    best, best_score = None, -np.inf
+    choices = [(0,) if rigid else (0, 1)] + [(0, 1)] * (len(sure) - 1) if sure else []
+    for ways in itertools.product(*choices):
+        pts3, pts2 = points(zip(sure, ways))
         if len(pts3) < 4:
             continue
-        pose = solve(np.array(pts3), np.array(pts2))
+        pose = solve(pts3, pts2)
+        if pose is not None and rest:   # the other pairs' ways by where this pose puts their keypoints
+            pose = solve(*points(list(zip(sure, ways)) + [(ij, _way(peaks[ij][0], camera, pose, obj, ij)) for ij in rest]))
         if pose is None:
             continue
         score = heat.score_at(camera, pose, obj.keypoints)
         if score > best_score:
             best, best_score = pose, score
     return best
+
+
+def _way(p: np.ndarray, camera: Camera, pose: Pose, obj: ObjectModel, ij: tuple[int, int]) -> int:
+    """0 when a pair's two peaks ``p`` [2 x 2] (frame px) lie nearer its keypoints i, j as
+    ``pose`` projects them than j, i; else 1."""
+    q = project(camera, pose, obj.keypoints[list(ij)])
+    return int(np.linalg.norm(p - q[::-1], axis=1).sum() < np.linalg.norm(p - q, axis=1).sum())
 
 
 def resolve_twin(image: np.ndarray, camera: Camera, obj: ObjectModel, pose: Pose, A: np.ndarray | None = None) -> Pose:
