@@ -214,10 +214,10 @@ chessboard-leave-out photos calib:
     {{bin}}oovpipe export checkpoints/chess/fold217/s0.5_turn_e.pt runs/chess/fold217/s0.5_turn_e.onnx --recipe chessboard-leave-out
     {{bin}}oovpipe compare s0.5 runs/chess/fold217/s0.5_turn_d.onnx runs/chess/fold217/s0.5_turn_e.onnx --object chessboard --photos runs/chess/fold217/labels-test.json --calib {{calib}} --views 350 --threads 2 --out runs/compare-chess-fold217-turn-e
     # the next seed (218: test photos 04 07 09, a set no fold had tested), fixed before any figure: the
-    # three runs (4500 steps) of the built-in board, then the board with every inner corner a keypoint
-    # (recipes/chessboard_corners.toml, 54 points, not 9), four runs, to see whether more points per view hold the pose better
+    # three runs (4500 steps) of the built-in board, then the same three of the board with every inner corner a
+    # keypoint (recipes/chessboard_corners.toml, 54 points, not 9), to see whether more points per view hold the pose better
     OOVPIPE_THREADS=2 bash scripts/chess_fold.sh {{photos}} {{calib}} 218 turn --perspective 0.3 --turn 90
-    OOVPIPE_OBJECT=recipes/chessboard_corners.toml OOVPIPE_FOURTH=1 OOVPIPE_THREADS=2 bash scripts/chess_fold.sh {{photos}} {{calib}} 218 turn --perspective 0.3 --turn 90
+    OOVPIPE_OBJECT=recipes/chessboard_corners.toml OOVPIPE_THREADS=2 bash scripts/chess_fold.sh {{photos}} {{calib}} 218 turn --perspective 0.3 --turn 90
 
 # Issue 29 item 8 from the networks' peaks alone: each row's pose looked at again, keypoint by
 # keypoint, in close-ups by the chessboard's s1 (pose/closer.py), its settings chosen on the renders
