@@ -122,7 +122,8 @@ def pose_from_pairs(heat: Heatmaps, camera: Camera, obj: ObjectModel, min_confid
             continue
         pose = solve(pts3, pts2)
         if pose is not None and rest:   # the other pairs' ways by where this pose puts their keypoints
-            pose = solve(*points(list(zip(sure, ways)) + [(ij, _way(peaks[ij][0], camera, pose, obj, ij)) for ij in rest]))
+            whole = solve(*points(list(zip(sure, ways)) + [(ij, _way(peaks[ij][0], camera, pose, obj, ij)) for ij in rest]))
+            pose = pose if whole is None else whole
         if pose is None:
             continue
         score = heat.score_at(camera, pose, obj.keypoints)
