@@ -86,7 +86,7 @@ def test_many_pairs_find_the_pose_from_the_surest_pairs_ways_alone():
     calls = []
 
     def solve(p3, p2):
-        calls.append(len(p3))
+        calls.append((p3, p2))
         found = solve_pnp_ransac(p3, p2, CAM.K, 4.0, front=board.keypoints)
         return None if found is None else found[0]
 
@@ -96,7 +96,11 @@ def test_many_pairs_find_the_pose_from_the_surest_pairs_ways_alone():
         found = twin(found, board)
     e = pose_error(found, pose, CAM, board.keypoints)
     assert e.rot_deg < 1 and e.trans_pct < 1
-    assert max(calls) == 54                  # the last solves had every corner
+    # the solves on every corner had each peak under its own corner (for the pose or its twin)
+    whole = [(p3, p2) for p3, p2 in calls if len(p3) == 54]
+    assert whole
+    for p3, p2 in whole:
+        assert min(np.abs(project(CAM, q, p3) - p2).max() for q in (pose, twin(pose, board))) < 2.0
 
 
 def test_symmetric_names_must_pair_both_ways(tmp_path):

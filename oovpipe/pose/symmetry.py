@@ -122,7 +122,8 @@ def pose_from_pairs(heat: Heatmaps, camera: Camera, obj: ObjectModel, min_confid
             continue
         pose = solve(pts3, pts2)
         if pose is not None and rest:   # the other pairs' ways by where this pose puts their keypoints
-            whole = solve(*points(list(zip(sure, ways)) + [(ij, _way(peaks[ij][0], camera, pose, obj, ij)) for ij in rest]))
+            uv = project(camera, pose, obj.keypoints)
+            whole = solve(*points(list(zip(sure, ways)) + [(ij, _way(peaks[ij][0], uv[list(ij)])) for ij in rest]))
             pose = pose if whole is None else whole
         if pose is None:
             continue
@@ -132,10 +133,9 @@ def pose_from_pairs(heat: Heatmaps, camera: Camera, obj: ObjectModel, min_confid
     return best
 
 
-def _way(p: np.ndarray, camera: Camera, pose: Pose, obj: ObjectModel, ij: tuple[int, int]) -> int:
-    """0 when a pair's two peaks ``p`` [2 x 2] (frame px) lie nearer its keypoints i, j as
-    ``pose`` projects them than j, i; else 1."""
-    q = project(camera, pose, obj.keypoints[list(ij)])
+def _way(p: np.ndarray, q: np.ndarray) -> int:
+    """0 when a pair's two peaks ``p`` [2 x 2] (frame px) lie nearer its keypoints i, j's
+    projections ``q`` [2 x 2] than j, i's; else 1."""
     return int(np.linalg.norm(p - q[::-1], axis=1).sum() < np.linalg.norm(p - q, axis=1).sum())
 
 
