@@ -96,11 +96,13 @@ def test_many_pairs_find_the_pose_from_the_surest_pairs_ways_alone():
         found = twin(found, board)
     e = pose_error(found, pose, CAM, board.keypoints)
     assert e.rot_deg < 1 and e.trans_pct < 1
-    # the solves on every corner had each peak under its own corner (for the pose or its twin)
-    whole = [(p3, p2) for p3, p2 in calls if len(p3) == 54]
-    assert whole
-    for p3, p2 in whole:
-        assert min(np.abs(project(CAM, q, p3) - p2).max() for q in (pose, twin(pose, board))) < 2.0
+    # the right ways of the surest pairs labelled the others: a solve on every corner had at least 40
+    # of the 54 peaks under their own corners, for the pose or its twin (the pairs' ways ignored,
+    # 27 at most; the rest of the 54 lie off both labellings, and the solve takes them as outliers)
+    def right(p3, p2):
+        return max((np.abs(project(CAM, q, p3) - p2).max(1) < 2.0).sum() for q in (pose, twin(pose, board)))
+
+    assert max(right(p3, p2) for p3, p2 in calls if len(p3) == 54) >= 40
 
 
 def test_symmetric_names_must_pair_both_ways(tmp_path):
