@@ -29,7 +29,9 @@ class TrackConfig:
     heatmaps at the s the models name; ``tracker``: the pose stage (``TRACKERS``) and ``stage`` its
     config; ``init``: ``pnp`` (from the first frame's heatmaps) or ``gt``; ``threads``: ONNX
     Runtime threads per network (None: 1 with ``overlap`` and logging, else 2); ``overlap``: the
-    next frame's networks (and the logging) in threads beside the pose stage."""
+    next frame's networks (and the logging) in threads beside the pose stage; ``turns``: the main
+    network's maps averaged over its input turned by that many quarter turns (1, 2 or 4; for a
+    network trained with ``--turn 90``; each costs one more run of it)."""
 
     model: str = "s0.5"
     in_view_model: str = "auto"
@@ -40,8 +42,12 @@ class TrackConfig:
     init: str = "pnp"
     threads: int | None = None
     overlap: bool = True
+    turns: int = 1
 
     def __post_init__(self):
+        from oovpipe.heatmaps.onnx import check_turns
+
+        check_turns(self.turns)
         if self.tracker not in TRACKERS:
             raise UserError(f"tracker {self.tracker!r}: choose one of {', '.join(TRACKERS)}")
         if not isinstance(self.stage, TRACKERS[self.tracker][1]):

@@ -51,7 +51,7 @@ class Tracker:
         cfg = config if config is not None else resolve(obj, preset, {**(settings or {}), **options})
         threads = cfg.threads or 2
         dirs = (Path(models),) if isinstance(models, (str, Path)) else tuple(Path(m) for m in models)
-        heatmapper = HeatmapperChoice("default", cfg.model, cfg.in_view_model, cfg.oracle, threads, dirs).build(
+        heatmapper = HeatmapperChoice("default", cfg.model, cfg.in_view_model, cfg.oracle, threads, dirs, cfg.turns).build(
             obj, cfg.switching, where, networks=networks)
         self._setup(obj, heatmapper, TRACKERS[cfg.tracker][0](cfg.stage), cfg.init, sinks)
         self.config = cfg

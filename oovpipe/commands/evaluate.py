@@ -117,6 +117,9 @@ def compare(
     workers: Annotated[int | None, typer.Option(help="Shard the views over this many local processes (each with its "
                                                      "own networks, cores / N threads); the same table as one "
                                                      "process [default: one process].")] = None,
+    turns: Annotated[int, typer.Option(help="Each model's maps averaged over this many quarter turns of each view "
+                                            "(1, 2 or 4; for a network trained with --turn 90). Its rows' poses are "
+                                            "kept apart from those without.")] = 1,
 ) -> None:
     """The paper's pose-recovery experiment: per visibility bin, median reprojection, translation
     and rotation errors, ADD@10%, 2D@5px, success (5 deg and 5%) and failures, per model;
@@ -133,9 +136,11 @@ def compare(
 
     from oovpipe.evaluate.compare import CompareConfig
     from oovpipe.evaluate.compare import compare as run_compare
+    from oovpipe.heatmaps.onnx import check_turns
     from oovpipe.workers import check_workers
 
     check_workers(workers)
+    check_turns(turns)
     if object is None and photos is not None and photos.suffix.lower() == ".mcap":
         from oovpipe.io.mcap_source import McapSource
 
@@ -144,7 +149,8 @@ def compare(
     out = out or Path("runs") / f"compare-{object}-{tracker.value}{'-photos' if photos else ''}"
     cfg = CompareConfig(models=tuple(model_names), object=object, views=views, seed=seed, tracker=tracker.value, out=out,
                         references=references, threads=threads, photos=photos, calib=calib, polish=polish,
-                        closer=closer, model_dirs=tuple(models or ()), frames=_frames(frames, photos), workers=workers)
+                        closer=closer, model_dirs=tuple(models or ()), frames=_frames(frames, photos), workers=workers,
+                        turns=turns)
     t0 = time.time()
     try:
         with progress() as bar:
@@ -162,6 +168,11 @@ def compare(
                    "goes on from them)")
         raise
     con = Console()
+
+    def shown(name: str) -> str:   # a row of maps averaged over turns says so
+        k = res["models"][name].get("turns", 1)
+        return f"{name} (turns {k})" if k > 1 else name
+
     for key, title, fmt in (("reproj_px", "median reprojection error (px)", "{:.1f}"),
                             ("trans_pct", "median translation error (% of distance)", "{:.1f}"),
                             ("rot_deg", "median rotation error (deg)", "{:.1f}"),
@@ -170,18 +181,18 @@ def compare(
                             ("success", "success rate (rotation < 5 deg and translation < 5%)", "{:.2f}"),
                             ("fail", "failure rate (no pose or rotation error > 30 deg)", "{:.2f}")):
         t = Table(title=title)
-        t.add_column("model", no_wrap=True, min_width=max(map(len, res["models"])))
+        t.add_column("model", no_wrap=True, min_width=max(map(len, map(shown, res["models"]))))
         t.add_column("steps", justify="right")   # the training budget behind the row (all runs)
         for b in res["bins"]:
             t.add_column(b, justify="right")
         for name, m in res["models"].items():
-            t.add_row(name, m.get("steps", "-"), *(fmt.format(r[key]) for r in m["rows"]))
+            t.add_row(shown(name), m.get("steps", "-"), *(fmt.format(r[key]) for r in m["rows"]))
         con.print(t)
     t = Table(title="ms per view")
     for c in ("model", "network", "pose stage"):
         t.add_column(c, justify="right")
     for name, m in res["models"].items():
-        t.add_row(name, f"{m['ms_per_view_network']:.1f}", f"{m['ms_per_view_stage']:.1f}")
+        t.add_row(shown(name), f"{m['ms_per_view_network']:.1f}", f"{m['ms_per_view_stage']:.1f}")
     con.print(t)
     con.print(f"{len(res['models'])} rows x {res['views']} views in {time.time() - t0:.0f} s; wrote {out / 'results.json'} and "
               f"{out / 'plot.png'}")

@@ -52,6 +52,7 @@ class CompareConfig:
     frames: tuple[int, ...] | None = None   # with a recording as ``photos``: only these frames (None: each with a pose)
     closer: str | None = None        # also each model after a closer look by this in-view model (``pose/closer.py``)
     workers: int | None = None       # the views sharded over this many local processes (None: this one)
+    turns: int = 1                   # each model's maps averaged over this many quarter turns of a view
 
 
 def prior_pose(obj: ObjectModel) -> Pose:
@@ -329,7 +330,7 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
     models = {}
     dirs = search_path(cfg.model_dirs)
     for name in cfg.models:
-        models[name] = single(name, obj, cfg.threads, f"--object {obj.name}", dirs)
+        models[name] = single(name, obj, cfg.threads, f"--object {obj.name}", dirs, turns=cfg.turns)
     Ns = {m.N for m in models.values()} or {128}
     if len(Ns) > 1:
         from oovpipe.errors import UserError
@@ -365,10 +366,12 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
             entries.append((CLASSIC, None, None, False))
     caches, todo = {}, []
     for name, m, s, polish in entries:
-        key = re.sub(r"[^\w.+-]", "_", f"{name}-{cfg.tracker}")   # a model path names a file too
+        turned = f"-turns{cfg.turns}" if m is not None and cfg.turns > 1 else ""
+        key = re.sub(r"[^\w.+-]", "_", f"{name}-{cfg.tracker}{turned}")   # a model path names a file too
         cache = cfg.out / f"poses-{key}.npz"
         # what the cached poses depend on: the model file, or for the references their s
-        stamp = f"s{s}" if m is None else f"{m.path.stat().st_size}-{int(m.path.stat().st_mtime)}"
+        stamp = f"s{s}" if m is None else (
+            f"{m.path.stat().st_size}-{int(m.path.stat().st_mtime)}{turned}")
         if name.endswith(CLOSER):   # the in-view model's file too
             stamp += f"-{closer.path.stat().st_size}-{int(closer.path.stat().st_mtime)}"
         caches[name] = (cache, f"{stamp}-{vpath.name}")
@@ -399,6 +402,7 @@ def compare(cfg: CompareConfig, progress=None) -> dict:
            "models": {name: {"s": scale_of[name],
                              "arch": models[_base(name)].arch if _base(name) in models else name,
                              "steps": steps_label(models[_base(name)].metadata) if _base(name) in models else "-",
+                             "turns": cfg.turns if _base(name) in models else 1,
                              "ms_per_view_network": results[name]["ms_net"],
                              "ms_per_view_stage": results[name]["ms_stage"], "rows": table[name]}
                       for name in results}}
@@ -493,7 +497,8 @@ class CompareShard:
         cfg = self.cfg
         obj = load_object(cfg.object)
         dirs = search_path(cfg.model_dirs)
-        models = {name: single(name, obj, self.threads, f"--object {obj.name}", dirs) for name in cfg.models}
+        models = {name: single(name, obj, self.threads, f"--object {obj.name}", dirs, turns=cfg.turns)
+                  for name in cfg.models}
         closer = single(cfg.closer, obj, self.threads, f"--object {obj.name}", dirs) if cfg.closer else None
         tv = ViewSet.load(self.vpath).subset(np.arange(a, b))
         N = tv.images.shape[1]

@@ -17,6 +17,14 @@ from oovpipe.objects import ObjectModel
 
 log = logging.getLogger(__name__)
 REQUIRED = ("object", "keypoint_names", "s", "N", "M", "arch")
+TURNS = (1, 2, 4)   # quarter-turned copies of an input whose maps may be averaged (``OnnxHeatmapper``)
+
+
+def check_turns(turns: int) -> int:
+    """``turns`` if it is one of ``TURNS``, else a clear error."""
+    if turns not in TURNS:
+        raise UserError(f"turns {turns}: give 1 (the input as it is), 2 (and its half turn) or 4 (every quarter turn)")
+    return turns
 
 
 def images_to_input(images: np.ndarray) -> np.ndarray:
@@ -73,9 +81,12 @@ def _checked_metadata(path: Path, meta: dict, session) -> tuple[tuple[str, ...],
 class OnnxHeatmapper:
     """:param path: an .onnx file written by ``oovpipe export``.
     :param threads: ONNX Runtime intra-op threads (0: its default).
-    :param providers: execution providers; default: CUDA if available, else CPU (logged)."""
+    :param providers: execution providers; default: CUDA if available, else CPU (logged).
+    :param turns: each input run as it is and turned by the other quarter turns of ``turns`` (1, 2
+        or 4), the maps turned back and averaged: exact for any object, since eq. 2 scales about the
+        input's centre, and worth it for a network trained on views turned that far (``train --turn 90``)."""
 
-    def __init__(self, path: str | Path, threads: int = 2, providers: list[str] | None = None):
+    def __init__(self, path: str | Path, threads: int = 2, providers: list[str] | None = None, turns: int = 1):
         import onnxruntime as ort
 
         self.path = Path(path)
@@ -106,6 +117,12 @@ class OnnxHeatmapper:
         self.input_name = self.session.get_inputs()[0].name
         b = self.session.get_inputs()[0].shape[0]
         self.fixed_batch = b if isinstance(b, int) else None   # a graph exported with a fixed batch
+        self.turns = check_turns(turns)
+        trained = meta.get("turn")
+        if turns > 1 and (trained is None or float(trained) < 90):
+            log.warning("%s: %s; its maps of turned inputs may be worse than of the input as it is", self.path,
+                        f"trained on views turned by up to {float(trained):g} deg" if trained is not None
+                        else "does not record how far its training views were turned")
 
     def check_object(self, obj: ObjectModel, where: str = "the recording") -> None:
         """A model for another object, or with other keypoints, is a clear error."""
@@ -114,8 +131,17 @@ class OnnxHeatmapper:
                             f"but {where} is {obj.name!r} with {len(obj.keypoint_names)}; pick a {obj.name} model")
 
     def run(self, inputs: np.ndarray) -> np.ndarray:
-        """[B x 3 x N x N] float32 -> [B x n x M x M] float32."""
-        return self.session.run(None, {self.input_name: np.ascontiguousarray(inputs, np.float32)})[0]
+        """[B x 3 x N x N] float32 -> [B x n x M x M] float32 (with ``turns`` > 1 the mean of the
+        turned inputs' maps, each turned back)."""
+        x = np.ascontiguousarray(inputs, np.float32)
+        if self.turns == 1:
+            return self.session.run(None, {self.input_name: x})[0]
+        out = None
+        for k in range(0, 4, 4 // self.turns):   # np.rot90 turns about the array's centre, as eq. 2 scales
+            m = self.session.run(None, {self.input_name: np.ascontiguousarray(np.rot90(x, k, axes=(2, 3)))})[0]
+            m = np.rot90(m, -k, axes=(2, 3))
+            out = m if out is None else out + m
+        return np.ascontiguousarray(out / self.turns, np.float32)
 
     def __call__(self, frame: Frame, A: np.ndarray | None = None) -> Heatmaps:
         if A is None:

@@ -125,7 +125,8 @@ PRESETS = {   # name -> (main model, in-view model or None, oracle)
 class HeatmapperChoice:
     """Which networks a run composes: the preset's, with ``model`` / ``in_view_model`` (a name, a
     path, or ``none``) / ``oracle`` overriding its parts where given; ``model_dirs`` (``--models``):
-    folders where short names resolve before ``OOVPIPE_MODELS``'s and the shipped one."""
+    folders where short names resolve before ``OOVPIPE_MODELS``'s and the shipped one; ``turns``:
+    the main network's maps averaged over that many quarter turns of its input (``OnnxHeatmapper``)."""
 
     preset: str = "default"
     model: str | None = None
@@ -133,6 +134,7 @@ class HeatmapperChoice:
     oracle: bool | None = None
     threads: int = 2
     model_dirs: tuple[Path, ...] = ()
+    turns: int = 1
 
     def resolve(self, obj: ObjectModel, models_dirs: Sequence[ModelDir | Path] | None = None) -> tuple[str, str | None, bool]:
         """(main model name, in-view model name or None, oracle). The preset's in-view s1 is dropped
@@ -167,7 +169,8 @@ class HeatmapperChoice:
 
         models_dirs = search_path(self.model_dirs) if models_dirs is None else models_dirs
         model, in_view, oracle = self.resolve(obj, models_dirs)
-        main, label = _network(model, obj, oracle, 0.5, self.threads, where if check else None, models_dirs, networks)
+        main, label = _network(model, obj, oracle, 0.5, self.threads, where if check else None, models_dirs, networks,
+                               self.turns)
         if in_view is not None and self.in_view_model in (None, "auto") and main.s >= 1:
             in_view = None   # a file given by path is s = 1 itself, whatever its name says
         second = None
@@ -184,8 +187,10 @@ class HeatmapperChoice:
 
 
 def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threads: int, where: str | None,
-             models_dirs: Sequence[ModelDir | Path], networks: dict | None = None) -> tuple[Heatmapper, str]:
-    """The network that ``model`` names (with ``oracle``, perfect heatmaps at the s it names) and its label."""
+             models_dirs: Sequence[ModelDir | Path], networks: dict | None = None,
+             turns: int = 1) -> tuple[Heatmapper, str]:
+    """The network that ``model`` names (with ``oracle``, perfect heatmaps at the s it names; ``turns``:
+    ``OnnxHeatmapper``'s) and its label."""
     from oovpipe.models import oracle_name, resolve_model, scale_in_name
 
     if oracle:
@@ -198,9 +203,9 @@ def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threa
     path = resolve_model(model, obj.name, models_dirs)
     networks = {} if networks is None else networks
     st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, threads)   # a file rewritten since is read again
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, threads, turns)   # a file rewritten since is read again
     if key not in networks:
-        networks[key] = OnnxHeatmapper(path, threads=threads)
+        networks[key] = OnnxHeatmapper(path, threads=threads, turns=turns)
     h = networks[key]
     if where is not None:
         h.check_object(obj, where)
@@ -208,7 +213,8 @@ def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threa
 
 
 def single(model: str, obj: ObjectModel, threads: int = 2, where: str = "the input",
-           models_dirs: Sequence[ModelDir | Path] | None = None, check: bool = True) -> SwitchingHeatmapper:
+           models_dirs: Sequence[ModelDir | Path] | None = None, check: bool = True,
+           turns: int = 1) -> SwitchingHeatmapper:
     """One network alone, composed as the tracker composes it (``compare`` and ``evaluate-heatmaps``)."""
-    return HeatmapperChoice(model=model, in_view_model="none", oracle=False, threads=threads).build(
+    return HeatmapperChoice(model=model, in_view_model="none", oracle=False, threads=threads, turns=turns).build(
         obj, SwitchingConfig(), where, models_dirs, check)
