@@ -362,6 +362,15 @@ train-cube-split-mix: cube-recording
     {{bin}}oovpipe train runs/split/tex/cube.toml --s 0.5 --arch effnet-lite0 --steps 1200 --lr 5e-4 {{split}} --mix-synth 0.3 --camera-look --init-from checkpoints/split/cube_effnet-lite0_s0.5.pt --out checkpoints/split/cube_effnet-lite0_s0.5_mix.pt
     mkdir -p runs/split/mix && {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s0.5_mix.pt runs/split/mix/cube_effnet-lite0_s0.5.onnx --recipe train-cube-split-mix
 
+# the split's effnet s0.5 as train-cube-split's, its views turned by up to 90 deg (for maps averaged over
+# quarter turns, `turns = 4`), then adapted as adapt-cube-split's with `turns = 4`; its rows with and
+# without `compare --turns 4` (docs/experiments.md, "the twelfth session")
+train-cube-split-turn: cube-recording
+    {{bin}}oovpipe train cube --s 0.5 --arch effnet-lite0 --steps 1600 --lr 1e-3 {{split}} --turn 90 --out checkpoints/split/cube_effnet-lite0_s0.5_turn.pt
+    test -f runs/split/tex/cube.toml || {{bin}}oovpipe texture cube runs/cube/cube.mcap --out runs/split/tex --frames 0-54
+    {{bin}}oovpipe adapt runs/cube/cube.mcap --object runs/split/tex/cube.toml --frames 110-163 --net checkpoints/split/cube_effnet-lite0_s0.5_turn.pt --labels runs/cube/labels-0-54.json --val runs/cube/labels-55-109.json --set in_view_model=none --set turns=4 --rounds 2 --steps 400 --threads 1 --out runs/adapt-split-turn
+    for t in 1 4; do {{bin}}oovpipe compare runs/adapt-split-turn/start/cube_effnet-lite0_s0.5_turn.onnx runs/adapt-split-turn/round1/cube_effnet-lite0_s0.5.onnx runs/adapt-split-turn/round2/cube_effnet-lite0_s0.5.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --turns $t --out runs/compare-adapt-split-turn; done
+
 # Issue 37 item 2 on the split by viewpoint: the split's effnet s0.5 (train-cube-split: labels of
 # frames 0-54 only) adapted on the images of frames 110-163 (the user's video, no poses), tracked with
 # no in-view network (the shipped s1 has seen 55-109) and the cube's look baked from frames 0-54

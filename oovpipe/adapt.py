@@ -25,6 +25,7 @@ from oovpipe.frame import Frame
 from oovpipe.geometry import Pose, project
 from oovpipe.io.files import write_json
 from oovpipe.objects import ObjectModel, load_object, object_file
+from oovpipe.synth.views import TURN_DEG
 
 
 @dataclass(frozen=True)
@@ -271,13 +272,15 @@ def merge_coco(files: Iterable[Path], out: Path) -> int:
 @dataclass(frozen=True)
 class Net:
     """A network to adapt: its weights (``path``: a checkpoint, or a ReNet ``.onnx``), label scale
-    ``s``, ``arch`` and ``config``, and the ONNX file that tracks with it now."""
+    ``s``, ``arch`` and ``config``, the ONNX file that tracks with it now, and how far its training
+    turned the views (``train --turn``; the rounds train on with the same)."""
 
     path: Path
     s: float
     arch: str
     config: str
     onnx: Path
+    turn: float = TURN_DEG
 
 
 def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
@@ -299,13 +302,14 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
             raise UserError(f"{path}: an exported {meta.get('arch', 'unknown')} network cannot be trained on; give "
                             "its checkpoint (.pt) from 'oovpipe train'")
         names, s, arch, config, onnx = json.loads(meta["keypoint_names"]), float(meta["s"]), "renet", meta["config"], path
+        turn = float(meta.get("turn", TURN_DEG))
     else:
         from oovpipe.nn.train import load_checkpoint
 
         ck = load_checkpoint(path, need=("model", "train_config"))
         tc = ck["train_config"]
         names = ck.get("keypoint_names") or list(load_object(tc["object"]).keypoint_names)
-        s, arch, config = float(tc["s"]), tc["arch"], tc["config"]
+        s, arch, config, turn = float(tc["s"]), tc["arch"], tc["config"], float(tc.get("turn", TURN_DEG))
         onnx = where / f"{path.stem}.onnx"
     if tuple(names) != obj.keypoint_names:
         raise UserError(f"{path}: its keypoints {list(names)} are not the {obj.name} keypoints "
@@ -313,7 +317,7 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
     if path.suffix != ".onnx":
         where.mkdir(parents=True, exist_ok=True)
         export(path, onnx)
-    return Net(path, s, arch, config, onnx)
+    return Net(path, s, arch, config, onnx, turn)
 
 
 def fine_tune(net: Net, object_toml: str, data: Path, val: Path | None, steps: int, lr: float, threads: int,
@@ -325,7 +329,7 @@ def fine_tune(net: Net, object_toml: str, data: Path, val: Path | None, steps: i
 
     cfg = TrainConfig(object=object_toml, s=net.s, arch=net.arch, config=net.config, data=str(data),
                       val_data=str(val) if val else None, steps=steps, lr=lr, threads=threads,
-                      val_every=steps, init_from=str(net.path))
+                      val_every=steps, init_from=str(net.path), turn=net.turn)
     result = train(cfg, out, resume=False, progress=progress)
     if result.get("interrupted"):
         raise KeyboardInterrupt(result["interrupted"])
