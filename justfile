@@ -218,6 +218,11 @@ chessboard-leave-out photos calib:
     # keypoint (recipes/chessboard_corners.toml, 54 points, not 9), to see whether more points per view hold the pose better
     OOVPIPE_THREADS=2 bash scripts/chess_fold.sh {{photos}} {{calib}} 218 turn --perspective 0.3 --turn 90
     OOVPIPE_OBJECT=recipes/chessboard_corners.toml OOVPIPE_THREADS=2 bash scripts/chess_fold.sh {{photos}} {{calib}} 218 turn --perspective 0.3 --turn 90
+    # fold 218's fourth run (2000 steps more at 5e-4, as 216's and 217's), then every blind fold's networks with their
+    # maps averaged over 2 and 4 quarter turns of each view (compare --turns; tried first on 218's run c)
+    {{bin}}oovpipe train chessboard --s 0.5 --arch effnet-lite0 --data runs/chess/fold218/labels-train.json --val-data runs/chess/fold218/labels-test.json --camera-look --threads 1 --perspective 0.3 --turn 90 --steps 2000 --lr 5e-4 --val-every 500 --init-from checkpoints/chess/fold218/s0.5_turn_c.pt --out checkpoints/chess/fold218/s0.5_turn_d.pt
+    {{bin}}oovpipe export checkpoints/chess/fold218/s0.5_turn_d.pt runs/chess/fold218/s0.5_turn_d.onnx --recipe chessboard-leave-out
+    for k in 216 217 218; do for t in 1 2 4; do {{bin}}oovpipe compare s0.5 runs/chess/fold$k/s0.5_turn_{a,b,c,d}.onnx --object chessboard --photos runs/chess/fold$k/labels-test.json --calib {{calib}} --views 350 --threads 1 --turns $t --out runs/compare-chess-fold$k-turn; done; done
 
 # Issue 29 item 8 from the networks' peaks alone: each row's pose looked at again, keypoint by
 # keypoint, in close-ups by the chessboard's s1 (pose/closer.py), its settings chosen on the renders

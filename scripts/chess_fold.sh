@@ -5,7 +5,8 @@
 # With TAG, ARGS go to every training run and the files are named by TAG (e.g. persp --perspective 0.3).
 # OOVPIPE_FOURTH=1 adds a fourth run (2000 steps more at 5e-4) and measures it beside the others;
 # OOVPIPE_FIFTH=1 a fifth after it (2000 more again). OOVPIPE_OBJECT=FILE.toml: another object with the
-# board's [target] (its own labels, in runs/chess/foldSEED-STEM).
+# board's [target] (its own labels, in runs/chess/foldSEED-STEM). OOVPIPE_TURNS=4: the comparison again
+# with each network's maps averaged over quarter turns of the views (for --turn 90).
 set -euo pipefail
 photos=$1; calib=$2; seed=$3; tag=${4:-}; extra=("${@:5}")
 bin=${OOVPIPE_BIN:-.venv/bin/}
@@ -31,5 +32,7 @@ fi
 nets=()
 for k in "${runs[@]}"; do "${bin}oovpipe" export "$C/${n}_$k.pt" "$F/${n}_$k.onnx" --recipe chessboard-leave-out; nets+=("$F/${n}_$k.onnx"); done
 ref=(s0.5); [ -n "$stem" ] && ref=()   # the shipped s0.5 has the built-in's keypoints
-"${bin}oovpipe" compare "${ref[@]}" "${nets[@]}" --object "$obj" --photos "$F/labels-test.json" \
-    --calib "$calib" --views 350 --threads 1 --out "runs/compare-chess-fold$seed${stem:+-$stem}${tag:+-$tag}"
+for turns in 1 ${OOVPIPE_TURNS:-}; do
+    "${bin}oovpipe" compare "${ref[@]}" "${nets[@]}" --object "$obj" --photos "$F/labels-test.json" \
+        --calib "$calib" --views 350 --threads 1 --turns "$turns" --out "runs/compare-chess-fold$seed${stem:+-$stem}${tag:+-$tag}"
+done
