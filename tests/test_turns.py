@@ -90,3 +90,26 @@ def test_compare_turns_keeps_its_rows_apart(tiny_model, tmp_path):
     assert res["models"]["s0.5"]["turns"] == 4 and res["config"]["turns"] == 4
     assert "(turns 4)" in r.stdout
     assert_one_line(oovpipe(*args, "--turns", "3"), "turns 3")
+
+
+def test_a_symmetric_objects_turned_maps_come_back_twin_for_twin():
+    """The shipped board's network labels a view by its picture's left and right, so a view's half
+    turn comes back with every keypoint's map on its twin: aligned, the mean keeps the maps' peaks
+    (unaligned, each map would hold half its blob at the twin's place)."""
+    from oovpipe.evaluate.views import make_test_views
+    from oovpipe.heatmaps.onnx import align_twins, images_to_input
+    from oovpipe.objects import load_object
+
+    obj = load_object("chessboard")
+    tv = make_test_views(obj, 14, 128, 0)
+    x = images_to_input(tv.images[np.where(tv.visible >= 0.8)[0][:4]])
+    path = ROOT / "models" / "chessboard_s0.5.onnx"
+
+    def peaks(turns, symmetry=None):
+        m = OnnxHeatmapper(path, threads=1, turns=turns, symmetry=symmetry).run(x)
+        return m.reshape(len(m), m.shape[1], -1).max(-1).mean(1)
+
+    plain, aligned, mixed = peaks(1), peaks(2, obj.symmetry), peaks(2)
+    assert (aligned > 0.85 * plain).all() and (mixed < 0.7 * plain).all(), (plain, aligned, mixed)
+    m = np.random.default_rng(0).random((2, 9, 8, 8)).astype(np.float32)
+    assert align_twins(m, m, None) is m and np.array_equal(align_twins(m[:, list(obj.symmetry)], m, obj.symmetry), m)

@@ -25,6 +25,8 @@ def evaluate_heatmaps(
                                                      "a COCO JSON), as 'compare --photos' makes them.")] = None,
     calib: Annotated[Path | None, typer.Option(help="With --photos: the calibration of their camera.")] = None,
     models: ModelDirs = None,
+    turns: Annotated[int, typer.Option(help="The model's maps averaged over this many quarter turns of each view "
+                                            "(1, 2 or 4; for a network trained with --turn 90).")] = 1,
 ) -> None:
     """Keypoint accuracy of a model: PCK@0.05 / @0.1 of N per visibility bin, for points inside
     ("in") and outside ("out", on the canvas) the input image, and the mean peak value of correct
@@ -44,10 +46,12 @@ def evaluate_heatmaps(
 
     from oovpipe.evaluate.heatmap_accuracy import evaluate_heatmaps as run_eval
     from oovpipe.evaluate.heatmap_accuracy import evaluate_recording
+    from oovpipe.heatmaps.onnx import check_turns
     from oovpipe.heatmaps.switching import single
     from oovpipe.models import search_path
     from oovpipe.objects import load_object
 
+    check_turns(turns)
     cols = ["in_pck05", "in_pck10", "out_pck05", "out_pck10", "peak_correct", "peak_wrong"]
     heads = ["vis", "views", "in@.05", "in@.1", "out@.05", "out@.1", "peak ok", "peak bad"]
     if recording is not None:
@@ -55,7 +59,7 @@ def evaluate_heatmaps(
 
         src = McapSource(recording)
         obj = load_object(object or src.object_name or "chair")
-        m = single(model, obj, threads, models_dirs=search_path(models or ()), check=False)
+        m = single(model, obj, threads, models_dirs=search_path(models or ()), check=False, turns=turns)
         if src.object_name and src.object_name != m.object_name:
             raise UserError(f"{m.path}: a model of {m.object_name!r}, but {recording} shows {src.object_name!r}; "
                             f"pick a {src.object_name} model")
@@ -68,7 +72,7 @@ def evaluate_heatmaps(
         heads[1] = "frames"
     else:
         obj = load_object(object or "chair")
-        m = single(model, obj, threads, f"--object {object or obj.name}", search_path(models or ()))
+        m = single(model, obj, threads, f"--object {object or obj.name}", search_path(models or ()), turns=turns)
         tv, what = None, "test views"
         if photos is not None:
             from oovpipe.evaluate.compare import CompareConfig, photo_views
@@ -79,7 +83,7 @@ def evaluate_heatmaps(
             tv, what = photo_views(cfg, obj, m.N)[0], f"views of the photos in {photos}"
         res = run_eval(m, views, seed, obj=obj, tv=tv)
         title = f"{m.path.name}: s = {m.s}, {res['views']} {what}, {res['ms_per_view']:.1f} ms/view"
-    t = Table(title=title)
+    t = Table(title=title + (f", maps averaged over {turns} quarter turns" if turns > 1 else ""))
     for c in heads:
         t.add_column(c, justify="right")
     for r in res["rows"]:

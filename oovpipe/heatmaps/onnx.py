@@ -27,6 +27,18 @@ def check_turns(turns: int) -> int:
     return turns
 
 
+def align_twins(maps: np.ndarray, base: np.ndarray, symmetry: tuple[int, ...] | None) -> np.ndarray:
+    """Each of ``maps`` [B x n x M x M] as it is or with every keypoint's map swapped for its twin's
+    (``symmetry``), whichever agrees more with ``base`` (the same views' maps unturned). A network
+    of a symmetric object labels a view canonically, by the picture's left and right
+    (``pose.symmetry.canonical``), so the maps of a turned view come back twin for twin."""
+    if symmetry is None:
+        return maps
+    swapped = maps[:, list(symmetry)]
+    keep = (maps * base).sum((1, 2, 3)) >= (swapped * base).sum((1, 2, 3))
+    return np.where(keep[:, None, None, None], maps, swapped)
+
+
 def images_to_input(images: np.ndarray) -> np.ndarray:
     """[B x N x N x 3] uint8 -> [B x 3 x N x N] float32 in [0, 1]: the networks' input."""
     return images.transpose(0, 3, 1, 2).astype(np.float32) / 255
@@ -84,9 +96,11 @@ class OnnxHeatmapper:
     :param providers: execution providers; default: CUDA if available, else CPU (logged).
     :param turns: each input run as it is and turned by the other quarter turns of ``turns`` (1, 2
         or 4), the maps turned back and averaged: exact for any object, since eq. 2 scales about the
-        input's centre, and worth it for a network trained on views turned that far (``train --turn 90``)."""
+        input's centre, and worth it for a network trained on views turned that far (``train --turn 90``).
+    :param symmetry: the object's (``ObjectModel.symmetry``), for ``align_twins`` of the turned maps."""
 
-    def __init__(self, path: str | Path, threads: int = 2, providers: list[str] | None = None, turns: int = 1):
+    def __init__(self, path: str | Path, threads: int = 2, providers: list[str] | None = None, turns: int = 1,
+                 symmetry: tuple[int, ...] | None = None):
         import onnxruntime as ort
 
         self.path = Path(path)
@@ -117,7 +131,7 @@ class OnnxHeatmapper:
         self.input_name = self.session.get_inputs()[0].name
         b = self.session.get_inputs()[0].shape[0]
         self.fixed_batch = b if isinstance(b, int) else None   # a graph exported with a fixed batch
-        self.turns = check_turns(turns)
+        self.turns, self.symmetry = check_turns(turns), symmetry
         trained = meta.get("turn")
         if turns > 1 and (trained is None or float(trained) < 90):
             log.warning("%s: %s; its maps of turned inputs may be worse than of the input as it is", self.path,
@@ -136,11 +150,14 @@ class OnnxHeatmapper:
         x = np.ascontiguousarray(inputs, np.float32)
         if self.turns == 1:
             return self.session.run(None, {self.input_name: x})[0]
-        out = None
+        out = base = None
         for k in range(0, 4, 4 // self.turns):   # np.rot90 turns about the array's centre, as eq. 2 scales
             m = self.session.run(None, {self.input_name: np.ascontiguousarray(np.rot90(x, k, axes=(2, 3)))})[0]
             m = np.rot90(m, -k, axes=(2, 3))
-            out = m if out is None else out + m
+            if base is None:
+                out, base = m.copy(), m
+            else:
+                out += align_twins(m, base, self.symmetry)
         return np.ascontiguousarray(out / self.turns, np.float32)
 
     def __call__(self, frame: Frame, A: np.ndarray | None = None) -> Heatmaps:

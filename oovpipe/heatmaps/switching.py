@@ -203,9 +203,10 @@ def _network(model: str, obj: ObjectModel, oracle: bool, default_s: float, threa
     path = resolve_model(model, obj.name, models_dirs)
     networks = {} if networks is None else networks
     st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, threads, turns)   # a file rewritten since is read again
+    symmetry = obj.symmetry if turns > 1 else None
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, threads, turns, symmetry)   # a file rewritten since is read again
     if key not in networks:
-        networks[key] = OnnxHeatmapper(path, threads=threads, turns=turns)
+        networks[key] = OnnxHeatmapper(path, threads=threads, turns=turns, symmetry=symmetry)
     h = networks[key]
     if where is not None:
         h.check_object(obj, where)
