@@ -114,7 +114,8 @@ def resolve_model(name: str, object_name: str, dirs: Sequence[ModelDir | Path] |
 @dataclass(frozen=True)
 class ModelInfo:
     """One model file of the search path, as its ONNX metadata describes it (None where it does not
-    say); ``shadowed``: a folder earlier in the search path has a file of the same name."""
+    say; ``turn``: how far its training turned the views, deg); ``shadowed``: a folder earlier in
+    the search path has a file of the same name."""
 
     path: Path
     folder: ModelDir
@@ -127,6 +128,7 @@ class ModelInfo:
     validation: dict | None = None
     shadowed: bool = False
     error: str | None = None
+    turn: float | None = None
 
     def as_dict(self) -> dict:
         """For JSON: ``total_steps`` an int where the provenance gives it (else None, and ``steps``
@@ -135,7 +137,7 @@ class ModelInfo:
                                                     for k, v in self.validation.items()}
         return {"object": self.object, "name": self.name, "s": self.s, "arch": self.arch, "config": self.config,
                 "total_steps": int(self.steps) if self.steps.isdigit() else None, "steps": self.steps,
-                "validation": val, "path": str(self.path),
+                "validation": val, "turn": self.turn, "path": str(self.path),
                 "folder": str(self.folder.path), "source": self.folder.source, "shadowed": self.shadowed,
                 "error": self.error}
 
@@ -180,7 +182,11 @@ def list_models(dirs: Sequence[ModelDir | Path] | None = None, object_name: str 
                 val = json.loads(meta["validation"])
             except (KeyError, ValueError):
                 val = None
+            try:
+                turn = float(meta["turn"])
+            except (KeyError, ValueError):
+                turn = None
             out.append(ModelInfo(path, d, obj, name, s, meta.get("arch"), meta.get("config"), steps_label(meta) if meta else "?",
-                                 val, (obj, name) in seen, error))
+                                 val, (obj, name) in seen, error, turn))
             seen.add((obj, name))
     return out

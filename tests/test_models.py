@@ -100,13 +100,13 @@ def test_models_command_lists_each_model_with_its_s_and_steps(elsewhere, mine):
     assert f"{a} (--models)" in r.output and "(shipped)" in r.output
     rows = [[c.strip() for c in ln.split("│")[1:-1]] for ln in r.output.splitlines() if ln.startswith("│")]
     tiny = next(row for row in rows if row[1] == "tiny")
-    assert tiny[:6] == ["chair", "tiny", "0.5", "renet", "tiny", "2"]   # object, name, s, arch, config, steps
+    assert tiny[:7] == ["chair", "tiny", "0.5", "renet", "tiny", "2", "30"]   # object, name, s, arch, config, steps, turn
     assert "s0.5 (shadowed)" in r.output                                  # the shipped s0.5: a's comes first
     r = runner.invoke(app, ["models", "--json", "--models", str(a)])
     assert r.exit_code == 0, r.output
     listed = json.loads(r.output)
     tiny = next(m for m in listed if m["name"] == "tiny")
-    assert (tiny["object"], tiny["s"], tiny["total_steps"], tiny["source"]) == ("chair", 0.5, 2, "--models")
+    assert (tiny["object"], tiny["s"], tiny["total_steps"], tiny["source"], tiny["turn"]) == ("chair", 0.5, 2, "--models", 30.0)
     assert set(tiny["validation"]) == {"val_in_pck05_vis>=0.8", "val_in_pck05", "val_out_pck10_vis<0.5"}
     shipped = {(m["object"], m["name"]) for m in listed if m["source"] == "shipped"}
     assert {("chair", "s0.5"), ("screen", "s1"), ("keyboard", "s0.5")} <= shipped   # all objects without OBJECT
