@@ -132,10 +132,13 @@ class OnnxHeatmapper:
         b = self.session.get_inputs()[0].shape[0]
         self.fixed_batch = b if isinstance(b, int) else None   # a graph exported with a fixed batch
         self.turns, self.symmetry = check_turns(turns), symmetry
-        trained = meta.get("turn")
-        if turns > 1 and (trained is None or float(trained) < 90):
+        try:
+            trained = float(meta["turn"])
+        except (KeyError, ValueError):
+            trained = None
+        if turns > 1 and (trained is None or trained < 90):
             log.warning("%s: %s; its maps of turned inputs may be worse than of the input as it is", self.path,
-                        f"trained on views turned by up to {float(trained):g} deg" if trained is not None
+                        f"trained on views turned by up to {trained:g} deg" if trained is not None
                         else "does not record how far its training views were turned")
 
     def check_object(self, obj: ObjectModel, where: str = "the recording") -> None:
