@@ -223,6 +223,8 @@ chessboard-leave-out photos calib:
     {{bin}}oovpipe train chessboard --s 0.5 --arch effnet-lite0 --data runs/chess/fold218/labels-train.json --val-data runs/chess/fold218/labels-test.json --camera-look --threads 1 --perspective 0.3 --turn 90 --steps 2000 --lr 5e-4 --val-every 500 --init-from checkpoints/chess/fold218/s0.5_turn_c.pt --out checkpoints/chess/fold218/s0.5_turn_d.pt
     {{bin}}oovpipe export checkpoints/chess/fold218/s0.5_turn_d.pt runs/chess/fold218/s0.5_turn_d.onnx --recipe chessboard-leave-out
     for k in 216 217 218; do for t in 1 2 4; do {{bin}}oovpipe compare s0.5 runs/chess/fold$k/s0.5_turn_{a,b,c,d}.onnx --object chessboard --photos runs/chess/fold$k/labels-test.json --calib {{calib}} --views 350 --threads 1 --turns $t --out runs/compare-chess-fold$k-turn; done; done
+    # fold 218's run d: PCK with and without the averaging (its twins aligned)
+    for t in 1 4; do {{bin}}oovpipe evaluate-heatmaps runs/chess/fold218/s0.5_turn_d.onnx --object chessboard --photos runs/chess/fold218/labels-test.json --calib {{calib}} --views 350 --turns $t; done
     # and the folds whose networks were trained turned by up to 30 deg (turns show them views they never saw)
     for k in 0 1 2; do {{bin}}oovpipe compare runs/chess/fold$k/s0.5_persp_d.onnx --object chessboard --photos runs/chess/fold$k/labels-test.json --calib {{calib}} --views 350 --threads 2 --turns 4 --out runs/compare-chess-fold$k-persp-d; done
     {{bin}}oovpipe compare runs/chess/fold11/s0.5_persp_d.onnx runs/chess/fold11/s0.5_persp_turn.onnx --object chessboard --photos runs/chess/fold11/labels-test.json --calib {{calib}} --views 350 --threads 2 --turns 4 --out runs/compare-chess-fold11-turn
