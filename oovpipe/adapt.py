@@ -272,8 +272,8 @@ def merge_coco(files: Iterable[Path], out: Path) -> int:
 @dataclass(frozen=True)
 class Net:
     """A network to adapt: its weights (``path``: a checkpoint, or a ReNet ``.onnx``), label scale
-    ``s``, ``arch`` and ``config``, the ONNX file that tracks with it now, and how far its training
-    turned the views (``train --turn``; the rounds train on with the same)."""
+    ``s``, ``arch`` and ``config``, the ONNX file that tracks with it now, and its training's turn of
+    the views and label sigma (``train --turn``, ``--sigma``; the rounds train on with the same)."""
 
     path: Path
     s: float
@@ -281,6 +281,7 @@ class Net:
     config: str
     onnx: Path
     turn: float = TURN_DEG
+    sigma: float = 4.0
 
 
 def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
@@ -303,6 +304,7 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
                             "its checkpoint (.pt) from 'oovpipe train'")
         names, s, arch, config, onnx = json.loads(meta["keypoint_names"]), float(meta["s"]), "renet", meta["config"], path
         turn = float(meta.get("turn", TURN_DEG))
+        sigma = float(meta.get("sigma", 4.0 * int(meta["N"]) / 128)) * 128 / int(meta["N"])   # written at N
     else:
         from oovpipe.nn.train import load_checkpoint
 
@@ -310,6 +312,7 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
         tc = ck["train_config"]
         names = ck.get("keypoint_names") or list(load_object(tc["object"]).keypoint_names)
         s, arch, config, turn = float(tc["s"]), tc["arch"], tc["config"], float(tc.get("turn", TURN_DEG))
+        sigma = float(tc.get("sigma", 4.0))
         onnx = where / f"{path.stem}.onnx"
     if tuple(names) != obj.keypoint_names:
         raise UserError(f"{path}: its keypoints {list(names)} are not the {obj.name} keypoints "
@@ -317,7 +320,7 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
     if path.suffix != ".onnx":
         where.mkdir(parents=True, exist_ok=True)
         export(path, onnx)
-    return Net(path, s, arch, config, onnx, turn)
+    return Net(path, s, arch, config, onnx, turn, sigma)
 
 
 def fine_tune(net: Net, object_toml: str, data: Path, val: Path | None, steps: int, lr: float, threads: int,
@@ -329,7 +332,8 @@ def fine_tune(net: Net, object_toml: str, data: Path, val: Path | None, steps: i
 
     cfg = TrainConfig(object=object_toml, s=net.s, arch=net.arch, config=net.config, data=str(data),
                       val_data=str(val) if val else None, steps=steps, lr=lr, threads=threads,
-                      val_every=steps, init_from=str(net.path), turn=net.turn)
+                      val_every=steps, init_from=str(net.path), turn=net.turn,
+                      sigma=net.sigma)
     result = train(cfg, out, resume=False, progress=progress)
     if result.get("interrupted"):
         raise KeyboardInterrupt(result["interrupted"])

@@ -55,7 +55,8 @@ def frames_of(obj, poses):
 def box(tmp_path_factory):
     """The box with its true picture; its look baked from views of its front half only (the back
     face lacks a picture); a recording that circles it (the back face in view), one frame blanked;
-    and 2-step tiny s0.5 and s1 checkpoints of the box (the s1's views turned by up to 90 deg)."""
+    and 2-step tiny s0.5 and s1 checkpoints of the box (the s1's views turned by up to 90 deg, its
+    labels of sigma 3)."""
     from oovpipe.nn.train import TrainConfig, train
 
     d = tmp_path_factory.mktemp("adapt")
@@ -77,7 +78,7 @@ def box(tmp_path_factory):
     cfg = TrainConfig(object=str(d / "partial" / "box.toml"), config="tiny", steps=2, batch=2, full_views=10,
                       val_views=4, val_every=2, threads=1)
     train(cfg, d / "box_s0.5.pt", resume=False)
-    train(replace(cfg, s=1.0, turn=90.0), d / "box_s1.pt", resume=False)   # its rounds train turned as far
+    train(replace(cfg, s=1.0, turn=90.0, sigma=3.0), d / "box_s1.pt", resume=False)   # its rounds train alike
     return d
 
 
@@ -158,8 +159,8 @@ def test_both_networks_are_adapted(box, tmp_path):
     from oovpipe.models import read_metadata
 
     rd = out / "round1"
-    assert {(read_metadata(p)["s"], read_metadata(p)["turn"]) for p in rd.glob("*.onnx")} == {("0.5", "30.0"),
-                                                                                          ("1.0", "90.0")}
+    made = {(m["s"], m["turn"], float(m["sigma"])) for m in map(read_metadata, rd.glob("*.onnx"))}
+    assert made == {("0.5", "30.0", 4.0 * 64 / 128), ("1.0", "90.0", 3.0 * 64 / 128)}   # the tiny config's N = 64
     report = json.loads((out / "report.json").read_text())["rounds"][0]
     assert set(report["val"]) == {"box_renet_s0.5", "box_renet_s1"} and not (rd / "object").exists()
     assert sorted(p.name for p in (out / "start").glob("*.onnx")) == ["box_s0.5.onnx", "box_s1.onnx"]
