@@ -287,7 +287,7 @@ class Net:
 def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
     """A ``--net`` file: a checkpoint from ``oovpipe train`` (exported into ``where`` to track
     with) or an exported ReNet; refused in one line where its keypoints are not ``obj``'s."""
-    from oovpipe.models import read_metadata
+    from oovpipe.models import read_metadata, trained_turn
     from oovpipe.nn.export import export
 
     path = Path(path)
@@ -303,8 +303,9 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
             raise UserError(f"{path}: an exported {meta.get('arch', 'unknown')} network cannot be trained on; give "
                             "its checkpoint (.pt) from 'oovpipe train'")
         names, s, arch, config, onnx = json.loads(meta["keypoint_names"]), float(meta["s"]), "renet", meta["config"], path
-        turn = float(meta.get("turn", TURN_DEG))
-        sigma = float(meta.get("sigma", 4.0 * int(meta["N"]) / 128)) * 128 / int(meta["N"])   # written at N
+        turn = trained_turn(meta)
+        turn = TURN_DEG if turn is None else turn
+        sigma = float(meta["sigma"]) * 128 / int(meta["N"]) if "sigma" in meta else 4.0   # written at N
     else:
         from oovpipe.nn.train import load_checkpoint
 

@@ -142,6 +142,15 @@ class ModelInfo:
                 "error": self.error}
 
 
+def trained_turn(meta: dict) -> float | None:
+    """How far a model's training turned its views (deg, ``train --turn``), from its ONNX metadata;
+    None where it does not say or says it unreadably."""
+    try:
+        return float(meta["turn"])
+    except (KeyError, ValueError):
+        return None
+
+
 def read_metadata(path: Path) -> dict:
     """A model file's ONNX metadata map, read with ONNX Runtime (no torch, no onnx)."""
     import onnxruntime as ort
@@ -182,11 +191,7 @@ def list_models(dirs: Sequence[ModelDir | Path] | None = None, object_name: str 
                 val = json.loads(meta["validation"])
             except (KeyError, ValueError):
                 val = None
-            try:
-                turn = float(meta["turn"])
-            except (KeyError, ValueError):
-                turn = None
             out.append(ModelInfo(path, d, obj, name, s, meta.get("arch"), meta.get("config"), steps_label(meta) if meta else "?",
-                                 val, (obj, name) in seen, error, turn))
+                                 val, (obj, name) in seen, error, trained_turn(meta)))
             seen.add((obj, name))
     return out

@@ -13,6 +13,7 @@ import numpy as np
 from oovpipe.errors import UserError
 from oovpipe.frame import Frame
 from oovpipe.heatmaps.base import Heatmaps, input_affine
+from oovpipe.models import trained_turn
 from oovpipe.objects import ObjectModel
 
 log = logging.getLogger(__name__)
@@ -132,10 +133,7 @@ class OnnxHeatmapper:
         b = self.session.get_inputs()[0].shape[0]
         self.fixed_batch = b if isinstance(b, int) else None   # a graph exported with a fixed batch
         self.turns, self.symmetry = check_turns(turns), symmetry
-        try:
-            trained = float(meta["turn"])
-        except (KeyError, ValueError):
-            trained = None
+        trained = trained_turn(meta)
         if turns > 1 and (trained is None or trained < 90):
             log.warning("%s: %s; its maps of turned inputs may be worse than of the input as it is", self.path,
                         f"trained on views turned by up to {trained:g} deg" if trained is not None
