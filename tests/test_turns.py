@@ -57,10 +57,14 @@ def test_other_turns_are_refused_and_a_network_trained_without_them_is_warned_of
     assert caplog.text == ""
 
 
-def test_export_records_how_far_the_training_views_were_turned(tiny_model):
+def test_export_records_how_far_the_training_views_were_turned(tiny_model, caplog):
+    """The recorded turn is read back: a network trained turned by less than 90 deg is warned of by it."""
     from oovpipe.nn.train import TURN_DEG
 
     assert float(OnnxHeatmapper(tiny_model, threads=1).metadata["turn"]) == TURN_DEG
+    with caplog.at_level(logging.WARNING, logger="oovpipe.heatmaps.onnx"):
+        OnnxHeatmapper(tiny_model, threads=1, turns=2)
+    assert f"turned by up to {TURN_DEG:g} deg" in caplog.text
 
 
 def test_the_tracker_setting_reaches_the_main_network(tiny_model):
