@@ -273,7 +273,8 @@ def merge_coco(files: Iterable[Path], out: Path) -> int:
 class Net:
     """A network to adapt: its weights (``path``: a checkpoint, or a ReNet ``.onnx``), label scale
     ``s``, ``arch`` and ``config``, the ONNX file that tracks with it now, and its training's turn of
-    the views and label sigma (``train --turn``, ``--sigma``; the rounds train on with the same)."""
+    the views, label sigma and heatmaps' size (``train --turn``, ``--sigma``, ``--maps``; the rounds
+    train on with the same)."""
 
     path: Path
     s: float
@@ -282,6 +283,7 @@ class Net:
     onnx: Path
     turn: float = TURN_DEG
     sigma: float = 4.0
+    maps: int = 1
 
 
 def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
@@ -305,7 +307,8 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
         names, s, arch, config, onnx = json.loads(meta["keypoint_names"]), float(meta["s"]), "renet", meta["config"], path
         turn = trained_turn(meta)
         turn = TURN_DEG if turn is None else turn
-        sigma = float(meta["sigma"]) * 128 / int(meta["N"]) if "sigma" in meta else 4.0   # written at N
+        maps = int(meta["M"]) // int(meta["N"])
+        sigma = float(meta["sigma"]) * 128 / int(meta["M"]) if "sigma" in meta else 4.0   # written at M
     else:
         from oovpipe.nn.train import load_checkpoint
 
@@ -313,7 +316,7 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
         tc = ck["train_config"]
         names = ck.get("keypoint_names") or list(load_object(tc["object"]).keypoint_names)
         s, arch, config, turn = float(tc["s"]), tc["arch"], tc["config"], float(tc.get("turn", TURN_DEG))
-        sigma = float(tc.get("sigma", 4.0))
+        sigma, maps = float(tc.get("sigma", 4.0)), int(tc.get("maps", 1))
         onnx = where / f"{path.stem}.onnx"
     if tuple(names) != obj.keypoint_names:
         raise UserError(f"{path}: its keypoints {list(names)} are not the {obj.name} keypoints "
@@ -321,7 +324,7 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
     if path.suffix != ".onnx":
         where.mkdir(parents=True, exist_ok=True)
         export(path, onnx)
-    return Net(path, s, arch, config, onnx, turn, sigma)
+    return Net(path, s, arch, config, onnx, turn, sigma, maps)
 
 
 def fine_tune(net: Net, object_toml: str, data: Path, val: Path | None, steps: int, lr: float, threads: int,
@@ -334,7 +337,7 @@ def fine_tune(net: Net, object_toml: str, data: Path, val: Path | None, steps: i
     cfg = TrainConfig(object=object_toml, s=net.s, arch=net.arch, config=net.config, data=str(data),
                       val_data=str(val) if val else None, steps=steps, lr=lr, threads=threads,
                       val_every=steps, init_from=str(net.path), turn=net.turn,
-                      sigma=net.sigma)
+                      sigma=net.sigma, maps=net.maps)
     result = train(cfg, out, resume=False, progress=progress)
     if result.get("interrupted"):
         raise KeyboardInterrupt(result["interrupted"])

@@ -621,3 +621,21 @@ def test_the_optimiser_takes_a_256_px_network_with_many_points():
     start = Pose(Pose.from_rotvec(np.radians(4.0) * np.array([0.6, 0.0, 0.8]), np.zeros(3)).R @ truth.R, truth.t * 1.03)
     pose = refine(h, cam, obj, start, OptimiserConfig())[0]
     assert rotation_deg(pose.R, truth.R) < 1.0 and np.linalg.norm(pose.t - truth.t) < 0.01 * np.linalg.norm(truth.t)
+
+
+@pytest.mark.parametrize("stage", ["optimise", "particle"])
+def test_maps_finer_than_the_input_give_the_pose(stage):
+    # M = 2N (train --maps 2): every stage reads a map pixel as half an input pixel; one that took
+    # the maps for N x N would put the cube at twice its distance from the image centre
+    from oovpipe.evaluate.compare import _solve
+    from oovpipe.geometry import Camera, rotation_deg, scale_to_canvas
+
+    obj, cam = load_object("chair"), Camera.from_fov(640, 480, 60)
+    truth = Pose.look_at(obj.centre + np.array([0.4, -1.1, 0.5]), obj.centre + np.array([0.05, 0.02, 0.0]))
+    A = input_affine(640, 480, 128)
+    pts = scale_to_canvas(apply_affine(A, project(cam, truth, obj.keypoints)), 0.5, 128, 256)
+    assert np.abs(pts - 128).max() > 30      # keypoints spread on the 256 px canvas, not near its centre
+    heat = Heatmaps(gaussian_heatmaps(pts, 256, 4.0), 0.5, 128, A)
+    assert heat.M == 256 and np.allclose(heat.to_heatmap(project(cam, truth, obj.keypoints)), pts)
+    pose, _ = _solve(heat, cam, obj, stage)
+    assert rotation_deg(pose.R, truth.R) < 1.5 and np.linalg.norm(pose.t - truth.t) < 0.02 * np.linalg.norm(truth.t)

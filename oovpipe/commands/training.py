@@ -49,6 +49,9 @@ def train(
                                                "(any object; photos need --calib): the object off the optical axis.")] = 0.0,
     turn: Annotated[float, typer.Option(help="Turn each sample in the image by up to this many degrees (180: any roll, "
                                              "for a camera held at any angle).")] = 30.0,
+    maps: Annotated[int, typer.Option(help="Heatmaps of MAPS x N px a side: 1 (the paper's) or 2 (effnet-lite0 "
+                                           "only: an s < 1 network's object on as many map px as at s = 1; --sigma stays in "
+                                           "px of a 128 px map, so --sigma 2 draws 4 px blobs on 256 px maps).")] = 1,
     calib: Annotated[Path | None, typer.Option(help="The photos' calibration (OpenCV / ROS YAML, ViSP XML): they are "
                                                     "undistorted as the tracker's frames are; needed by --rotate.")] = None,
 ) -> None:
@@ -68,7 +71,7 @@ def train(
                       full_circle=full_circle, close_fraction=close_fraction, precision=precision,
                       close_distance=close_distance, camera_look=camera_look, visible=visible,
                       perspective=perspective, rotate=rotate, calib=str(calib) if calib else None,
-                      turn=turn)
+                      turn=turn, maps=maps)
     out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
     with progress() as bar:
         task = bar.add_task(f"train {out.name}", total=steps, info="")

@@ -18,7 +18,7 @@ from oovpipe.nn.train import load_checkpoint, model_from_checkpoint
 
 
 class _Export(nn.Module):
-    """Tuple in, tuple out: image [B x 3 x N x N] float in [0, 1] -> heatmaps [B x n x N x N]."""
+    """Tuple in, tuple out: image [B x 3 x N x N] float in [0, 1] -> heatmaps [B x n x M x M]."""
 
     def __init__(self, model: nn.Module):
         super().__init__()
@@ -54,8 +54,8 @@ def _export_to(tmp: Path, wrapper: nn.Module, x, ckpt: dict, cfg, obj, N: int, o
     m = onnx.load(str(tmp))
     hist = ckpt.get("history") or [{}]
     meta = {"object": obj.name, "keypoint_names": json.dumps(list(obj.keypoint_names)), "s": repr(cfg.s),
-            "N": str(N), "M": str(N), "arch": cfg.arch, "config": cfg.config, "data": cfg.data,
-            "steps": str(ckpt["step"]), "sigma": repr(cfg.sigma * N / 128), "turn": repr(cfg.turn),
+            "N": str(N), "M": str(N * cfg.maps), "arch": cfg.arch, "config": cfg.config, "data": cfg.data,
+            "steps": str(ckpt["step"]), "sigma": repr(cfg.sigma * N * cfg.maps / 128), "turn": repr(cfg.turn),
             "validation": json.dumps({k: v for k, v in hist[-1].items() if k.startswith("val_")}),
             "total_steps": str(prov["total_steps"]), "provenance": json.dumps(prov)}
     for k, v in meta.items():

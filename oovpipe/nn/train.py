@@ -61,6 +61,7 @@ class TrainConfig:
     rotate: float = 0.0              # the camera turned about its centre by up to this (deg) per sample
     calib: str | None = None         # the photos' calibration: undistorts them, and K for ``rotate``
     turn: float = TURN_DEG           # each sample turned in the image by up to this (deg)
+    maps: int = 1                    # heatmaps of (maps * N) px a side: 1 (the paper) or 2 (effnet-lite0)
 
 
 def planar_object(obj: ObjectModel) -> bool:
@@ -86,16 +87,19 @@ def resolve_precision(precision: str, device: torch.device) -> str:
     return "bf16" if torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported() else "fp32"
 
 
-def build_model(arch: str, config: str, num_points: int, pretrained: bool = False) -> nn.Module:
-    """The empty network of ``arch`` at ``config``'s size; ``pretrained``: an encoder that has
-    ImageNet weights (effnet-lite0) starts from them (a new run), else from random weights."""
+def build_model(arch: str, config: str, num_points: int, pretrained: bool = False, maps: int = 1) -> nn.Module:
+    """The empty network of ``arch`` at ``config``'s size, its heatmaps ``maps`` times its input's
+    side; ``pretrained``: an encoder that has ImageNet weights (effnet-lite0) starts from them (a
+    new run), else from random weights."""
     if arch not in ARCHS:
         raise UserError(f"unknown architecture {arch!r}; choose one of {', '.join(ARCHS)}")
     if config not in CONFIGS:
         raise UserError(f"unknown network config {config!r}; choose one of {', '.join(CONFIGS)}")
     if arch.startswith("effnet"):
         from oovpipe.nn.effnet import EffNetHeatmaps
-        return EffNetHeatmaps(num_points, CONFIGS[config], arch, pretrained=pretrained)
+        return EffNetHeatmaps(num_points, CONFIGS[config], arch, pretrained=pretrained, maps=maps)
+    if maps != 1:
+        raise UserError(f"--maps {maps}: a {arch} gives heatmaps of its input's size; finer maps need --arch effnet-lite0")
     cls = ReNetHeatmaps if arch == "renet" else StackedHourglass
     return cls(num_points, CONFIGS[config])
 
@@ -155,7 +159,7 @@ def model_from_checkpoint(ckpt: dict, path: Path | str = "checkpoint") -> tuple[
     except TypeError as e:
         raise UserError(f"{path}: its train_config does not fit this oovpipe ({e}); retrain it") from None
     obj = load_object(cfg.object)
-    model = build_model(cfg.arch, cfg.config, len(obj.keypoints))
+    model = build_model(cfg.arch, cfg.config, len(obj.keypoints), maps=cfg.maps)
     try:
         model.load_state_dict(ckpt["model"])
     except (RuntimeError, TypeError, AttributeError) as e:
@@ -242,7 +246,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     if cfg.full_circle:
         obj = replace(obj, view_azimuth_deg=(-180.0, 180.0))
     net = CONFIGS[cfg.config]
-    N = M = net.N
+    N, M = net.N, net.N * cfg.maps
     sigma = cfg.sigma * M / 128
     full, train_pools, val_views = training_views(obj, cfg)
     look = LookConfig() if cfg.camera_look else None
@@ -252,7 +256,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     precision = resolve_precision(cfg.precision, device)
     # channels-last: faster convolutions on CPU (oneDNN, benchmarks/train_step.py); the state dict is the same
     pretrained = not cfg.init_from and not (resume and out.exists())
-    model = build_model(cfg.arch, cfg.config, len(obj.keypoints), pretrained).to(device, memory_format=torch.channels_last)
+    model = build_model(cfg.arch, cfg.config, len(obj.keypoints), pretrained, cfg.maps).to(device, memory_format=torch.channels_last)
     before: list[dict] = []   # the runs that made the starting weights (provenance)
     init_sha = None
     if cfg.init_from:
