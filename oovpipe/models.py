@@ -114,7 +114,8 @@ def resolve_model(name: str, object_name: str, dirs: Sequence[ModelDir | Path] |
 @dataclass(frozen=True)
 class ModelInfo:
     """One model file of the search path, as its ONNX metadata describes it (None where it does not
-    say; ``turn``: how far its training turned the views, deg); ``shadowed``: a folder earlier in
+    say; ``turn``: how far its training turned the views, deg; ``M``: its heatmaps' side, px, where
+    they are finer than its input, ``train --maps 2``); ``shadowed``: a folder earlier in
     the search path has a file of the same name."""
 
     path: Path
@@ -129,6 +130,7 @@ class ModelInfo:
     shadowed: bool = False
     error: str | None = None
     turn: float | None = None
+    M: int | None = None
 
     def as_dict(self) -> dict:
         """For JSON: ``total_steps`` an int where the provenance gives it (else None, and ``steps``
@@ -137,9 +139,18 @@ class ModelInfo:
                                                     for k, v in self.validation.items()}
         return {"object": self.object, "name": self.name, "s": self.s, "arch": self.arch, "config": self.config,
                 "total_steps": int(self.steps) if self.steps.isdigit() else None, "steps": self.steps,
-                "validation": val, "turn": self.turn, "path": str(self.path),
+                "validation": val, "turn": self.turn, "M": self.M, "path": str(self.path),
                 "folder": str(self.folder.path), "source": self.folder.source, "shadowed": self.shadowed,
                 "error": self.error}
+
+
+def _finer_maps(meta: dict) -> int | None:
+    """A model's heatmaps' side M from its metadata where it is not its input's N, else None."""
+    try:
+        M, N = int(meta["M"]), int(meta["N"])
+    except (KeyError, ValueError):
+        return None
+    return M if M != N else None
 
 
 def trained_turn(meta: dict) -> float | None:
@@ -192,6 +203,6 @@ def list_models(dirs: Sequence[ModelDir | Path] | None = None, object_name: str 
             except (KeyError, ValueError):
                 val = None
             out.append(ModelInfo(path, d, obj, name, s, meta.get("arch"), meta.get("config"), steps_label(meta) if meta else "?",
-                                 val, (obj, name) in seen, error, trained_turn(meta)))
+                                 val, (obj, name) in seen, error, trained_turn(meta), _finer_maps(meta)))
             seen.add((obj, name))
     return out

@@ -93,6 +93,10 @@ def test_finer_maps_train_export_and_adapt_at_twice_the_input(tmp_path):
     h = OnnxHeatmapper(out, threads=1)
     assert (h.N, h.M, float(h.metadata["sigma"])) == (N, 2 * N, 2.0 * 2 * N / 128)
     assert h.run(np.random.default_rng(0).random((1, 3, N, N), dtype=np.float32)).shape == (1, 10, 2 * N, 2 * N)
+    from oovpipe.models import list_models
+
+    listed = next(m for m in list_models([tmp_path], "chair") if m.path == out)
+    assert listed.M == 2 * N and listed.as_dict()["M"] == 2 * N
     got = read_net(ck, load_object("chair"), tmp_path / "start")
     assert (got.maps, got.sigma) == (2, 2.0)
     tuned, _ = fine_tune(got, "chair", Path("synth"), None, 1, 1e-4, 1, tmp_path / "round1" / "e.pt")
