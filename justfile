@@ -397,6 +397,14 @@ train-cube-split-fine: cube-recording
     {{bin}}oovpipe adapt runs/cube/cube.mcap --object runs/split/tex/cube.toml --frames 110-163 --net checkpoints/split/cube_effnet-lite0_s0.5_fine.pt --labels runs/cube/labels-0-54.json --val runs/cube/labels-55-109.json --set in_view_model=none --rounds 2 --steps 400 --threads 2 --out runs/adapt-split-fine
     {{bin}}oovpipe compare runs/adapt-split-fine/start/cube_effnet-lite0_s0.5_fine.onnx runs/adapt-split-fine/round1/cube_effnet-lite0_s0.5.onnx runs/adapt-split-fine/round2/cube_effnet-lite0_s0.5.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-adapt-split-fine
 
+# the split's s0.5 with the canvas decoder (train --decoder canvas: decoded on eq. 2's canvas, so a
+# point in view peaks where its feature is); then adapted and compared as train-cube-split-fine's
+train-cube-split-canvas: cube-recording
+    {{bin}}oovpipe train cube --s 0.5 --arch effnet-lite0 --steps 1600 --lr 1e-3 {{split}} --threads 2 --decoder canvas --out checkpoints/split/cube_effnet-lite0_s0.5_canvas.pt
+    test -f runs/split/tex/cube.toml || {{bin}}oovpipe texture cube runs/cube/cube.mcap --out runs/split/tex --frames 0-54
+    {{bin}}oovpipe adapt runs/cube/cube.mcap --object runs/split/tex/cube.toml --frames 110-163 --net checkpoints/split/cube_effnet-lite0_s0.5_canvas.pt --labels runs/cube/labels-0-54.json --val runs/cube/labels-55-109.json --set in_view_model=none --rounds 2 --steps 400 --threads 2 --out runs/adapt-split-canvas
+    {{bin}}oovpipe compare runs/adapt-split-canvas/start/cube_effnet-lite0_s0.5_canvas.onnx runs/adapt-split-canvas/round1/cube_effnet-lite0_s0.5.onnx runs/adapt-split-canvas/round2/cube_effnet-lite0_s0.5.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-adapt-split-canvas
+
 # Issue 37 item 2 on the split by viewpoint: the split's effnet s0.5 (train-cube-split: labels of
 # frames 0-54 only) adapted on the images of frames 110-163 (the user's video, no poses), tracked with
 # no in-view network (the shipped s1 has seen 55-109) and the cube's look baked from frames 0-54

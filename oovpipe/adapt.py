@@ -273,8 +273,8 @@ def merge_coco(files: Iterable[Path], out: Path) -> int:
 class Net:
     """A network to adapt: its weights (``path``: a checkpoint, or a ReNet ``.onnx``), label scale
     ``s``, ``arch`` and ``config``, the ONNX file that tracks with it now, and its training's turn of
-    the views, label sigma and heatmaps' size (``train --turn``, ``--sigma``, ``--maps``; the rounds
-    train on with the same)."""
+    the views, label sigma, heatmaps' size and decoder (``train --turn``, ``--sigma``, ``--maps``,
+    ``--decoder``; the rounds train on with the same)."""
 
     path: Path
     s: float
@@ -284,6 +284,7 @@ class Net:
     turn: float = TURN_DEG
     sigma: float = 4.0
     maps: int = 1
+    decoder: str = "unet"
 
 
 def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
@@ -309,6 +310,7 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
         turn = TURN_DEG if turn is None else turn
         maps = int(meta["M"]) // int(meta["N"])
         sigma = float(meta["sigma"]) * 128 / int(meta["M"]) if "sigma" in meta else 4.0   # written at M
+        decoder = "unet"
     else:
         from oovpipe.nn.train import load_checkpoint
 
@@ -316,7 +318,7 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
         tc = ck["train_config"]
         names = ck.get("keypoint_names") or list(load_object(tc["object"]).keypoint_names)
         s, arch, config, turn = float(tc["s"]), tc["arch"], tc["config"], float(tc.get("turn", TURN_DEG))
-        sigma, maps = float(tc.get("sigma", 4.0)), int(tc.get("maps", 1))
+        sigma, maps, decoder = float(tc.get("sigma", 4.0)), int(tc.get("maps", 1)), tc.get("decoder", "unet")
         onnx = where / f"{path.stem}.onnx"
     if tuple(names) != obj.keypoint_names:
         raise UserError(f"{path}: its keypoints {list(names)} are not the {obj.name} keypoints "
@@ -324,7 +326,7 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
     if path.suffix != ".onnx":
         where.mkdir(parents=True, exist_ok=True)
         export(path, onnx)
-    return Net(path, s, arch, config, onnx, turn, sigma, maps)
+    return Net(path, s, arch, config, onnx, turn, sigma, maps, decoder)
 
 
 def fine_tune(net: Net, object_toml: str, data: Path, val: Path | None, steps: int, lr: float, threads: int,
@@ -337,7 +339,7 @@ def fine_tune(net: Net, object_toml: str, data: Path, val: Path | None, steps: i
     cfg = TrainConfig(object=object_toml, s=net.s, arch=net.arch, config=net.config, data=str(data),
                       val_data=str(val) if val else None, steps=steps, lr=lr, threads=threads,
                       val_every=steps, init_from=str(net.path), turn=net.turn,
-                      sigma=net.sigma, maps=net.maps)
+                      sigma=net.sigma, maps=net.maps, decoder=net.decoder)
     result = train(cfg, out, resume=False, progress=progress)
     if result.get("interrupted"):
         raise KeyboardInterrupt(result["interrupted"])

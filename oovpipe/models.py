@@ -115,7 +115,8 @@ def resolve_model(name: str, object_name: str, dirs: Sequence[ModelDir | Path] |
 class ModelInfo:
     """One model file of the search path, as its ONNX metadata describes it (None where it does not
     say; ``turn``: how far its training turned the views, deg; ``M``: its heatmaps' side, px, where
-    they are finer than its input, ``train --maps 2``); ``shadowed``: a folder earlier in
+    they are finer than its input, ``train --maps 2``; ``decoder``: an effnet's other than the
+    U-Net, ``train --decoder``); ``shadowed``: a folder earlier in
     the search path has a file of the same name."""
 
     path: Path
@@ -131,6 +132,7 @@ class ModelInfo:
     error: str | None = None
     turn: float | None = None
     M: int | None = None
+    decoder: str | None = None
 
     def as_dict(self) -> dict:
         """For JSON: ``total_steps`` an int where the provenance gives it (else None, and ``steps``
@@ -139,7 +141,7 @@ class ModelInfo:
                                                     for k, v in self.validation.items()}
         return {"object": self.object, "name": self.name, "s": self.s, "arch": self.arch, "config": self.config,
                 "total_steps": int(self.steps) if self.steps.isdigit() else None, "steps": self.steps,
-                "validation": val, "turn": self.turn, "M": self.M, "path": str(self.path),
+                "validation": val, "turn": self.turn, "M": self.M, "decoder": self.decoder, "path": str(self.path),
                 "folder": str(self.folder.path), "source": self.folder.source, "shadowed": self.shadowed,
                 "error": self.error}
 
@@ -203,6 +205,7 @@ def list_models(dirs: Sequence[ModelDir | Path] | None = None, object_name: str 
             except (KeyError, ValueError):
                 val = None
             out.append(ModelInfo(path, d, obj, name, s, meta.get("arch"), meta.get("config"), steps_label(meta) if meta else "?",
-                                 val, (obj, name) in seen, error, trained_turn(meta), _finer_maps(meta)))
+                                 val, (obj, name) in seen, error, trained_turn(meta), _finer_maps(meta),
+                                 meta.get("decoder") if meta.get("decoder") not in (None, "unet") else None))
             seen.add((obj, name))
     return out

@@ -102,3 +102,41 @@ def test_finer_maps_train_export_and_adapt_at_twice_the_input(tmp_path):
     tuned, _ = fine_tune(got, "chair", Path("synth"), None, 1, 1e-4, 1, tmp_path / "round1" / "e.pt")
     assert OnnxHeatmapper(tuned.onnx, threads=1).M == 2 * N
     assert load_checkpoint(tuned.path)["train_config"]["sigma"] == 2.0
+
+
+def test_the_canvas_decoder_reads_each_map_pixel_where_eq_2_puts_it():
+    # --decoder canvas: heatmap pixel j of an s = 0.5 network sees the input round 2j - N/2 + 1 (eq. 2's
+    # inverse), as a convolution's output sees its own input; the U-Net's pixel j sees the input round j
+    N = CONFIGS["tiny"].N
+    torch.manual_seed(0)
+    x = torch.rand(1, 3, N, N, requires_grad=True)
+    ys, xs = torch.meshgrid(torch.arange(N, dtype=torch.float32), torch.arange(N, dtype=torch.float32), indexing="ij")
+    for decoder, where in (("canvas", lambda j: 2 * j - N / 2 + 1), ("unet", lambda j: j)):
+        net = build_model("effnet-lite0", "tiny", 4, decoder=decoder).eval()
+        assert net(x).shape == (1, 4, N, N)
+        for j in (20, 24, 40):
+            g = torch.autograd.grad(net(x)[0, 0, j, j], x)[0].abs().sum(1)[0]
+            w = g / g.sum()
+            assert abs(float((w * xs).sum()) - where(j)) < 1.5 and abs(float((w * ys).sum()) - where(j)) < 1.5, (decoder, j)
+
+
+def test_the_canvas_decoder_is_for_s_one_half_and_the_effnet_only(tmp_path):
+    from oovpipe.adapt import fine_tune, read_net
+    from oovpipe.nn.train import TrainConfig, load_checkpoint, train
+    from oovpipe.objects import load_object
+
+    with pytest.raises(UserError, match="effnet-lite0"):
+        build_model("renet", "tiny", 4, decoder="canvas")
+    with pytest.raises(UserError, match="--maps"):
+        build_model("effnet-lite0", "tiny", 4, maps=2, decoder="canvas")
+    cfg = TrainConfig(arch="effnet-lite0", config="tiny", steps=1, batch=2, full_views=10, val_views=4, val_every=1,
+                      threads=1, decoder="canvas")
+    with pytest.raises(UserError, match="--s 0.5"):
+        train(TrainConfig(**{**cfg.__dict__, "s": 1.0}), tmp_path / "s1.pt", resume=False)
+    train(cfg, tmp_path / "c.pt", resume=False)
+    net = read_net(tmp_path / "c.pt", load_object("chair"), tmp_path / "start")
+    tuned, _ = fine_tune(net, "chair", Path("synth"), None, 1, 1e-4, 1, tmp_path / "round1" / "chair_c.pt")
+    assert load_checkpoint(tuned.path)["train_config"]["decoder"] == "canvas"   # adapt's rounds train it on alike
+    from oovpipe.models import list_models
+
+    assert [m.decoder for m in list_models([tmp_path / "round1"], "chair")] == ["canvas"]   # its export says so

@@ -107,7 +107,7 @@ def test_models_command_lists_each_model_with_its_s_and_steps(elsewhere, mine):
     listed = json.loads(r.output)
     tiny = next(m for m in listed if m["name"] == "tiny")
     assert (tiny["object"], tiny["s"], tiny["total_steps"], tiny["source"], tiny["turn"]) == ("chair", 0.5, 2, "--models", 30.0)
-    assert tiny["M"] is None                                              # maps of its input's side
+    assert tiny["M"] is None and tiny["decoder"] is None                 # maps of its input's side, its own decoder
     assert set(tiny["validation"]) == {"val_in_pck05_vis>=0.8", "val_in_pck05", "val_out_pck10_vis<0.5"}
     shipped = {(m["object"], m["name"]) for m in listed if m["source"] == "shipped"}
     assert {("chair", "s0.5"), ("screen", "s1"), ("keyboard", "s0.5")} <= shipped   # all objects without OBJECT

@@ -22,7 +22,8 @@ def models(
 ) -> None:
     """List the models a name like s0.5 can resolve to: per folder of the search path (--models, then
     OOVPIPE_MODELS, then the shipped models), each file's object, name, s, arch, config, total
-    training steps (all runs; the config names the maps' side where it is finer than the input's), how far
+    training steps (all runs; the config names the maps' side where it is finer than the input's, and a decoder other
+    than the U-Net), how far
     its training turned the views (turn, deg: 90 for --turns 4)
     and validation PCK (in view at >= 0.8 visible, in view, out of view at
     < 0.5 visible). The first folder that has a name wins; a later file of that name is marked shadowed.
@@ -54,7 +55,7 @@ def models(
             t.add_column(c, justify=just)
         for m in rows:
             name = m.name + (" (shadowed)" if m.shadowed else "") + (f" [red]unreadable: {m.error}[/red]" if m.error else "")
-            config = (m.config or "-") + (f", maps {m.M} px" if m.M else "")
+            config = (m.config or "-") + (f", maps {m.M} px" if m.M else "") + (f", {m.decoder} decoder" if m.decoder else "")
             t.add_row(m.object, name, "-" if m.s is None else f"{m.s:g}", m.arch or "-", config, m.steps,
                       "-" if m.turn is None else f"{m.turn:g}",
                       _figure(m.validation, "val_in_pck05_vis>=0.8"), _figure(m.validation, "val_in_pck05"),

@@ -52,6 +52,9 @@ def train(
     maps: Annotated[int, typer.Option(help="Heatmaps of MAPS x N px a side: 1 (the paper's) or 2 (effnet-lite0 "
                                            "only: an s < 1 network's object on as many map px as at s = 1; --sigma stays in "
                                            "px of a 128 px map, so --sigma 2 draws 4 px blobs on 256 px maps).")] = 1,
+    decoder: Annotated[str, typer.Option(help="effnet-lite0's decoder: unet, or canvas (--s 0.5 only: it decodes on "
+                                               "eq. 2's canvas, the input's features in its middle, so a point in view "
+                                               "peaks where its feature is).")] = "unet",
     calib: Annotated[Path | None, typer.Option(help="The photos' calibration (OpenCV / ROS YAML, ViSP XML): they are "
                                                     "undistorted as the tracker's frames are; needed by --rotate.")] = None,
 ) -> None:
@@ -71,7 +74,7 @@ def train(
                       full_circle=full_circle, close_fraction=close_fraction, precision=precision,
                       close_distance=close_distance, camera_look=camera_look, visible=visible,
                       perspective=perspective, rotate=rotate, calib=str(calib) if calib else None,
-                      turn=turn, maps=maps)
+                      turn=turn, maps=maps, decoder=decoder)
     out = out or Path("checkpoints") / (default_model_name(Path(object).stem, s, arch.value) + ".pt")
     with progress() as bar:
         task = bar.add_task(f"train {out.name}", total=steps, info="")

@@ -55,7 +55,7 @@ def _export_to(tmp: Path, wrapper: nn.Module, x, ckpt: dict, cfg, obj, N: int, o
     hist = ckpt.get("history") or [{}]
     meta = {"object": obj.name, "keypoint_names": json.dumps(list(obj.keypoint_names)), "s": repr(cfg.s),
             "N": str(N), "M": str(N * cfg.maps), "arch": cfg.arch, "config": cfg.config, "data": cfg.data,
-            "steps": str(ckpt["step"]), "sigma": repr(cfg.sigma * N * cfg.maps / 128), "turn": repr(cfg.turn),
+            "steps": str(ckpt["step"]), "sigma": repr(cfg.sigma * N * cfg.maps / 128), "turn": repr(cfg.turn), "decoder": cfg.decoder,
             "validation": json.dumps({k: v for k, v in hist[-1].items() if k.startswith("val_")}),
             "total_steps": str(prov["total_steps"]), "provenance": json.dumps(prov)}
     for k, v in meta.items():

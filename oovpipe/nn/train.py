@@ -62,6 +62,7 @@ class TrainConfig:
     calib: str | None = None         # the photos' calibration: undistorts them, and K for ``rotate``
     turn: float = TURN_DEG           # each sample turned in the image by up to this (deg)
     maps: int = 1                    # heatmaps of (maps * N) px a side: 1 (the paper) or 2 (effnet-lite0)
+    decoder: str = "unet"            # effnet-lite0's decoder: "unet", or "canvas" (s = 0.5: on eq. 2's canvas)
 
 
 def planar_object(obj: ObjectModel) -> bool:
@@ -87,9 +88,10 @@ def resolve_precision(precision: str, device: torch.device) -> str:
     return "bf16" if torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported() else "fp32"
 
 
-def build_model(arch: str, config: str, num_points: int, pretrained: bool = False, maps: int = 1) -> nn.Module:
+def build_model(arch: str, config: str, num_points: int, pretrained: bool = False, maps: int = 1,
+                decoder: str = "unet") -> nn.Module:
     """The empty network of ``arch`` at ``config``'s size, its heatmaps ``maps`` times its input's
-    side; ``pretrained``: an encoder that has ImageNet weights (effnet-lite0) starts from them (a
+    side, with ``decoder`` (effnet-lite0's); ``pretrained``: an encoder that has ImageNet weights (effnet-lite0) starts from them (a
     new run), else from random weights."""
     if arch not in ARCHS:
         raise UserError(f"unknown architecture {arch!r}; choose one of {', '.join(ARCHS)}")
@@ -97,9 +99,11 @@ def build_model(arch: str, config: str, num_points: int, pretrained: bool = Fals
         raise UserError(f"unknown network config {config!r}; choose one of {', '.join(CONFIGS)}")
     if arch.startswith("effnet"):
         from oovpipe.nn.effnet import EffNetHeatmaps
-        return EffNetHeatmaps(num_points, CONFIGS[config], arch, pretrained=pretrained, maps=maps)
+        return EffNetHeatmaps(num_points, CONFIGS[config], arch, pretrained=pretrained, maps=maps, decoder=decoder)
     if maps != 1:
         raise UserError(f"--maps {maps}: a {arch} gives heatmaps of its input's size; finer maps need --arch effnet-lite0")
+    if decoder != "unet":
+        raise UserError(f"--decoder {decoder}: a {arch} has its own decoder; the canvas decoder needs --arch effnet-lite0")
     cls = ReNetHeatmaps if arch == "renet" else StackedHourglass
     return cls(num_points, CONFIGS[config])
 
@@ -159,7 +163,7 @@ def model_from_checkpoint(ckpt: dict, path: Path | str = "checkpoint") -> tuple[
     except TypeError as e:
         raise UserError(f"{path}: its train_config does not fit this oovpipe ({e}); retrain it") from None
     obj = load_object(cfg.object)
-    model = build_model(cfg.arch, cfg.config, len(obj.keypoints), maps=cfg.maps)
+    model = build_model(cfg.arch, cfg.config, len(obj.keypoints), maps=cfg.maps, decoder=cfg.decoder)
     try:
         model.load_state_dict(ckpt["model"])
     except (RuntimeError, TypeError, AttributeError) as e:
@@ -243,6 +247,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
                         "(the calibration they were taken with)")
     if not 0 <= cfg.turn <= 180:
         raise UserError(f"--turn {cfg.turn:g}: give the largest turn in the image in degrees, in [0, 180] (e.g. 30)")
+    if cfg.decoder == "canvas" and cfg.s != 0.5:
+        raise UserError(f"--decoder canvas: its canvas is eq. 2's at s = 0.5 (twice the input's side); give --s 0.5, "
+                        f"not {cfg.s:g}, or leave --decoder out")
     if cfg.full_circle:
         obj = replace(obj, view_azimuth_deg=(-180.0, 180.0))
     net = CONFIGS[cfg.config]
@@ -256,7 +263,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = True, progress=None, pictu
     precision = resolve_precision(cfg.precision, device)
     # channels-last: faster convolutions on CPU (oneDNN, benchmarks/train_step.py); the state dict is the same
     pretrained = not cfg.init_from and not (resume and out.exists())
-    model = build_model(cfg.arch, cfg.config, len(obj.keypoints), pretrained, cfg.maps).to(device, memory_format=torch.channels_last)
+    model = build_model(cfg.arch, cfg.config, len(obj.keypoints), pretrained, cfg.maps, cfg.decoder)
+    model = model.to(device, memory_format=torch.channels_last)
     before: list[dict] = []   # the runs that made the starting weights (provenance)
     init_sha = None
     if cfg.init_from:
