@@ -453,6 +453,15 @@ cube-effnet: cube-recording
     {{bin}}oovpipe export checkpoints/cube_effnet-lite0_s1_adapted.pt runs/cube-effnet/cube_s1.onnx --recipe cube-effnet
     cp runs/cube-effnet/cube_s0.5.onnx runs/cube-effnet/cube_s1.onnx models/
 
+# the shipped cube's s0.5 with the canvas decoder (train --decoder canvas): labels of frames 0-109,
+# adapted once on the images of 110-163, as cube-effnet's s0.5; the shipped s1 stays cube-effnet's
+cube-canvas: cube-recording
+    {{bin}}oovpipe train cube --s 0.5 --arch effnet-lite0 --decoder canvas --steps 1600 --lr 1e-3 --data runs/cube/labels-0-109.json --val-data runs/cube/labels-80-109.json --threads 2 --val-every 400 --out checkpoints/cube_effnet-lite0_s0.5_canvas.pt
+    {{bin}}oovpipe adapt runs/cube/cube.mcap --frames 110-163 --net checkpoints/cube_effnet-lite0_s0.5_canvas.pt --labels runs/cube/labels-0-109.json --val runs/cube/labels-80-109.json --rounds 1 --steps 600 --threads 2 --out runs/adapt-cube-canvas
+    mkdir -p runs/cube-canvas
+    {{bin}}oovpipe export runs/adapt-cube-canvas/round1/cube_effnet-lite0_s0.5.pt runs/cube-canvas/cube_s0.5.onnx --recipe cube-canvas
+    cp runs/cube-canvas/cube_s0.5.onnx models/
+
 # adapt-cube-split's rounds for the lite ReNet (train-cube-split's ReNet line: labels of frames 0-54,
 # from scratch), to set the two architectures side by side after adapt
 # the split's ReNet s0.5 adapted on frames 110-163 and compared on 55-109, as adapt-cube-split does the effnet

@@ -1,6 +1,6 @@
 """ms per frame and frames/s of the heatmap networks: lite and paper configs, ReNet, hourglass and
-EfficientNet-Lite0 (also with heatmaps of 2N, ``train --maps 2``), ONNX Runtime vs torch eager, 2
-threads, batch 1. Untrained weights (speed only). Prints JSON."""
+EfficientNet-Lite0 (also with heatmaps of 2N, ``train --maps 2``, and with the canvas decoder,
+``--decoder canvas``), ONNX Runtime vs torch eager, 2 threads, batch 1. Untrained weights (speed only). Prints JSON."""
 
 import json
 import sys
@@ -34,8 +34,9 @@ def main(configs=("lite", "paper")):
     for config in configs:
         N = CONFIGS[config].N
         n = 30 if config == "lite" else 5
-        for arch, maps in (("renet", 1), ("hourglass", 1), ("effnet-lite0", 1), ("effnet-lite0", 2)):
-            m = build_model(arch, config, 10, maps=maps).eval()
+        for arch, maps, decoder in (("renet", 1, "unet"), ("hourglass", 1, "unet"), ("effnet-lite0", 1, "unet"),
+                                    ("effnet-lite0", 2, "unet"), ("effnet-lite0", 1, "canvas")):
+            m = build_model(arch, config, 10, maps=maps, decoder=decoder).eval()
             x = torch.rand(1, 3, N, N)
             with torch.no_grad():
                 t_torch = timeit(lambda: m(x), n)
@@ -51,7 +52,7 @@ def main(configs=("lite", "paper")):
                 xn = x.numpy()
                 t_ort = timeit(lambda: s.run(None, {"image": xn}), n)
             params = sum(p.numel() for p in m.parameters())
-            res["results"].append({"config": config, "arch": arch, "N": N, "M": N * maps, "params": params,
+            res["results"].append({"config": config, "arch": arch, "decoder": decoder, "N": N, "M": N * maps, "params": params,
                                    "onnxruntime_ms": t_ort, "onnxruntime_fps": 1000 / t_ort,
                                    "torch_ms": t_torch, "torch_fps": 1000 / t_torch,
                                    "ort_over_torch_speedup": t_torch / t_ort})
