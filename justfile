@@ -404,6 +404,10 @@ train-cube-split-canvas: cube-recording
     test -f runs/split/tex/cube.toml || {{bin}}oovpipe texture cube runs/cube/cube.mcap --out runs/split/tex --frames 0-54
     {{bin}}oovpipe adapt runs/cube/cube.mcap --object runs/split/tex/cube.toml --frames 110-163 --net checkpoints/split/cube_effnet-lite0_s0.5_canvas.pt --labels runs/cube/labels-0-54.json --val runs/cube/labels-55-109.json --set in_view_model=none --rounds 2 --steps 400 --threads 2 --out runs/adapt-split-canvas
     {{bin}}oovpipe compare runs/adapt-split-canvas/start/cube_effnet-lite0_s0.5_canvas.onnx runs/adapt-split-canvas/round1/cube_effnet-lite0_s0.5.onnx runs/adapt-split-canvas/round2/cube_effnet-lite0_s0.5.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-adapt-split-canvas
+    # the paper's s0.5 against s1 with the same labels: an s1 (U-Net) from the canvas start, as train-cube-split-s1
+    {{bin}}oovpipe train cube --s 1 --arch effnet-lite0 --steps 800 --lr 1e-3 {{split}} --threads 2 --init-from checkpoints/split/cube_effnet-lite0_s0.5_canvas.pt --out checkpoints/split/cube_effnet-lite0_s1_canvas.pt
+    {{bin}}oovpipe export checkpoints/split/cube_effnet-lite0_s1_canvas.pt runs/split/cube_effnet-lite0_s1_canvas.onnx --recipe train-cube-split-canvas
+    {{bin}}oovpipe compare runs/adapt-split-canvas/start/cube_effnet-lite0_s0.5_canvas.onnx runs/split/cube_effnet-lite0_s1_canvas.onnx --object cube --photos runs/cube/cube.mcap --frames 55-109 --views 210 --workers 2 --out runs/compare-split-canvas-s1
 
 # Issue 37 item 2 on the split by viewpoint: the split's effnet s0.5 (train-cube-split: labels of
 # frames 0-54 only) adapted on the images of frames 110-163 (the user's video, no poses), tracked with
