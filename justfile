@@ -228,6 +228,9 @@ chessboard-leave-out photos calib:
     # and the folds whose networks were trained turned by up to 30 deg (turns show them views they never saw)
     for k in 0 1 2; do {{bin}}oovpipe compare runs/chess/fold$k/s0.5_persp_d.onnx --object chessboard --photos runs/chess/fold$k/labels-test.json --calib {{calib}} --views 350 --threads 2 --turns 4 --out runs/compare-chess-fold$k-persp-d; done
     {{bin}}oovpipe compare runs/chess/fold11/s0.5_persp_d.onnx runs/chess/fold11/s0.5_persp_turn.onnx --object chessboard --photos runs/chess/fold11/labels-test.json --calib {{calib}} --views 350 --threads 2 --turns 4 --out runs/compare-chess-fold11-turn
+    # the three blind folds again with the canvas decoder (train --decoder canvas), the same four runs fixed
+    # before any figure of it on the board; compared plain and with turns 4 (a run stopped midway resumes)
+    for k in 216 217 218; do OOVPIPE_FOURTH=1 OOVPIPE_TURNS=4 OOVPIPE_THREADS=2 bash scripts/chess_fold.sh {{photos}} {{calib}} $k canvas --perspective 0.3 --turn 90 --decoder canvas; done
 
 # Issue 29 item 8 from the networks' peaks alone: each row's pose looked at again, keypoint by
 # keypoint, in close-ups by the chessboard's s1 (pose/closer.py), its settings chosen on the renders
