@@ -308,9 +308,8 @@ def read_net(path: Path, obj: ObjectModel, where: Path) -> Net:
         names, s, arch, config, onnx = json.loads(meta["keypoint_names"]), float(meta["s"]), "renet", meta["config"], path
         turn = trained_turn(meta)
         turn = TURN_DEG if turn is None else turn
-        maps = int(meta["M"]) // int(meta["N"])
         sigma = float(meta["sigma"]) * 128 / int(meta["M"]) if "sigma" in meta else 4.0   # written at M
-        decoder = "unet"
+        maps, decoder = 1, "unet"   # only a ReNet is trained on from its .onnx, and it has neither option
     else:
         from oovpipe.nn.train import load_checkpoint
 
