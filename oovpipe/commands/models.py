@@ -21,12 +21,11 @@ def models(
     json_out: Annotated[bool, typer.Option("--json", help="Print the list as JSON instead of tables.")] = False,
 ) -> None:
     """List the models a name like s0.5 can resolve to: per folder of the search path (--models, then
-    OOVPIPE_MODELS, then the shipped models), each file's object, name, s, arch, config, total
-    training steps (all runs; the config names the maps' side where it is finer than the input's, and a decoder other
-    than the U-Net), how far
-    its training turned the views (turn, deg: 90 for --turns 4)
-    and validation PCK (in view at >= 0.8 visible, in view, out of view at
-    < 0.5 visible). The first folder that has a name wins; a later file of that name is marked shadowed.
+    OOVPIPE_MODELS, then the shipped models), each file's object, name, s, arch, config (with the
+    maps' side where finer than the input's, and a decoder other than the U-Net), total training
+    steps (all runs), how far its training turned the views (turn, deg: 90 for --turns 4) and
+    validation PCK (in view at >= 0.8 visible, in view, out of view at < 0.5 visible). The first
+    folder that has a name wins; a later file of that name is marked shadowed.
 
     Example: [bold]oovpipe models chair[/bold]; [bold]OOVPIPE_MODELS=~/my-models oovpipe models --json[/bold]
     """
